@@ -1,0 +1,138 @@
+//! Hydraulic elements: orifice law, effective bulk modulus, spool valve areas, pump
+//! regulation, reliefs. Pure functions of pressures and positions; the plant assembles
+//! them into the circuit of the paper's Fig. 18.
+
+use crate::params::{HydraulicParams, ReliefParams, ValveParams, P_ATM};
+
+/// Precomputed constants of the circuit.
+#[derive(Debug, Clone)]
+pub struct Circuit {
+    /// `Cd sqrt(2 / rho)`, m^1.5 kg^-0.5.
+    pub k_orifice: f64,
+    /// Laminar transition pressure squared, Pa^2.
+    pub p_lam2: f64,
+    /// Parameters.
+    pub p: HydraulicParams,
+}
+
+impl Circuit {
+    /// Prepares the constants.
+    pub fn new(p: &HydraulicParams) -> Self {
+        Self {
+            k_orifice: p.discharge_coefficient * (2.0 / p.density_kgpm3).sqrt(),
+            p_lam2: p.laminar_pressure_pa * p.laminar_pressure_pa,
+            p: p.clone(),
+        }
+    }
+
+    /// Orifice flow, m^3/s, through area `a` (m^2) under pressure drop `dp` (Pa):
+    /// `Q = Cd A sqrt(2/rho) dp / (dp^2 + p_lam^2)^(1/4)`: turbulent `Cd A sqrt(2 dp / rho)`
+    /// for |dp| >> p_lam, linear (laminar) near zero, smooth and odd in `dp`.
+    #[inline(always)]
+    pub fn orifice(&self, a: f64, dp: f64) -> f64 {
+        if a <= 0.0 {
+            return 0.0;
+        }
+        self.k_orifice * a * dp / (dp * dp + self.p_lam2).sqrt().sqrt()
+    }
+
+    /// Largest conductance dQ/dp of the orifice law for area `a`, m^3/(s Pa) (at dp = 0).
+    pub fn max_conductance(&self, a: f64) -> f64 {
+        self.k_orifice * a / self.p.laminar_pressure_pa.sqrt()
+    }
+
+    /// Effective bulk modulus at gauge pressure `p`, Pa: oil with hoses in series with
+    /// isothermal free air, `1/beta = 1/beta_oil + x_air p_atm / p_abs^2`.
+    #[inline(always)]
+    pub fn bulk_modulus(&self, p: f64) -> f64 {
+        let pa = (p + P_ATM).max(P_ATM + self.p.vapour_pressure_pa);
+        1.0 / (1.0 / self.p.bulk_modulus_pa + self.p.air_fraction * P_ATM / (pa * pa))
+    }
+
+    /// Relief flow (m^3/s) of a relief valve at pressure `p`.
+    #[inline(always)]
+    pub fn relief(r: &ReliefParams, p: f64) -> f64 {
+        r.gain_m3pspa * (p - r.cracking_pa).max(0.0)
+    }
+
+    /// Pump displacement fraction the regulator drives towards: negative flow control
+    /// from the negative-control pressure `p_nc`, capped by the power limit at pump
+    /// pressure `p_pump`, never below standby.
+    #[inline(always)]
+    pub fn pump_target(&self, p_nc: f64, p_pump: f64) -> f64 {
+        let h = &self.p;
+        let standby = h.pump_standby_flow_m3ps / h.pump_max_flow_m3ps;
+        let nfc = 1.0 - (p_nc - h.negative_control_full_pa) / (h.negative_control_destroke_pa - h.negative_control_full_pa);
+        let power = h.pump_power_limit_w / (p_pump.max(1.0) * h.pump_max_flow_m3ps);
+        nfc.min(power).clamp(standby, 1.0)
+    }
+
+    /// Centre-bypass flow (m^3/s) and negative-control pressure (Pa) of a pump line at
+    /// pressure `p_pump` whose open-centre passages in series have area `a_bypass`.
+    /// The bypass passage is in series with the negative-control orifice, which has a
+    /// relief in parallel.
+    #[inline(always)]
+    pub fn bypass(&self, a_bypass: f64, p_pump: f64) -> (f64, f64) {
+        if a_bypass <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let a_nc = self.p.negative_control_orifice_m2;
+        let a_tot = 1.0 / (1.0 / (a_bypass * a_bypass) + 1.0 / (a_nc * a_nc)).sqrt();
+        let q = self.orifice(a_tot, p_pump);
+        let r = q / (self.k_orifice * a_nc);
+        let p_nc = r * r.abs();
+        if p_nc > self.p.negative_control_relief_pa {
+            let p_nc = self.p.negative_control_relief_pa;
+            (self.orifice(a_bypass, p_pump - p_nc), p_nc)
+        } else {
+            (q, p_nc)
+        }
+    }
+}
+
+/// Metering areas of a 4-way valve at normalised spool position `x` in [-1, 1], m^2:
+/// `(P->A, A->T, P->B, B->T)`. Closed over the overlap |x| < overlap; beyond it the area
+/// grows as `A_max s^n` with `s` the opening normalised to the remaining stroke.
+#[inline(always)]
+pub fn metering_areas(v: &ValveParams, x: f64) -> [f64; 4] {
+    let s = ((x.abs() - v.overlap) / (1.0 - v.overlap)).clamp(0.0, 1.0);
+    if s <= 0.0 {
+        return [0.0; 4];
+    }
+    let n = v.area_exponent;
+    let f = if n == 2.0 {
+        s * s
+    } else if n == 1.0 {
+        s
+    } else {
+        s.powf(n)
+    };
+    let a_in = v.meter_in_area_m2 * f;
+    let a_out = v.meter_out_area_m2 * f;
+    if x > 0.0 {
+        [a_in, 0.0, 0.0, a_out]
+    } else {
+        [0.0, a_out, a_in, 0.0]
+    }
+}
+
+/// Open-centre bypass area of one valve at spool position `x`, m^2: full at neutral,
+/// closing linearly to zero at |x| = `bypass_close`.
+#[inline(always)]
+pub fn bypass_area(v: &ValveParams, x: f64) -> f64 {
+    v.bypass_area_m2 * (1.0 - x.abs() / v.bypass_close).max(0.0)
+}
+
+/// Equivalent area of open-centre passages in series, m^2 (`1/A^2 = sum 1/A_i^2`); zero if
+/// any is closed.
+#[inline(always)]
+pub fn series_area(areas: &[f64]) -> f64 {
+    let mut inv = 0.0;
+    for &a in areas {
+        if a <= 0.0 {
+            return 0.0;
+        }
+        inv += 1.0 / (a * a);
+    }
+    1.0 / inv.sqrt()
+}

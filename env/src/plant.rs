@@ -1,0 +1,673 @@
+//! The plant: state, the derivative as a short sequence of named stages, the RK4 substep
+//! loop with zero-order hold, divergence checks and sensing.
+
+use crate::error::{CommandError, ParamError, StepError};
+use crate::hydraulics::{bypass_area, metering_areas, series_area, Circuit};
+use crate::linkage::Linkage;
+use crate::mechanics::{absolute_rates, absolute_sin_cos, RigidFront};
+use crate::params::{PlantParams, SoilParams, LINK_NAMES, PUMP_OF_LINK};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+/// Number of scalar states.
+pub const N_STATES: usize = 25;
+
+mod ix {
+    pub const Q: usize = 0;
+    pub const QD: usize = 3;
+    pub const PA: usize = 6;
+    pub const PB: usize = 9;
+    pub const PP: usize = 12;
+    pub const EPS: usize = 14;
+    pub const PILOT: usize = 16;
+    pub const X: usize = 19;
+    pub const V: usize = 22;
+}
+
+/// Joint positions and rates.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MechState {
+    /// Joint angles (boom, arm, bucket), rad; conventions in [`crate::params`].
+    pub q: [f64; 3],
+    /// Joint rates, rad/s.
+    pub qd: [f64; 3],
+}
+
+/// Pressures and pump regulator states.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HydState {
+    /// Head-side (cap) chamber pressure of each link's cylinder(s), Pa gauge.
+    pub p_head: [f64; 3],
+    /// Rod-side chamber pressure, Pa gauge.
+    pub p_rod: [f64; 3],
+    /// Pump line pressures (pump 1, pump 2), Pa gauge.
+    pub p_pump: [f64; 2],
+    /// Pump displacement as a fraction of maximum, 1.
+    pub displacement: [f64; 2],
+}
+
+/// Pilot stage states.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PilotState {
+    /// EPPR pilot pressure, signed (positive acts to extend), as a fraction of the
+    /// maximum pilot pressure, 1.
+    pub pilot: [f64; 3],
+    /// Main spool position, fraction of its one-sided stroke, 1.
+    pub spool: [f64; 3],
+    /// Main spool velocity, 1/s.
+    pub spool_rate: [f64; 3],
+}
+
+/// The full state of the plant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantState {
+    /// Simulation time, s.
+    pub time_s: f64,
+    /// Mechanics.
+    pub mech: MechState,
+    /// Hydraulics.
+    pub hyd: HydState,
+    /// Pilot stage.
+    pub pilot: PilotState,
+}
+
+impl PlantState {
+    fn pack(&self) -> [f64; N_STATES] {
+        let mut x = [0.0; N_STATES];
+        x[ix::Q..ix::Q + 3].copy_from_slice(&self.mech.q);
+        x[ix::QD..ix::QD + 3].copy_from_slice(&self.mech.qd);
+        x[ix::PA..ix::PA + 3].copy_from_slice(&self.hyd.p_head);
+        x[ix::PB..ix::PB + 3].copy_from_slice(&self.hyd.p_rod);
+        x[ix::PP..ix::PP + 2].copy_from_slice(&self.hyd.p_pump);
+        x[ix::EPS..ix::EPS + 2].copy_from_slice(&self.hyd.displacement);
+        x[ix::PILOT..ix::PILOT + 3].copy_from_slice(&self.pilot.pilot);
+        x[ix::X..ix::X + 3].copy_from_slice(&self.pilot.spool);
+        x[ix::V..ix::V + 3].copy_from_slice(&self.pilot.spool_rate);
+        x
+    }
+
+    fn unpack(time_s: f64, x: &[f64; N_STATES]) -> Self {
+        let a3 = |i: usize| [x[i], x[i + 1], x[i + 2]];
+        let a2 = |i: usize| [x[i], x[i + 1]];
+        Self {
+            time_s,
+            mech: MechState { q: a3(ix::Q), qd: a3(ix::QD) },
+            hyd: HydState { p_head: a3(ix::PA), p_rod: a3(ix::PB), p_pump: a2(ix::PP), displacement: a2(ix::EPS) },
+            pilot: PilotState { pilot: a3(ix::PILOT), spool: a3(ix::X), spool_rate: a3(ix::V) },
+        }
+    }
+}
+
+/// Quantities computed along the way, for logging and the output CSV.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Outputs {
+    /// Piston displacements, m.
+    pub piston: [f64; 3],
+    /// Piston velocities, m/s.
+    pub piston_rate: [f64; 3],
+    /// Net cylinder force from pressures (extending positive), N.
+    pub cylinder_force: [f64; 3],
+    /// Friction force opposing motion, N.
+    pub friction_force: [f64; 3],
+    /// End-stop force, N.
+    pub end_stop_force: [f64; 3],
+    /// Pump flows, m^3/s.
+    pub pump_flow: [f64; 2],
+    /// Centre-bypass flows, m^3/s.
+    pub bypass_flow: [f64; 2],
+    /// Main relief flows, m^3/s.
+    pub relief_flow: [f64; 2],
+    /// Negative-control pressures, Pa.
+    pub negative_control_pressure: [f64; 2],
+    /// Flow from each pump line into each link's valve, m^3/s.
+    pub valve_supply_flow: [f64; 3],
+    /// Bucket tip position, m.
+    pub tip: [f64; 2],
+    /// Soil contact force on the tip (base frame), N.
+    pub contact_force: [f64; 2],
+    /// Penetration depth of the tip below the soil surface (0 if above), m.
+    pub penetration: f64,
+}
+
+/// What the sensors report at a control instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Measurement {
+    /// Joint angles quantised by the resolvers (plus noise if configured), rad.
+    pub q: [f64; 3],
+    /// Piston displacements computed from the measured angles, m.
+    pub piston: [f64; 3],
+    /// Head-side pressures, Pa.
+    pub p_head: [f64; 3],
+    /// Rod-side pressures, Pa.
+    pub p_rod: [f64; 3],
+    /// Pump pressures, Pa.
+    pub p_pump: [f64; 2],
+}
+
+/// Upper bound on joint rates accepted as physical, rad/s.
+const MAX_JOINT_RATE: f64 = 20.0;
+/// How far a joint may pass its stroke range (into the end stop) before the state is
+/// declared non-physical, rad.
+const MAX_OVERTRAVEL: f64 = 0.35;
+
+/// The hydraulic excavator plant.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: PlantParams,
+    front: RigidFront,
+    linkage: Linkage,
+    circuit: Circuit,
+    areas: [[f64; 2]; 3],
+    substeps: u32,
+    state: PlantState,
+}
+
+impl Plant {
+    /// Builds a plant from validated parameters, at the default posture
+    /// ([`Plant::DEFAULT_POSTURE_DEG`]) in hydrostatic equilibrium.
+    pub fn new(params: PlantParams) -> Result<Self, ParamError> {
+        params.validate()?;
+        let front = RigidFront::new(&params.mechanics);
+        let lengths = front.lengths();
+        let linkage = Linkage::new(&params.actuators, lengths[0], lengths[1])?;
+        let circuit = Circuit::new(&params.hydraulics);
+        let areas = params.actuators.cylinders().map(|c| [c.head_area(), c.rod_area()]);
+        let mut plant = Self { params, front, linkage, circuit, areas, substeps: 1, state: PlantState::default() };
+        plant.substeps = match plant.params.integrator.substeps {
+            0 => plant.stable_substeps(),
+            n => n,
+        };
+        plant.reset(Self::DEFAULT_POSTURE_DEG.map(f64::to_radians))?;
+        Ok(plant)
+    }
+
+    /// Default start posture (boom, arm, bucket), deg: a raised, mid-range posture. The
+    /// tip is 7.58 m ahead of and 1.39 m below the boom foot pin (0.56 m above the default
+    /// ground); boom at 63 %, arm at 32 %, bucket at 40 % of their stroke ranges.
+    pub const DEFAULT_POSTURE_DEG: [f64; 3] = [20.0, 60.0, 50.0];
+
+    /// Puts the front at rest at joint angles `q` (rad) with chamber pressures that hold
+    /// it against gravity, pilot and spools at neutral and pumps at standby. Fails if a
+    /// joint angle is outside the range its stroke allows.
+    pub fn reset(&mut self, q: [f64; 3]) -> Result<(), ParamError> {
+        for (i, &qi) in q.iter().enumerate() {
+            let [lo, hi] = self.linkage.joint_range(i);
+            if !(qi.is_finite() && qi >= lo && qi <= hi) {
+                return Err(ParamError::Posture {
+                    link: LINK_NAMES[i],
+                    value_deg: qi.to_degrees(),
+                    min_deg: lo.to_degrees(),
+                    max_deg: hi.to_degrees(),
+                });
+            }
+        }
+        let h = &self.params.hydraulics;
+        let p_standby = self.standby_pressure();
+        let p_base = 0.5 * p_standby;
+        let tau = self.front.gravity_torques(&q);
+        let mut p_head = [0.0; 3];
+        let mut p_rod = [0.0; 3];
+        for i in 0..3 {
+            let (_, j) = self.linkage.piston_geom(i, q[i]).expect("inside range");
+            let f = if self.params.switches.hydraulics { tau[i] / j } else { 0.0 };
+            let [aa, ab] = self.areas[i];
+            if f >= 0.0 {
+                p_rod[i] = p_base;
+                p_head[i] = (f + p_base * ab) / aa;
+            } else {
+                p_head[i] = p_base;
+                p_rod[i] = (p_base * aa - f) / ab;
+            }
+        }
+        let standby = h.pump_standby_flow_m3ps / h.pump_max_flow_m3ps;
+        self.state = PlantState {
+            time_s: 0.0,
+            mech: MechState { q, qd: [0.0; 3] },
+            hyd: HydState { p_head, p_rod, p_pump: [p_standby; 2], displacement: [standby; 2] },
+            pilot: PilotState::default(),
+        };
+        Ok(())
+    }
+
+    /// Pump line pressure at neutral: standby flow through the open centres in series with
+    /// the negative-control orifice (bisection on the orifice law), Pa.
+    fn standby_pressure(&self) -> f64 {
+        let h = &self.params.hydraulics;
+        let mut p = [0.0; 2];
+        for (pump, pp) in p.iter_mut().enumerate() {
+            let a: Vec<f64> = (0..3).filter(|&i| PUMP_OF_LINK[i] == pump).map(|i| h.valves[i].bypass_area_m2).collect();
+            let a_bp = series_area(&a);
+            let (mut lo, mut hi) = (0.0, h.main_relief.cracking_pa);
+            for _ in 0..100 {
+                let m = 0.5 * (lo + hi);
+                if self.circuit.bypass(a_bp, m).0 < h.pump_standby_flow_m3ps {
+                    lo = m
+                } else {
+                    hi = m
+                }
+            }
+            *pp = 0.5 * (lo + hi);
+        }
+        p[0].max(p[1])
+    }
+
+    /// Overwrites the state (for tests and tools that restore a snapshot). The state is
+    /// checked like the result of a step.
+    pub fn set_state(&mut self, s: PlantState) -> Result<(), StepError> {
+        let x = s.pack();
+        self.check(&x, s.time_s)?;
+        self.state = s;
+        Ok(())
+    }
+
+    /// Current state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// Parameters in use.
+    pub fn params(&self) -> &PlantParams {
+        &self.params
+    }
+
+    /// Rigid-body model.
+    pub fn front(&self) -> &RigidFront {
+        &self.front
+    }
+
+    /// Cylinder geometry.
+    pub fn linkage(&self) -> &Linkage {
+        &self.linkage
+    }
+
+    /// Substeps per control period in use.
+    pub fn substeps(&self) -> u32 {
+        self.substeps
+    }
+
+    /// Control period, s.
+    pub fn control_period(&self) -> f64 {
+        self.params.integrator.control_period_s
+    }
+
+    /// Replaces the soil surface (`None` = free space) without touching the state.
+    pub fn set_soil(&mut self, soil: Option<SoilParams>) -> Result<(), ParamError> {
+        let mut p = self.params.clone();
+        p.soil = soil;
+        p.validate()?;
+        self.params = p;
+        Ok(())
+    }
+
+    /// The stiffest eigenvalue magnitudes of the model, 1/s, with names: the bound that
+    /// sets the substep. Pressure modes are `beta g (1/V1 + 1/V2)` with `g` the largest
+    /// conductance connected to the volume (orifice in its laminar band, relief gain);
+    /// mechanical modes use the smallest effective piston mass over the joint ranges.
+    pub fn stiffness_report(&self) -> Vec<(&'static str, f64)> {
+        let h = &self.params.hydraulics;
+        let c = &self.circuit;
+        let beta = h.bulk_modulus_pa;
+        let vline = h.pump_line_volume_m3;
+        let mut lam_in: f64 = 0.0;
+        let mut lam_out: f64 = 0.0;
+        let mut lam_relief: f64 = 0.0;
+        let mut lam_bypass: f64 = 0.0;
+        for (i, cyl) in self.params.actuators.cylinders().iter().enumerate() {
+            let v = &h.valves[i];
+            let vmin = cyl.head_dead_volume_m3.min(cyl.rod_dead_volume_m3);
+            lam_in = lam_in.max(beta * c.max_conductance(v.meter_in_area_m2) * (1.0 / vmin + 1.0 / vline));
+            lam_out = lam_out.max(beta * c.max_conductance(v.meter_out_area_m2) / vmin);
+            lam_relief = lam_relief.max(beta * h.port_relief.gain_m3pspa / vmin);
+            lam_bypass = lam_bypass.max(beta * c.max_conductance(v.bypass_area_m2) / vline);
+        }
+        lam_relief = lam_relief.max(beta * h.main_relief.gain_m3pspa / vline);
+        // Smallest effective piston mass over a grid of postures.
+        let mut m_eff = [f64::INFINITY; 3];
+        let r = [0, 1, 2].map(|i| self.linkage.joint_range(i));
+        let n = 6;
+        for a in 0..=n {
+            for b in 0..=n {
+                for k in 0..=n {
+                    let f = |i: usize, t: usize| r[i][0] + (r[i][1] - r[i][0]) * t as f64 / n as f64;
+                    let q = [f(0, a), f(1, b), f(2, k)];
+                    let Some(minv) = self.front.joint_mass_matrix(&q).try_inverse() else { continue };
+                    for i in 0..3 {
+                        let (_, j) = self.linkage.piston_geom(i, q[i]).unwrap_or((0.0, 1.0));
+                        m_eff[i] = m_eff[i].min(1.0 / (j * j * minv[(i, i)]));
+                    }
+                }
+            }
+        }
+        let act = &self.params.actuators;
+        let mut lam_fric: f64 = 0.0;
+        let mut lam_stop: f64 = 0.0;
+        let mut lam_hyd: f64 = 0.0;
+        for (i, cyl) in act.cylinders().iter().enumerate() {
+            let c_fric = cyl.static_friction_n / act.friction_smoothing_mps + cyl.viscous_friction_nspm;
+            lam_fric = lam_fric.max(c_fric / m_eff[i]);
+            lam_stop = lam_stop.max((act.end_stop_stiffness_npm / m_eff[i]).sqrt() + act.end_stop_damping_nspm / m_eff[i]);
+            let k_hyd = beta * (self.areas[i][0].powi(2) / cyl.head_dead_volume_m3 + self.areas[i][1].powi(2) / cyl.rod_dead_volume_m3);
+            lam_hyd = lam_hyd.max((k_hyd / m_eff[i]).sqrt());
+        }
+        let p = &self.params.pilot;
+        vec![
+            ("chamber+line through open meter-in orifice", lam_in),
+            ("chamber through open meter-out orifice", lam_out),
+            ("pump line through open centre bypass", lam_bypass),
+            ("relief valves", lam_relief),
+            ("cylinder friction regularisation", lam_fric),
+            ("end stops", lam_stop),
+            ("hydraulic spring (oil column)", lam_hyd),
+            ("main spool", p.spool_natural_frequency_radps),
+        ]
+    }
+
+    /// Substeps per control period chosen from the stiffest mode: the RK4 stability
+    /// interval on the negative real axis is |lambda dt| <= 2.785; the substep keeps
+    /// |lambda dt| <= 2.5.
+    pub fn stable_substeps(&self) -> u32 {
+        let lam = self.stiffness_report().iter().map(|(_, l)| *l).fold(0.0, f64::max);
+        ((self.control_period() * lam / 2.5).ceil() as u32).max(1)
+    }
+
+    /// Checks a command.
+    pub fn check_command(u: &[f64; 3]) -> Result<(), CommandError> {
+        for (i, &v) in u.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(CommandError::NonFinite { link: LINK_NAMES[i], value: v });
+            }
+            if v.abs() > 1.0 {
+                return Err(CommandError::OutOfRange { link: LINK_NAMES[i], value: v });
+            }
+        }
+        Ok(())
+    }
+
+    /// Advances one control period with the command `u` (valve commands in [-1, 1], boom,
+    /// arm, bucket) held constant. On error the state is unchanged.
+    pub fn step(&mut self, u: &[f64; 3]) -> Result<(), StepError> {
+        Self::check_command(u)?;
+        let mut x = self.state.pack();
+        let dt = self.control_period() / self.substeps as f64;
+        let floor = self.params.hydraulics.vapour_pressure_pa;
+        let mut scratch = Outputs::default();
+        for _ in 0..self.substeps {
+            let k1 = self.derivative::<false>(&x, u, &mut scratch);
+            let k2 = self.derivative::<false>(&axpy(&x, 0.5 * dt, &k1), u, &mut scratch);
+            let k3 = self.derivative::<false>(&axpy(&x, 0.5 * dt, &k2), u, &mut scratch);
+            let k4 = self.derivative::<false>(&axpy(&x, dt, &k3), u, &mut scratch);
+            for i in 0..N_STATES {
+                x[i] += dt / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+            }
+            // Cavitation: a chamber or line cannot fall below vapour pressure.
+            for p in &mut x[ix::PA..ix::EPS] {
+                *p = p.max(floor);
+            }
+        }
+        let t = self.state.time_s;
+        self.check(&x, t)?;
+        self.state = PlantState::unpack(t + self.control_period(), &x);
+        Ok(())
+    }
+
+    /// Divergence check: every state finite and inside physical bounds.
+    fn check(&self, x: &[f64; N_STATES], t: f64) -> Result<(), StepError> {
+        let bad = |what: String| Err(StepError::Diverged { time_s: t, what });
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return bad(format!("state {i} is not finite"));
+        }
+        for i in 0..3 {
+            let [lo, hi] = self.linkage.joint_range(i);
+            let q = x[ix::Q + i];
+            if q < lo - MAX_OVERTRAVEL || q > hi + MAX_OVERTRAVEL {
+                return bad(format!("{} angle {:.2} deg far outside its range", LINK_NAMES[i], q.to_degrees()));
+            }
+            if x[ix::QD + i].abs() > MAX_JOINT_RATE {
+                return bad(format!("{} rate {:.2} rad/s", LINK_NAMES[i], x[ix::QD + i]));
+            }
+        }
+        let p_max = 3.0 * self.params.hydraulics.port_relief.cracking_pa.max(self.params.hydraulics.main_relief.cracking_pa);
+        for (k, &p) in x[ix::PA..ix::EPS].iter().enumerate() {
+            if p > p_max {
+                return bad(format!("pressure state {k} = {:.1} MPa above 3x relief", p * 1e-6));
+            }
+        }
+        Ok(())
+    }
+
+    /// Derived quantities at the current state (as the derivative sees them) under
+    /// command `u`.
+    pub fn outputs(&self, u: &[f64; 3]) -> Outputs {
+        let mut o = Outputs::default();
+        let x = self.state.pack();
+        self.derivative::<true>(&x, u, &mut o);
+        o
+    }
+
+    /// Time derivative of the packed state, as a sequence of stages. With `DIAG` the
+    /// intermediate quantities are written to `out`.
+    #[inline(always)]
+    fn derivative<const DIAG: bool>(&self, x: &[f64; N_STATES], u: &[f64; 3], out: &mut Outputs) -> [f64; N_STATES] {
+        let mut dx = [0.0; N_STATES];
+        let q = [x[ix::Q], x[ix::Q + 1], x[ix::Q + 2]];
+        let qd = [x[ix::QD], x[ix::QD + 1], x[ix::QD + 2]];
+
+        // Stage 1: pilot stage (EPPR pressure lag, spring-centred spool).
+        let pil = &self.params.pilot;
+        let w = pil.spool_natural_frequency_radps;
+        for i in 0..3 {
+            let p = x[ix::PILOT + i];
+            dx[ix::PILOT + i] = (u[i] - p) / pil.eppr_time_constant_s;
+            let xs = x[ix::X + i];
+            let vs = x[ix::V + i];
+            dx[ix::X + i] = vs;
+            dx[ix::V + i] = w * w * (p - xs) - 2.0 * pil.spool_damping_ratio * w * vs;
+        }
+
+        // Stage 2: cylinder kinematics.
+        let sq = [q[0].sin_cos(), q[1].sin_cos(), q[2].sin_cos()];
+        let mut l = [0.0; 3];
+        let mut jac = [0.0; 3];
+        for i in 0..3 {
+            let (li, ji) = self.linkage.piston_geom_sc(i, sq[i]).unwrap_or((0.0, 1e-3));
+            l[i] = li;
+            jac[i] = ji;
+        }
+        let ld = [jac[0] * qd[0], jac[1] * qd[1], jac[2] * qd[2]];
+
+        // Stage 3: hydraulic circuit (valves, chambers, pumps).
+        let mut force = [0.0; 3];
+        if self.params.switches.hydraulics {
+            force = self.hydraulics::<DIAG>(x, &l, &ld, &mut dx, out);
+        }
+
+        // Stage 4: friction and end stops, mapped to joint torques.
+        let act = &self.params.actuators;
+        let mut tau = [0.0; 3];
+        for (i, cyl) in act.cylinders().iter().enumerate() {
+            let mut f = force[i];
+            if self.params.switches.friction {
+                let v = ld[i];
+                let z = v / act.friction_smoothing_mps;
+                let sgn = z / (1.0 + z * z).sqrt();
+                let r = v / cyl.stribeck_velocity_mps;
+                let ff = (cyl.coulomb_friction_n + (cyl.static_friction_n - cyl.coulomb_friction_n) / (1.0 + r * r)) * sgn
+                    + cyl.viscous_friction_nspm * v;
+                f -= ff;
+                if DIAG {
+                    out.friction_force[i] = ff;
+                }
+            }
+            if self.params.switches.end_stops {
+                let k = act.end_stop_stiffness_npm;
+                let c = act.end_stop_damping_nspm;
+                let stroke = cyl.stroke_m;
+                let fs = if l[i] < 0.0 {
+                    (-k * l[i] - c * ld[i]).max(0.0)
+                } else if l[i] > stroke {
+                    -(k * (l[i] - stroke) + c * ld[i]).max(0.0)
+                } else {
+                    0.0
+                };
+                f += fs;
+                if DIAG {
+                    out.end_stop_force[i] = fs;
+                }
+            }
+            tau[i] = jac[i] * f;
+        }
+
+        // Stage 5: soil contact at the tooth tip.
+        let phid = absolute_rates(&qd);
+        let sc = absolute_sin_cos(&sq);
+        let mut q_ext = [0.0; 3];
+        if let Some(soil) = &self.params.soil {
+            let (tip, tj) = self.front.tip_jacobian(&sc);
+            let tipd = [
+                tj[0][0] * phid[0] + tj[1][0] * phid[1] + tj[2][0] * phid[2],
+                tj[0][1] * phid[0] + tj[1][1] * phid[1] + tj[2][1] * phid[2],
+            ];
+            let (sa, ca) = soil.incline_rad.sin_cos();
+            let n = [-sa, ca];
+            let t = [ca, sa];
+            let depth = -(n[0] * (tip[0] - soil.point_m[0]) + n[1] * (tip[1] - soil.point_m[1]));
+            if depth > 0.0 {
+                let vn = n[0] * tipd[0] + n[1] * tipd[1];
+                let fn_ = (soil.stiffness_npm * depth - soil.damping_nspm * vn).max(0.0);
+                let vt = t[0] * tipd[0] + t[1] * tipd[1];
+                let z = vt / soil.friction_smoothing_mps;
+                let ft = -soil.friction_coefficient * fn_ * z / (1.0 + z * z).sqrt();
+                let f = [fn_ * n[0] + ft * t[0], fn_ * n[1] + ft * t[1]];
+                for j in 0..3 {
+                    q_ext[j] = f[0] * tj[j][0] + f[1] * tj[j][1];
+                }
+                if DIAG {
+                    out.contact_force = f;
+                    out.penetration = depth;
+                }
+            }
+            if DIAG {
+                out.tip = tip;
+            }
+        } else if DIAG {
+            out.tip = self.front.tip_jacobian(&sc).0;
+        }
+
+        // Stage 6: rigid-body accelerations.
+        let qdd = self.front.accelerations(&sc, &phid, &tau, &q_ext).unwrap_or([f64::NAN; 3]);
+        for i in 0..3 {
+            dx[ix::Q + i] = qd[i];
+            dx[ix::QD + i] = qdd[i];
+        }
+        if DIAG {
+            out.piston = l;
+            out.piston_rate = ld;
+            out.cylinder_force = force;
+        }
+        dx
+    }
+
+    /// Hydraulic stage: pressure derivatives written to `dx`; returns the net pressure
+    /// force on each piston (extending positive), N.
+    #[inline(always)]
+    fn hydraulics<const DIAG: bool>(&self, x: &[f64; N_STATES], l: &[f64; 3], ld: &[f64; 3], dx: &mut [f64; N_STATES], out: &mut Outputs) -> [f64; 3] {
+        let h = &self.params.hydraulics;
+        let c = &self.circuit;
+        let p_pump = [x[ix::PP], x[ix::PP + 1]];
+        let mut supply = [0.0f64; 2];
+        let mut bypass_inv = [0.0f64; 2];
+        let mut bypass_closed = [false; 2];
+        let mut force = [0.0; 3];
+        for (i, cyl) in self.params.actuators.cylinders().iter().enumerate() {
+            let v = &h.valves[i];
+            let pump = PUMP_OF_LINK[i];
+            let pp = p_pump[pump];
+            let pa = x[ix::PA + i];
+            let pb = x[ix::PB + i];
+            let xs = x[ix::X + i];
+            let [a_pa, a_at, a_pb, a_bt] = metering_areas(v, xs);
+            let leak = v.leakage_m3pspa;
+            // Load-check valve: no back-flow from the cylinder into the pump line.
+            let q_pa = c.orifice(a_pa, pp - pa).max(0.0) + leak * (pp - pa);
+            let q_pb = c.orifice(a_pb, pp - pb).max(0.0) + leak * (pp - pb);
+            let q_at = c.orifice(a_at, pa) + leak * pa;
+            let q_bt = c.orifice(a_bt, pb) + leak * pb;
+            let relief_a = Circuit::relief(&h.port_relief, pa) - Circuit::relief(&h.makeup, -pa);
+            let relief_b = Circuit::relief(&h.port_relief, pb) - Circuit::relief(&h.makeup, -pb);
+            let [aa, ab] = self.areas[i];
+            let stroke = cyl.stroke_m;
+            let lc = l[i].clamp(0.0, stroke);
+            let va = cyl.head_dead_volume_m3 + aa * lc;
+            let vb = cyl.rod_dead_volume_m3 + ab * (stroke - lc);
+            dx[ix::PA + i] = c.bulk_modulus(pa) / va * (q_pa - q_at - relief_a - aa * ld[i]);
+            dx[ix::PB + i] = c.bulk_modulus(pb) / vb * (q_pb - q_bt - relief_b + ab * ld[i]);
+            supply[pump] += q_pa + q_pb;
+            let abp = bypass_area(v, xs);
+            if abp <= 0.0 {
+                bypass_closed[pump] = true;
+            } else {
+                bypass_inv[pump] += 1.0 / (abp * abp);
+            }
+            force[i] = pa * aa - pb * ab;
+            if DIAG {
+                out.valve_supply_flow[i] = q_pa + q_pb;
+            }
+        }
+        for j in 0..2 {
+            let pp = p_pump[j];
+            let a_bp = if bypass_closed[j] { 0.0 } else { 1.0 / bypass_inv[j].sqrt() };
+            let (q_bp, p_nc) = c.bypass(a_bp, pp);
+            let eps = x[ix::EPS + j];
+            let q_pump = eps * h.pump_max_flow_m3ps;
+            let q_relief = Circuit::relief(&h.main_relief, pp);
+            dx[ix::PP + j] = c.bulk_modulus(pp) / h.pump_line_volume_m3 * (q_pump - q_bp - supply[j] - q_relief);
+            dx[ix::EPS + j] = (c.pump_target(p_nc, pp) - eps) / h.pump_time_constant_s;
+            if DIAG {
+                out.pump_flow[j] = q_pump;
+                out.bypass_flow[j] = q_bp;
+                out.relief_flow[j] = q_relief;
+                out.negative_control_pressure[j] = p_nc;
+            }
+        }
+        force
+    }
+
+    /// Sensor readings at the current state: resolver-quantised angles (with optional
+    /// Gaussian noise drawn from `rng`), piston displacements computed from them through
+    /// the cylinder geometry, and pressures (with optional noise).
+    pub fn measure<R: Rng + ?Sized>(&self, rng: &mut R) -> Measurement {
+        let s = &self.params.sensors;
+        let res = 2.0 * std::f64::consts::PI / (1u64 << s.resolver_bits) as f64;
+        let mut q = self.state.mech.q;
+        if s.angle_noise_rad > 0.0 {
+            let n = Normal::new(0.0, s.angle_noise_rad).expect("validated sigma");
+            for v in &mut q {
+                *v += n.sample(rng);
+            }
+        }
+        let q = q.map(|v| (v / res).round() * res);
+        let piston = [0, 1, 2].map(|i| self.linkage.piston_geom(i, q[i]).map_or(f64::NAN, |g| g.0));
+        let mut m = Measurement { q, piston, p_head: self.state.hyd.p_head, p_rod: self.state.hyd.p_rod, p_pump: self.state.hyd.p_pump };
+        if s.pressure_noise_pa > 0.0 {
+            let n = Normal::new(0.0, s.pressure_noise_pa).expect("validated sigma");
+            for v in m.p_head.iter_mut().chain(m.p_rod.iter_mut()).chain(m.p_pump.iter_mut()) {
+                *v += n.sample(rng);
+            }
+        }
+        m
+    }
+
+    /// Resolver resolution, rad per count.
+    pub fn resolver_resolution(&self) -> f64 {
+        2.0 * std::f64::consts::PI / (1u64 << self.params.sensors.resolver_bits) as f64
+    }
+}
+
+#[inline(always)]
+fn axpy(x: &[f64; N_STATES], h: f64, k: &[f64; N_STATES]) -> [f64; N_STATES] {
+    let mut y = *x;
+    for i in 0..N_STATES {
+        y[i] += h * k[i];
+    }
+    y
+}

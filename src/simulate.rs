@@ -1,0 +1,171 @@
+//! `excavator simulate`: piecewise-constant valve commands in, one CSV row per control
+//! period out.
+
+use excavator_env::params::LINK_NAMES;
+use excavator_env::{Plant, PlantParams};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `excavator simulate`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Commands CSV with header `t,u_boom,u_arm,u_bucket`; each row holds from its t.
+    #[arg(long)]
+    commands: PathBuf,
+    /// Output CSV, one row per control period.
+    #[arg(long)]
+    out: PathBuf,
+    /// Simulated duration, s (default: last command time + 1 s).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Parameter file (JSON if it ends in .json, TOML otherwise); missing fields default.
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Start posture `q_boom_deg,q_arm_deg,q_bucket_deg` (default 20,60,50).
+    #[arg(long, value_delimiter = ',', num_args = 3, allow_negative_numbers = true)]
+    posture: Option<Vec<f64>>,
+    /// Seed of the sensor-noise RNG (ChaCha8); only matters with sensor noise configured.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// Header of the output CSV. The first eleven columns are a contract other tools rely on.
+pub const OUTPUT_HEADER: &str = "t,q_boom_deg,q_arm_deg,q_bucket_deg,l_boom_m,l_arm_m,l_bucket_m,p_pump1_pa,p_pump2_pa,tip_x_m,tip_y_m,\
+u_boom,u_arm,u_bucket,spool_boom,spool_arm,spool_bucket,p_head_boom_pa,p_head_arm_pa,p_head_bucket_pa,\
+p_rod_boom_pa,p_rod_arm_pa,p_rod_bucket_pa,q_pump1_m3ps,q_pump2_m3ps,f_boom_n,f_arm_n,f_bucket_n,\
+f_contact_x_n,f_contact_y_n,q_meas_boom_deg,q_meas_arm_deg,q_meas_bucket_deg";
+
+/// A piecewise-constant command schedule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedule {
+    rows: Vec<(f64, [f64; 3])>,
+}
+
+impl Schedule {
+    /// Parses the commands CSV; errors name the line and the column.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+        let (_, header) = lines.next().ok_or("commands file is empty")?;
+        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+        if cols != ["t", "u_boom", "u_arm", "u_bucket"] {
+            return Err(format!("commands header must be `t,u_boom,u_arm,u_bucket`, found `{header}`"));
+        }
+        let mut rows = Vec::new();
+        let mut last_t = f64::NEG_INFINITY;
+        for (n, line) in lines {
+            let line_no = n + 1;
+            let f: Vec<&str> = line.split(',').map(str::trim).collect();
+            if f.len() != 4 {
+                return Err(format!("line {line_no}: expected 4 fields, found {}", f.len()));
+            }
+            let mut v = [0.0; 4];
+            for (k, s) in f.iter().enumerate() {
+                v[k] = s.parse::<f64>().map_err(|_| format!("line {line_no}: `{s}` in column {} is not a number", cols[k]))?;
+                if !v[k].is_finite() {
+                    return Err(format!("line {line_no}: column {} is not finite ({s})", cols[k]));
+                }
+            }
+            if v[0] < 0.0 || v[0] < last_t {
+                return Err(format!("line {line_no}: t = {} must be >= 0 and non-decreasing", v[0]));
+            }
+            let u = [v[1], v[2], v[3]];
+            for (k, &ui) in u.iter().enumerate() {
+                if ui.abs() > 1.0 {
+                    return Err(format!("line {line_no}: u_{} = {ui} is outside [-1, 1]", LINK_NAMES[k]));
+                }
+            }
+            last_t = v[0];
+            rows.push((v[0], u));
+        }
+        if rows.is_empty() {
+            return Err("commands file has no rows".into());
+        }
+        Ok(Self { rows })
+    }
+
+    /// Command in force at time `t` (zero before the first row).
+    pub fn at(&self, t: f64) -> [f64; 3] {
+        let k = self.rows.partition_point(|(tr, _)| *tr <= t + 1e-9);
+        if k == 0 {
+            [0.0; 3]
+        } else {
+            self.rows[k - 1].1
+        }
+    }
+
+    /// Time of the last row, s.
+    pub fn last_time(&self) -> f64 {
+        self.rows.last().map_or(0.0, |r| r.0)
+    }
+}
+
+/// Runs the simulation and writes the CSV. Returns the number of rows written.
+pub fn simulate(params: PlantParams, posture_deg: Option<[f64; 3]>, schedule: &Schedule, duration: f64, seed: u64, out: &mut impl Write) -> Result<usize, String> {
+    let mut plant = Plant::new(params).map_err(|e| e.to_string())?;
+    if let Some(p) = posture_deg {
+        plant.reset(p.map(f64::to_radians)).map_err(|e| e.to_string())?;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let dt = plant.control_period();
+    let steps = (duration / dt).round() as usize;
+    writeln!(out, "{OUTPUT_HEADER}").map_err(|e| e.to_string())?;
+    for k in 0..=steps {
+        let t = k as f64 * dt;
+        let u = schedule.at(t);
+        let s = *plant.state();
+        let o = plant.outputs(&u);
+        let m = plant.measure(&mut rng);
+        let d = |v: f64| v.to_degrees();
+        writeln!(
+            out,
+            "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            d(s.mech.q[0]), d(s.mech.q[1]), d(s.mech.q[2]),
+            o.piston[0], o.piston[1], o.piston[2],
+            s.hyd.p_pump[0], s.hyd.p_pump[1], o.tip[0], o.tip[1],
+            u[0], u[1], u[2],
+            s.pilot.spool[0], s.pilot.spool[1], s.pilot.spool[2],
+            s.hyd.p_head[0], s.hyd.p_head[1], s.hyd.p_head[2],
+            s.hyd.p_rod[0], s.hyd.p_rod[1], s.hyd.p_rod[2],
+            o.pump_flow[0], o.pump_flow[1],
+            o.cylinder_force[0], o.cylinder_force[1], o.cylinder_force[2],
+            o.contact_force[0], o.contact_force[1],
+            d(m.q[0]), d(m.q[1]), d(m.q[2]),
+        )
+        .map_err(|e| e.to_string())?;
+        if k < steps {
+            plant.step(&u).map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(steps + 1)
+}
+
+fn load_params(path: Option<&Path>) -> Result<PlantParams, String> {
+    match path {
+        Some(p) => PlantParams::from_file(p).map_err(|e| e.to_string()),
+        None => Ok(PlantParams::default()),
+    }
+}
+
+/// Entry point of the subcommand.
+pub fn run(args: &Args) -> Result<(), String> {
+    let params = load_params(args.params.as_deref())?;
+    let text = std::fs::read_to_string(&args.commands).map_err(|e| format!("cannot read {}: {e}", args.commands.display()))?;
+    let schedule = Schedule::parse(&text).map_err(|e| format!("{}: {e}", args.commands.display()))?;
+    let duration = args.duration.unwrap_or(schedule.last_time() + 1.0);
+    if !(duration.is_finite() && duration > 0.0 && duration <= 86_400.0) {
+        return Err(format!("--duration must be in (0, 86400] s, got {duration}"));
+    }
+    let posture = match &args.posture {
+        Some(v) if v.len() == 3 => Some([v[0], v[1], v[2]]),
+        Some(_) => return Err("--posture needs three angles: q_boom_deg,q_arm_deg,q_bucket_deg".into()),
+        None => None,
+    };
+    let file = std::fs::File::create(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    let rows = simulate(params, posture, &schedule, duration, args.seed, &mut w)?;
+    w.flush().map_err(|e| e.to_string())?;
+    eprintln!("wrote {rows} rows to {}", args.out.display());
+    Ok(())
+}
