@@ -107,7 +107,9 @@ pub fn metering_areas(v: &ValveParams, x: f64) -> [f64; 4] {
     } else {
         s.powf(n)
     };
-    let a_in = v.meter_in_area_m2 * f;
+    // Meter-in notch in series with the parallel feed passage.
+    let a_notch = v.meter_in_area_m2 * f;
+    let a_in = a_notch * v.parallel_feed_area_m2 / (a_notch * a_notch + v.parallel_feed_area_m2 * v.parallel_feed_area_m2).sqrt();
     let a_out = v.meter_out_area_m2 * f;
     if x > 0.0 {
         [a_in, 0.0, 0.0, a_out]
@@ -117,10 +119,18 @@ pub fn metering_areas(v: &ValveParams, x: f64) -> [f64; 4] {
 }
 
 /// Open-centre bypass area of one valve at spool position `x`, m^2: full at neutral,
-/// closing linearly to zero at |x| = `bypass_close`.
+/// closing quadratically to `bypass_residual` of it at the overlap edge, then linearly to
+/// zero at full stroke.
 #[inline(always)]
 pub fn bypass_area(v: &ValveParams, x: f64) -> f64 {
-    v.bypass_area_m2 * (1.0 - x.abs() / v.bypass_close).max(0.0)
+    let ax = x.abs();
+    let r = v.bypass_residual;
+    if ax < v.overlap {
+        let c = 1.0 - ax / v.overlap;
+        v.bypass_area_m2 * (r + (1.0 - r) * c * c)
+    } else {
+        v.bypass_area_m2 * r * (1.0 - (ax - v.overlap) / (1.0 - v.overlap)).max(0.0)
+    }
 }
 
 /// Equivalent area of open-centre passages in series, m^2 (`1/A^2 = sum 1/A_i^2`); zero if

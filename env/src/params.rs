@@ -321,10 +321,20 @@ pub struct ValveParams {
     /// Centre-bypass passage area at neutral, m^2. Default 1.5e-4 (estimated: ~5 bar of
     /// neutral loss at full pump flow).
     pub bypass_area_m2: f64,
-    /// Spool position (fraction of stroke) at which the centre bypass is fully closed, 1.
-    /// Default 0.75 (estimated: bypass closes progressively while metering opens, the
-    /// open-centre metering of a negative-flow-control valve).
-    pub bypass_close: f64,
+    /// Fraction of the neutral bypass area left open at the edge of the overlap, 1.
+    /// Default 0.05 (estimated). Over the overlap the bypass closes quadratically from
+    /// full to this fraction, so the pump pressure rises before the metering lands open
+    /// (standby flow through 5 % of the bypass makes ~100 bar, about the boom's holding
+    /// pressure); beyond the overlap it tapers linearly to zero at full stroke, the
+    /// bleed-off metering of an open-centre valve with negative flow control.
+    pub bypass_residual: f64,
+    /// Area of the parallel feed passage from the pump gallery to this valve's meter-in
+    /// (through its load check), in series with the meter-in notch, m^2. Default 3e-4 for
+    /// boom and arm (no restriction to speak of) and 5e-5 for the bucket (estimated:
+    /// excavator valves restrict the bucket's parallel feed so that in combined boom-up and
+    /// bucket operation the pump pressure rises to the boom's load and both move; full
+    /// pump flow to the bucket alone then needs ~70 bar over its load).
+    pub parallel_feed_area_m2: f64,
     /// Leakage conductance of each closed land (P-A, P-B, A-T, B-T), m^3/(s Pa). Default
     /// 1.5e-14: ~9 mL/min at 100 bar, which gives 3 mm of boom drift in 5 min, inside the
     /// < 10 mm per 5 min of the R300LC-9S spec (estimated from that figure).
@@ -410,13 +420,14 @@ pub struct HydraulicParams {
 
 impl Default for HydraulicParams {
     fn default() -> Self {
-        let valve = |a_in: f64| ValveParams {
+        let valve = |a_in: f64, a_par: f64| ValveParams {
+            parallel_feed_area_m2: a_par,
             overlap: 0.30,
             meter_in_area_m2: a_in,
             meter_out_area_m2: 1.3 * a_in,
             area_exponent: 2.0,
             bypass_area_m2: 1.5e-4,
-            bypass_close: 0.75,
+            bypass_residual: 0.05,
             leakage_m3pspa: 1.5e-14,
         };
         let q_max = 214.5e-3 / 60.0;
@@ -439,7 +450,7 @@ impl Default for HydraulicParams {
             main_relief: ReliefParams { cracking_pa: 34.3e6, gain_m3pspa: q_max / 1e6 },
             port_relief: ReliefParams { cracking_pa: 36.8e6, gain_m3pspa: 1e-9 },
             makeup: ReliefParams { cracking_pa: 0.3e5, gain_m3pspa: 1e-9 },
-            valves: [valve(1.15e-4), valve(1.15e-4), valve(0.95e-4)],
+            valves: [valve(1.15e-4, 3e-4), valve(1.15e-4, 3e-4), valve(0.95e-4, 5e-5)],
         }
     }
 }
@@ -455,7 +466,7 @@ pub struct PilotParams {
     /// Maximum (saturated) pilot pressure of the EPPR valves, Pa. Default 3.9 MPa (typical
     /// 35-40 bar pilot supply).
     pub max_pilot_pressure_pa: f64,
-    /// EPPR first-order time constant, s. Default 0.035 (estimated: 20-50 ms for
+    /// EPPR first-order time constant, s. Default 0.045 (estimated: 20-50 ms for
     /// proportional pressure reducing valves driving a pilot line).
     pub eppr_time_constant_s: f64,
     /// Natural frequency of the main spool on its centring springs, rad/s. Default
@@ -469,7 +480,7 @@ impl Default for PilotParams {
     fn default() -> Self {
         Self {
             max_pilot_pressure_pa: 3.9e6,
-            eppr_time_constant_s: 0.035,
+            eppr_time_constant_s: 0.045,
             spool_natural_frequency_radps: 2.0 * std::f64::consts::PI * 12.0,
             spool_damping_ratio: 0.9,
         }
@@ -748,11 +759,10 @@ impl PlantParams {
             fraction(&f("overlap"), v.overlap)?;
             positive(&f("meter_in_area_m2"), v.meter_in_area_m2)?;
             positive(&f("meter_out_area_m2"), v.meter_out_area_m2)?;
+            positive(&f("parallel_feed_area_m2"), v.parallel_feed_area_m2)?;
             positive(&f("area_exponent"), v.area_exponent)?;
             positive(&f("bypass_area_m2"), v.bypass_area_m2)?;
-            if !(v.bypass_close.is_finite() && v.bypass_close > 0.0 && v.bypass_close <= 1.0) {
-                return Err(ParamError::NonPhysical { field: f("bypass_close"), value: v.bypass_close, reason: "must be in (0, 1]" });
-            }
+            fraction(&f("bypass_residual"), v.bypass_residual)?;
             non_negative(&f("leakage_m3pspa"), v.leakage_m3pspa)?;
         }
 

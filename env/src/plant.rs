@@ -72,6 +72,17 @@ pub struct PlantState {
 }
 
 impl PlantState {
+    /// The state as a flat vector (layout: q, qd, p_head, p_rod, p_pump, displacement,
+    /// pilot, spool, spool_rate), for analysis tools.
+    pub fn to_vector(&self) -> [f64; N_STATES] {
+        self.pack()
+    }
+
+    /// Inverse of [`Self::to_vector`].
+    pub fn from_vector(time_s: f64, x: &[f64; N_STATES]) -> Self {
+        Self::unpack(time_s, x)
+    }
+
     fn pack(&self) -> [f64; N_STATES] {
         let mut x = [0.0; N_STATES];
         x[ix::Q..ix::Q + 3].copy_from_slice(&self.mech.q);
@@ -145,7 +156,7 @@ pub struct Measurement {
 }
 
 /// Upper bound on joint rates accepted as physical, rad/s.
-const MAX_JOINT_RATE: f64 = 20.0;
+const MAX_JOINT_RATE: f64 = 60.0;
 /// How far a joint may pass its stroke range (into the end stop) before the state is
 /// declared non-physical, rad.
 const MAX_OVERTRAVEL: f64 = 0.35;
@@ -419,7 +430,7 @@ impl Plant {
         for i in 0..3 {
             let [lo, hi] = self.linkage.joint_range(i);
             let q = x[ix::Q + i];
-            if q < lo - MAX_OVERTRAVEL || q > hi + MAX_OVERTRAVEL {
+            if self.params.switches.end_stops && (q < lo - MAX_OVERTRAVEL || q > hi + MAX_OVERTRAVEL) {
                 return bad(format!("{} angle {:.2} deg far outside its range", LINK_NAMES[i], q.to_degrees()));
             }
             if x[ix::QD + i].abs() > MAX_JOINT_RATE {
@@ -433,6 +444,13 @@ impl Plant {
             }
         }
         Ok(())
+    }
+
+    /// Time derivative of a state under command `u` (the right-hand side the integrator
+    /// sees), in the layout of [`PlantState::to_vector`].
+    pub fn state_derivative(&self, s: &PlantState, u: &[f64; 3]) -> [f64; N_STATES] {
+        let mut o = Outputs::default();
+        self.derivative::<false>(&s.pack(), u, &mut o)
     }
 
     /// Derived quantities at the current state (as the derivative sees them) under
