@@ -1,0 +1,108 @@
+//! The integrator: the chosen substep is inside RK4's stability region for the
+//! linearised plant at demanding operating points, and the solution has converged.
+
+use excavator_env::plant::N_STATES;
+use excavator_env::{Plant, PlantParams, PlantState};
+use nalgebra::{Complex, SMatrix, Schur};
+
+/// RK4 amplification factor for z = lambda dt.
+fn rk4_gain(z: Complex<f64>) -> f64 {
+    let one = Complex::new(1.0, 0.0);
+    (one + z + z * z / 2.0 + z * z * z / 6.0 + z * z * z * z / 24.0).norm()
+}
+
+/// Operating points: at rest, moving at full speed, pressed against end stops.
+fn operating_points() -> Vec<(PlantState, [f64; 3])> {
+    let mut pts = Vec::new();
+    for (u, secs) in [([0.0, 0.0, 0.0], 1.0), ([1.0, 1.0, 1.0], 1.5), ([-1.0, -1.0, -1.0], 1.0), ([-1.0, -1.0, -1.0], 10.0), ([1.0, -1.0, 1.0], 12.0), ([0.5, 0.45, -0.5], 2.0)] {
+        let mut plant = Plant::new(PlantParams::default()).unwrap();
+        for _ in 0..(secs / plant.control_period()) as usize {
+            plant.step(&u).unwrap();
+        }
+        pts.push((*plant.state(), u));
+    }
+    pts
+}
+
+#[test]
+fn substep_is_inside_the_rk4_stability_region() {
+    let plant = Plant::new(PlantParams::default()).unwrap();
+    let dt = plant.control_period() / plant.substeps() as f64;
+    let mut worst: f64 = 0.0;
+    let mut worst_double: f64 = 0.0;
+    let mut fastest: f64 = 0.0;
+    for (s, u) in operating_points() {
+        let x0 = s.to_vector();
+        let f0 = plant.state_derivative(&s, &u);
+        let mut jac = SMatrix::<f64, N_STATES, N_STATES>::zeros();
+        for j in 0..N_STATES {
+            let h = 1e-7 * x0[j].abs().max(1e-3);
+            let mut x = x0;
+            x[j] += h;
+            let f = plant.state_derivative(&PlantState::from_vector(s.time_s, &x), &u);
+            for i in 0..N_STATES {
+                jac[(i, j)] = (f[i] - f0[i]) / h;
+            }
+        }
+        // Balance with the states' typical magnitudes (a similarity transform, same
+        // eigenvalues): pressures ~1e7 Pa, angles and fractions ~1.
+        let scale: [f64; N_STATES] = std::array::from_fn(|i| if (6..14).contains(&i) { 1e7 } else { 1.0 });
+        for i in 0..N_STATES {
+            for j in 0..N_STATES {
+                jac[(i, j)] *= scale[j] / scale[i];
+            }
+        }
+        let schur = Schur::try_new(jac, 1e-12, 100_000).expect("Schur decomposition converges");
+        for ev in schur.complex_eigenvalues().iter() {
+            if ev.re < 0.0 {
+                worst = worst.max(rk4_gain(ev * dt));
+                worst_double = worst_double.max(rk4_gain(ev * 2.5 * dt));
+                fastest = fastest.max(ev.norm());
+            }
+        }
+    }
+    eprintln!(
+        "substep {:.3} ms: fastest decaying mode {fastest:.0} 1/s (|lambda dt| = {:.2}), worst RK4 gain {worst:.6}; at 2.5x the substep {worst_double:.3}",
+        dt * 1e3,
+        fastest * dt
+    );
+    assert!(worst <= 1.0, "a decaying mode is amplified by {worst} per substep");
+    // The check has teeth and the bound is not arbitrarily conservative: 2.5x the substep
+    // amplifies a mode at these operating points.
+    assert!(worst_double > 1.0, "2.5x the substep is still stable ({worst_double})");
+}
+
+#[test]
+fn solution_converges_with_the_chosen_substep() {
+    // The same aggressive run with the chosen substep and with 4x finer substeps agrees
+    // to well below the resolver resolution (0.022 deg).
+    let run = |substeps: u32| {
+        let mut p = PlantParams::default();
+        p.integrator.substeps = substeps;
+        let mut plant = Plant::new(p).unwrap();
+        let mut out = Vec::new();
+        for k in 0..400 {
+            let t = k as f64 * 0.01;
+            let u = [(2.0 * t).sin(), (3.0 * t).cos(), if (k / 50) % 2 == 0 { 1.0 } else { -1.0 }];
+            plant.step(&u).unwrap();
+            out.push(plant.state().mech.q);
+        }
+        out
+    };
+    let n = Plant::new(PlantParams::default()).unwrap().substeps();
+    let coarse = run(n);
+    let fine = run(4 * n);
+    let err = coarse.iter().zip(&fine).flat_map(|(a, b)| (0..3).map(move |i| (a[i] - b[i]).abs())).fold(0.0, f64::max);
+    eprintln!("{n} vs {} substeps: max joint angle difference {:.2e} deg", 4 * n, err.to_degrees());
+    assert!(err.to_degrees() < 2e-3, "max joint angle difference {:.2e} deg", err.to_degrees());
+}
+
+#[test]
+fn substep_follows_the_stiffest_mode() {
+    // A stiffer oil (higher bulk modulus) must get more substeps.
+    let base = Plant::new(PlantParams::default()).unwrap().substeps();
+    let mut p = PlantParams::default();
+    p.hydraulics.bulk_modulus_pa *= 2.0;
+    let stiff = Plant::new(p).unwrap().substeps();
+    assert!(stiff > base, "{stiff} substeps for 2x bulk modulus vs {base}");
+}
