@@ -1,6 +1,7 @@
 //! `excavator`: command-line front end of the excavator simulator.
 
 mod bench;
+mod plot;
 mod simulate;
 
 use clap::{Parser, Subcommand};

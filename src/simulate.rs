@@ -24,11 +24,36 @@ pub struct Args {
     #[arg(long)]
     params: Option<PathBuf>,
     /// Start posture `q_boom_deg,q_arm_deg,q_bucket_deg` (default 20,60,50).
-    #[arg(long, value_delimiter = ',', num_args = 3, allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     posture: Option<Vec<f64>>,
     /// Seed of the sensor-noise RNG (ChaCha8); only matters with sensor noise configured.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Also plot angles, pistons, pressures and spools to this SVG file.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Print a table per command segment: start lag, joint travel, peak pressures.
+    #[arg(long)]
+    summary: bool,
+}
+
+/// One output row, kept for the plot and the summary.
+#[derive(Debug, Clone, Copy)]
+pub struct Row {
+    /// Time, s.
+    pub t: f64,
+    /// Command in force.
+    pub u: [f64; 3],
+    /// Joint angles, deg.
+    pub q_deg: [f64; 3],
+    /// Piston displacements, m.
+    pub piston: [f64; 3],
+    /// Pump pressures, Pa.
+    pub p_pump: [f64; 2],
+    /// Head pressures, Pa.
+    pub p_head: [f64; 3],
+    /// Spool positions, 1.
+    pub spool: [f64; 3],
 }
 
 /// Header of the output CSV. The first eleven columns are a contract other tools rely on.
@@ -101,8 +126,9 @@ impl Schedule {
     }
 }
 
-/// Runs the simulation and writes the CSV. Returns the number of rows written.
-pub fn simulate(params: PlantParams, posture_deg: Option<[f64; 3]>, schedule: &Schedule, duration: f64, seed: u64, out: &mut impl Write) -> Result<usize, String> {
+/// Runs the simulation and writes the CSV. Returns the rows written.
+pub fn simulate(params: PlantParams, posture_deg: Option<[f64; 3]>, schedule: &Schedule, duration: f64, seed: u64, out: &mut impl Write) -> Result<Vec<Row>, String> {
+    let mut rows = Vec::new();
     let mut plant = Plant::new(params).map_err(|e| e.to_string())?;
     if let Some(p) = posture_deg {
         plant.reset(p.map(f64::to_radians)).map_err(|e| e.to_string())?;
@@ -134,11 +160,12 @@ pub fn simulate(params: PlantParams, posture_deg: Option<[f64; 3]>, schedule: &S
             d(m.q[0]), d(m.q[1]), d(m.q[2]),
         )
         .map_err(|e| e.to_string())?;
+        rows.push(Row { t, u, q_deg: s.mech.q.map(d), piston: o.piston, p_pump: s.hyd.p_pump, p_head: s.hyd.p_head, spool: s.pilot.spool });
         if k < steps {
             plant.step(&u).map_err(|e| e.to_string())?;
         }
     }
-    Ok(steps + 1)
+    Ok(rows)
 }
 
 fn load_params(path: Option<&Path>) -> Result<PlantParams, String> {
@@ -166,6 +193,48 @@ pub fn run(args: &Args) -> Result<(), String> {
     let mut w = std::io::BufWriter::new(file);
     let rows = simulate(params, posture, &schedule, duration, args.seed, &mut w)?;
     w.flush().map_err(|e| e.to_string())?;
-    eprintln!("wrote {rows} rows to {}", args.out.display());
+    eprintln!("wrote {} rows to {}", rows.len(), args.out.display());
+    if let Some(path) = &args.plot {
+        crate::plot::simulation(&rows, path)?;
+        eprintln!("wrote plot to {}", path.display());
+    }
+    if args.summary {
+        print!("{}", summary(&rows));
+    }
     Ok(())
+}
+
+/// A table with one line per command segment: the command, the start lag of each link
+/// that was commanded from rest (time until it moved 0.05 deg), the joint travel, and the
+/// peak pump pressures.
+pub fn summary(rows: &[Row]) -> String {
+    let mut out = String::new();
+    out.push_str("  t0 [s]  t1 [s]   u_boom  u_arm u_bucket | lag [s] (boom arm bucket) | travel [deg] (boom arm bucket) | peak p1, p2 [bar]\n");
+    let mut start = 0;
+    while start < rows.len() {
+        let u = rows[start].u;
+        let end = rows[start..].iter().position(|r| r.u != u).map_or(rows.len(), |k| start + k);
+        let seg = &rows[start..end];
+        let last = seg.last().expect("non-empty");
+        let mut lag = [f64::NAN; 3];
+        for i in 0..3 {
+            if u[i] != 0.0 {
+                if let Some(r) = seg.iter().find(|r| (r.q_deg[i] - seg[0].q_deg[i]).abs() > 0.05) {
+                    lag[i] = r.t - seg[0].t;
+                }
+            }
+        }
+        let fmt_lag = |v: f64| if v.is_nan() { "   -".to_string() } else { format!("{v:.2}") };
+        let p1 = seg.iter().map(|r| r.p_pump[0]).fold(0.0, f64::max) * 1e-5;
+        let p2 = seg.iter().map(|r| r.p_pump[1]).fold(0.0, f64::max) * 1e-5;
+        out.push_str(&format!(
+            "{:8.2}{:8.2}   {:+.2}  {:+.2}  {:+.2}  |   {} {} {}     |   {:+7.2} {:+7.2} {:+7.2}       |  {:6.1} {:6.1}\n",
+            seg[0].t, last.t, u[0], u[1], u[2],
+            fmt_lag(lag[0]), fmt_lag(lag[1]), fmt_lag(lag[2]),
+            last.q_deg[0] - seg[0].q_deg[0], last.q_deg[1] - seg[0].q_deg[1], last.q_deg[2] - seg[0].q_deg[2],
+            p1, p2
+        ));
+        start = end;
+    }
+    out
 }

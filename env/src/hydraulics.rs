@@ -11,6 +11,18 @@ pub struct Circuit {
     pub k_orifice: f64,
     /// Laminar transition pressure squared, Pa^2.
     pub p_lam2: f64,
+    /// `1 / beta_oil`, 1/Pa.
+    inv_beta: f64,
+    /// `x_air p_atm`, Pa.
+    air_term: f64,
+    /// Lowest absolute pressure (vapour pressure), Pa.
+    p_abs_min: f64,
+    /// `1 / (p_destroke - p_full)`, 1/Pa.
+    inv_nfc_span: f64,
+    /// `P_max / Q_max`, Pa.
+    power_pressure: f64,
+    /// Standby displacement fraction.
+    standby: f64,
     /// Parameters.
     pub p: HydraulicParams,
 }
@@ -21,6 +33,12 @@ impl Circuit {
         Self {
             k_orifice: p.discharge_coefficient * (2.0 / p.density_kgpm3).sqrt(),
             p_lam2: p.laminar_pressure_pa * p.laminar_pressure_pa,
+            inv_beta: 1.0 / p.bulk_modulus_pa,
+            air_term: p.air_fraction * P_ATM,
+            p_abs_min: P_ATM + p.vapour_pressure_pa,
+            inv_nfc_span: 1.0 / (p.negative_control_destroke_pa - p.negative_control_full_pa),
+            power_pressure: p.pump_power_limit_w / p.pump_max_flow_m3ps,
+            standby: p.pump_standby_flow_m3ps / p.pump_max_flow_m3ps,
             p: p.clone(),
         }
     }
@@ -45,8 +63,18 @@ impl Circuit {
     /// isothermal free air, `1/beta = 1/beta_oil + x_air p_atm / p_abs^2`.
     #[inline(always)]
     pub fn bulk_modulus(&self, p: f64) -> f64 {
-        let pa = (p + P_ATM).max(P_ATM + self.p.vapour_pressure_pa);
-        1.0 / (1.0 / self.p.bulk_modulus_pa + self.p.air_fraction * P_ATM / (pa * pa))
+        let pa = (p + P_ATM).max(self.p_abs_min);
+        let pa2 = pa * pa;
+        pa2 / (pa2 * self.inv_beta + self.air_term)
+    }
+
+    /// Pressure rate of a volume `v` (m^3) at gauge pressure `p` with net inflow `q`
+    /// (m^3/s): `beta(p) q / v`, Pa/s (one division).
+    #[inline(always)]
+    pub fn pressure_rate(&self, p: f64, v: f64, q: f64) -> f64 {
+        let pa = (p + P_ATM).max(self.p_abs_min);
+        let pa2 = pa * pa;
+        q * pa2 / (v * (pa2 * self.inv_beta + self.air_term))
     }
 
     /// Relief flow (m^3/s) of a relief valve at pressure `p`.
@@ -60,11 +88,12 @@ impl Circuit {
     /// pressure `p_pump`, never below standby.
     #[inline(always)]
     pub fn pump_target(&self, p_nc: f64, p_pump: f64) -> f64 {
-        let h = &self.p;
-        let standby = h.pump_standby_flow_m3ps / h.pump_max_flow_m3ps;
-        let nfc = 1.0 - (p_nc - h.negative_control_full_pa) / (h.negative_control_destroke_pa - h.negative_control_full_pa);
-        let power = h.pump_power_limit_w / (p_pump.max(1.0) * h.pump_max_flow_m3ps);
-        nfc.min(power).clamp(standby, 1.0)
+        let nfc = 1.0 - (p_nc - self.p.negative_control_full_pa) * self.inv_nfc_span;
+        // Power limit: displacement fraction <= P_max / (p Q_max), without a division
+        // unless it binds.
+        let p = p_pump.max(1.0);
+        let target = if nfc * p > self.power_pressure { self.power_pressure / p } else { nfc };
+        target.clamp(self.standby, 1.0)
     }
 
     /// Centre-bypass flow (m^3/s) and negative-control pressure (Pa) of a pump line at

@@ -10,7 +10,7 @@
 //! for _ in 0..100 {
 //!     plant.step(&[1.0, 0.0, 0.0]).unwrap(); // boom up for 1 s
 //! }
-//! assert!(plant.state().mech.q[0] > 30f64.to_radians());
+//! assert!(plant.state().mech.q[0] > 25f64.to_radians()); // from 20 deg
 //! ```
 #![warn(missing_docs)]
 

@@ -34,36 +34,29 @@ pub fn absolute_rates(qd: &[f64; 3]) -> [f64; 3] {
     absolute_angles(qd)
 }
 
-/// Solves `m x = b` for a symmetric positive definite 3x3 `m` by an unrolled Cholesky
-/// factorisation. `None` if `m` is not positive definite.
+/// Solves `m x = b` for a symmetric positive definite 3x3 `m` with the adjugate (one
+/// division). `None` if `m` is not positive definite (checked by its leading minors).
 #[inline(always)]
 pub fn solve_spd3(m: &Matrix3<f64>, b: &Vector3<f64>) -> Option<Vector3<f64>> {
-    let l00 = m[(0, 0)];
-    if !(l00 > 0.0) {
+    let (a, bb, c) = (m[(0, 0)], m[(1, 1)], m[(2, 2)]);
+    let (d, e, f) = (m[(1, 0)], m[(2, 1)], m[(2, 0)]);
+    // Cofactors of the symmetric matrix [[a, d, f], [d, bb, e], [f, e, c]].
+    let c00 = bb * c - e * e;
+    let c01 = f * e - d * c;
+    let c02 = d * e - bb * f;
+    let c11 = a * c - f * f;
+    let c12 = d * f - a * e;
+    let c22 = a * bb - d * d;
+    let det = a * c00 + d * c01 + f * c02;
+    if !(a > 0.0 && c22 > 0.0 && det > 0.0) {
         return None;
     }
-    let l00 = l00.sqrt();
-    let l10 = m[(1, 0)] / l00;
-    let l20 = m[(2, 0)] / l00;
-    let d1 = m[(1, 1)] - l10 * l10;
-    if !(d1 > 0.0) {
-        return None;
-    }
-    let l11 = d1.sqrt();
-    let l21 = (m[(2, 1)] - l20 * l10) / l11;
-    let d2 = m[(2, 2)] - l20 * l20 - l21 * l21;
-    if !(d2 > 0.0) {
-        return None;
-    }
-    let l22 = d2.sqrt();
-    // Forward substitution L y = b, then back substitution L^T x = y.
-    let y0 = b[0] / l00;
-    let y1 = (b[1] - l10 * y0) / l11;
-    let y2 = (b[2] - l20 * y0 - l21 * y1) / l22;
-    let x2 = y2 / l22;
-    let x1 = (y1 - l21 * x2) / l11;
-    let x0 = (y0 - l10 * x1 - l20 * x2) / l00;
-    Some(Vector3::new(x0, x1, x2))
+    let inv = 1.0 / det;
+    Some(Vector3::new(
+        (c00 * b[0] + c01 * b[1] + c02 * b[2]) * inv,
+        (c01 * b[0] + c11 * b[1] + c12 * b[2]) * inv,
+        (c02 * b[0] + c12 * b[1] + c22 * b[2]) * inv,
+    ))
 }
 
 /// Sines and cosines of the absolute angles from those of the joint angles

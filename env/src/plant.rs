@@ -617,8 +617,8 @@ impl Plant {
             let lc = l[i].clamp(0.0, stroke);
             let va = cyl.head_dead_volume_m3 + aa * lc;
             let vb = cyl.rod_dead_volume_m3 + ab * (stroke - lc);
-            dx[ix::PA + i] = c.bulk_modulus(pa) / va * (q_pa - q_at - relief_a - aa * ld[i]);
-            dx[ix::PB + i] = c.bulk_modulus(pb) / vb * (q_pb - q_bt - relief_b + ab * ld[i]);
+            dx[ix::PA + i] = c.pressure_rate(pa, va, q_pa - q_at - relief_a - aa * ld[i]);
+            dx[ix::PB + i] = c.pressure_rate(pb, vb, q_pb - q_bt - relief_b + ab * ld[i]);
             supply[pump] += q_pa + q_pb;
             let abp = bypass_area(v, xs);
             if abp <= 0.0 {
@@ -638,7 +638,7 @@ impl Plant {
             let eps = x[ix::EPS + j];
             let q_pump = eps * h.pump_max_flow_m3ps;
             let q_relief = Circuit::relief(&h.main_relief, pp);
-            dx[ix::PP + j] = c.bulk_modulus(pp) / h.pump_line_volume_m3 * (q_pump - q_bp - supply[j] - q_relief);
+            dx[ix::PP + j] = c.pressure_rate(pp, h.pump_line_volume_m3, q_pump - q_bp - supply[j] - q_relief);
             dx[ix::EPS + j] = (c.pump_target(p_nc, pp) - eps) / h.pump_time_constant_s;
             if DIAG {
                 out.pump_flow[j] = q_pump;

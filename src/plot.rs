@@ -1,0 +1,80 @@
+//! SVG plots of simulation results (plotters, SVG backend).
+
+use crate::simulate::Row;
+use plotters::prelude::*;
+use std::path::Path;
+
+const COLORS: [RGBColor; 5] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14)];
+
+/// One panel: several named series over time.
+fn panel(area: &DrawingArea<SVGBackend, plotters::coord::Shift>, title: &str, y_label: &str, t: &[f64], series: &[(&str, Vec<f64>)]) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<_>| e.to_string();
+    let (t0, t1) = (t[0], *t.last().unwrap_or(&1.0));
+    let mut lo = series.iter().flat_map(|s| s.1.iter().copied()).fold(f64::INFINITY, f64::min);
+    let mut hi = series.iter().flat_map(|s| s.1.iter().copied()).fold(f64::NEG_INFINITY, f64::max);
+    if !(hi > lo) {
+        lo -= 1.0;
+        hi += 1.0;
+    }
+    let pad = 0.05 * (hi - lo);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(28)
+        .y_label_area_size(56)
+        .build_cartesian_2d(t0..t1.max(t0 + 1e-9), (lo - pad)..(hi + pad))
+        .map_err(e)?;
+    chart.configure_mesh().x_desc("t [s]").y_desc(y_label).draw().map_err(e)?;
+    for (k, (name, ys)) in series.iter().enumerate() {
+        let c = COLORS[k % COLORS.len()];
+        chart
+            .draw_series(LineSeries::new(t.iter().copied().zip(ys.iter().copied()), c.stroke_width(2)))
+            .map_err(e)?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(e)?;
+    Ok(())
+}
+
+/// Joint angles, piston displacements, pressures and spool positions over time.
+pub fn simulation(rows: &[Row], path: &Path) -> Result<(), String> {
+    if rows.is_empty() {
+        return Err("nothing to plot".into());
+    }
+    let root = SVGBackend::new(path, (1000, 1100)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((4, 1));
+    let t: Vec<f64> = rows.iter().map(|r| r.t).collect();
+    let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    panel(&panels[0], "Joint angles", "deg", &t, &[("boom", col(&|r| r.q_deg[0])), ("arm", col(&|r| r.q_deg[1])), ("bucket", col(&|r| r.q_deg[2]))])?;
+    panel(&panels[1], "Piston displacements", "m", &t, &[("boom", col(&|r| r.piston[0])), ("arm", col(&|r| r.piston[1])), ("bucket", col(&|r| r.piston[2]))])?;
+    panel(
+        &panels[2],
+        "Pressures",
+        "bar",
+        &t,
+        &[
+            ("pump 1", col(&|r| r.p_pump[0] * 1e-5)),
+            ("pump 2", col(&|r| r.p_pump[1] * 1e-5)),
+            ("boom head", col(&|r| r.p_head[0] * 1e-5)),
+            ("arm head", col(&|r| r.p_head[1] * 1e-5)),
+            ("bucket head", col(&|r| r.p_head[2] * 1e-5)),
+        ],
+    )?;
+    panel(
+        &panels[3],
+        "Commands (thin) and main spool positions",
+        "fraction of stroke",
+        &t,
+        &[
+            ("spool boom", col(&|r| r.spool[0])),
+            ("spool arm", col(&|r| r.spool[1])),
+            ("spool bucket", col(&|r| r.spool[2])),
+            ("u boom", col(&|r| r.u[0])),
+            ("u arm", col(&|r| r.u[1])),
+        ],
+    )?;
+    root.present().map_err(|e| e.to_string())?;
+    Ok(())
+}

@@ -1,0 +1,110 @@
+//! The `excavator` binary: the simulate contract, determinism, bad input, bench output.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_excavator"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("excavator-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn write(path: &Path, text: &str) -> PathBuf {
+    std::fs::write(path, text).unwrap();
+    path.to_path_buf()
+}
+
+const COMMANDS: &str = "t,u_boom,u_arm,u_bucket\n0,0,0,0\n0.2,1,0,-0.5\n0.7,-1,1,1\n1.2,0.4,-0.8,0\n";
+
+fn simulate(extra: &[&str], out: &Path) -> std::process::Output {
+    let cmds = write(&tmp("cmds.csv"), COMMANDS);
+    bin().arg("simulate").arg("--commands").arg(&cmds).arg("--out").arg(out).args(extra).output().unwrap()
+}
+
+#[test]
+fn simulate_writes_the_contract_header_and_one_row_per_period() {
+    let out = tmp("a.csv");
+    let r = simulate(&["--duration", "1.5", "--posture", "10,70,40"], &out);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("t,q_boom_deg,q_arm_deg,q_bucket_deg,l_boom_m,l_arm_m,l_bucket_m,p_pump1_pa,p_pump2_pa,tip_x_m,tip_y_m"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 151);
+    for (k, r) in rows.iter().enumerate() {
+        assert!((r[0] - k as f64 * 0.01).abs() < 1e-9);
+        assert!(r.iter().all(|v| v.is_finite()));
+    }
+    // The posture flag sets the start; a positive boom command then raises the boom.
+    assert!((rows[0][1] - 10.0).abs() < 1e-9 && (rows[0][2] - 70.0).abs() < 1e-9 && (rows[0][3] - 40.0).abs() < 1e-9);
+    assert!(rows[70][1] > rows[20][1] + 1.0, "boom up between 0.2 and 0.7 s");
+    // The command columns follow the schedule (piecewise constant from each t).
+    assert_eq!(rows[19][11], 0.0);
+    assert_eq!(rows[20][11], 1.0);
+    assert_eq!(rows[70][11], -1.0);
+}
+
+#[test]
+fn same_inputs_give_byte_identical_csv() {
+    // With sensor noise on, so the seeded RNG is exercised too.
+    let params = write(&tmp("noise.toml"), "[sensors]\nangle_noise_rad = 0.001\n");
+    let a = tmp("d1.csv");
+    let b = tmp("d2.csv");
+    let c = tmp("d3.csv");
+    let p = params.to_str().unwrap();
+    assert!(simulate(&["--params", p, "--seed", "5"], &a).status.success());
+    assert!(simulate(&["--params", p, "--seed", "5"], &b).status.success());
+    assert!(simulate(&["--params", p, "--seed", "6"], &c).status.success());
+    let (a, b, c) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap(), std::fs::read(c).unwrap());
+    assert_eq!(a, b, "same seed and inputs must give identical bytes");
+    assert_ne!(a, c, "another seed must change the noisy measurements");
+}
+
+#[test]
+fn bad_input_fails_with_a_clear_message() {
+    let out = tmp("bad.csv");
+    let cases: Vec<(String, &str)> = vec![
+        ("t,u_boom,u_arm,u_bucket\n0,NaN,0,0\n".into(), "not finite"),
+        ("t,u_boom,u_arm,u_bucket\n0,0,1.5,0\n".into(), "u_arm = 1.5 is outside [-1, 1]"),
+        ("t,u_boom,u_arm,u_bucket\n0,0,x,0\n".into(), "line 2"),
+        ("t,boom,arm,bucket\n0,0,0,0\n".into(), "header"),
+        ("t,u_boom,u_arm,u_bucket\n1,0,0,0\n0.5,0,0,0\n".into(), "non-decreasing"),
+    ];
+    for (text, needle) in cases {
+        let cmds = write(&tmp("badcmds.csv"), &text);
+        let r = bin().args(["simulate", "--commands"]).arg(&cmds).arg("--out").arg(&out).output().unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{text:?} must fail");
+        assert!(err.contains(needle), "{text:?}: stderr `{err}` lacks `{needle}`");
+    }
+    for (params, needle) in [
+        ("[mechanics.boom]\nlength_m = 5.68\nmass_kg = -10.0\ncom_m = [2.6, 0.3]\ninertia_kgm2 = 3000.0\n", "mechanics.boom.mass_kg"),
+        ("[actuators.boom]\ncount = 2\nbore_m = 0.0\nrod_m = 0.085\nstroke_m = 1.26\nretracted_length_m = 1.83\nhead_dead_volume_m3 = 0.0026\nrod_dead_volume_m3 = 0.0023\ncoulomb_friction_n = 4000.0\nstatic_friction_n = 6000.0\nstribeck_velocity_mps = 0.01\nviscous_friction_nspm = 20000.0\n", "actuators.boom.bore_m"),
+        ("[hydraulics]\nbulk_modulus = 1e9\n", "bulk_modulus"),
+        ("[hydraulics\n", "malformed"),
+    ] {
+        let p = write(&tmp("bad.toml"), params);
+        let r = simulate(&["--params", p.to_str().unwrap()], &out);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success());
+        assert!(err.contains(needle), "stderr `{err}` lacks `{needle}`");
+    }
+    let r = simulate(&["--posture", "95,60,50"], &out);
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("boom angle 95"));
+}
+
+#[test]
+fn bench_plant_prints_json() {
+    let r = bin().args(["bench", "plant", "--json", "--seconds", "2"]).output().unwrap();
+    assert!(r.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).expect("stdout is one JSON object");
+    assert!(v["steps_per_second"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["steps"].as_u64().unwrap(), 200);
+    assert!(v["substeps"].as_u64().unwrap() >= 1);
+}
