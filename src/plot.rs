@@ -4,7 +4,7 @@ use crate::simulate::Row;
 use plotters::prelude::*;
 use std::path::Path;
 
-const COLORS: [RGBColor; 5] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14)];
+const COLORS: [RGBColor; 6] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14), RGBColor(140, 86, 75)];
 
 /// One panel: several named series over time.
 fn panel(area: &DrawingArea<SVGBackend, plotters::coord::Shift>, title: &str, y_label: &str, t: &[f64], series: &[(&str, Vec<f64>)]) -> Result<(), String> {
@@ -64,7 +64,7 @@ pub fn simulation(rows: &[Row], path: &Path) -> Result<(), String> {
     )?;
     panel(
         &panels[3],
-        "Commands (thin) and main spool positions",
+        "Main spool positions and valve commands",
         "fraction of stroke",
         &t,
         &[
@@ -73,6 +73,7 @@ pub fn simulation(rows: &[Row], path: &Path) -> Result<(), String> {
             ("spool bucket", col(&|r| r.spool[2])),
             ("u boom", col(&|r| r.u[0])),
             ("u arm", col(&|r| r.u[1])),
+            ("u bucket", col(&|r| r.u[2])),
         ],
     )?;
     root.present().map_err(|e| e.to_string())?;
