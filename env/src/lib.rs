@@ -21,6 +21,7 @@ pub mod mechanics;
 pub mod params;
 pub mod plant;
 pub mod randomize;
+pub mod task;
 
 pub use error::{CommandError, ParamError, StepError};
 pub use params::PlantParams;

@@ -1,0 +1,260 @@
+//! The scraping task: kinematics, reference geometry and timing, episodes, metrics.
+
+use excavator_env::task::{inverse_kinematics, welch_psd, Contact, Episode, LineSpec, Reference, Scenario, TaskError, OBSERVATION_LAYOUT, OBS_DIM};
+use excavator_env::{Plant, PlantParams, Randomization};
+
+fn plant() -> Plant {
+    Plant::new(PlantParams::default()).unwrap()
+}
+
+#[test]
+fn forward_and_inverse_kinematics_round_trip() {
+    let p = plant();
+    let front = p.front();
+    let mut checked = 0;
+    for ix in 0..=40 {
+        for iy in 0..=40 {
+            for ia in 0..=12 {
+                let tip = [2.0 + 7.0 * ix as f64 / 40.0, -4.0 + 7.0 * iy as f64 / 40.0];
+                let phi3 = (-180.0 + 15.0 * ia as f64).to_radians();
+                let Some(q) = inverse_kinematics(front.lengths(), tip, phi3) else { continue };
+                let fk = front.pins(&q);
+                let err = ((fk.tip[0] - tip[0]).powi(2) + (fk.tip[1] - tip[1]).powi(2)).sqrt();
+                assert!(err < 1e-9, "tip {tip:?} phi3 {phi3}: FK(IK) off by {err:e} m");
+                // And IK(FK) returns the same joint angles (elbow-up branch).
+                let q2 = inverse_kinematics(front.lengths(), fk.tip, phi3).unwrap();
+                assert!((0..3).all(|i| (q2[i] - q[i]).abs() < 1e-7));
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 5000, "only {checked} reachable samples");
+}
+
+#[test]
+fn reference_is_straight_at_constant_attack_and_half_a_metre_per_second() {
+    let p = plant();
+    for incline in [-30.0, 0.0, 30.0] {
+        let spec = LineSpec { incline_deg: incline, ..Default::default() };
+        let r = Reference::new(&spec, p.front(), p.linkage(), 0.01, 1.0, 0f64.to_radians()).unwrap();
+        let phi3 = (incline + spec.attack_deg).to_radians();
+        let mut max_off: f64 = 0.0;
+        let mut max_att: f64 = 0.0;
+        let mut peak: f64 = 0.0;
+        for pt in &r.points {
+            // Straight: the tip from the joint angles (forward kinematics) stays on the line.
+            let tip = p.front().pins(&pt.q).tip;
+            max_off = max_off.max(r.normal_offset(tip).abs());
+            max_att = max_att.max(((pt.q[0] - pt.q[1] - pt.q[2]) - phi3).abs());
+            peak = peak.max((pt.tip_rate[0].powi(2) + pt.tip_rate[1].powi(2)).sqrt());
+        }
+        let n = r.motion_len() - 1;
+        let travelled = {
+            let (a, b) = (r.points[0].tip, r.points[n].tip);
+            ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt()
+        };
+        let avg = travelled / spec.duration_s;
+        eprintln!("{incline:+} deg: off-line {max_off:.1e} m, attack deviation {max_att:.1e} rad, average {avg:.4} m/s, peak {peak:.3} m/s");
+        assert!(max_off < 1e-6, "{incline}: tip leaves the line by {max_off}");
+        assert!(max_att < 1e-9, "{incline}: attack angle varies by {max_att}");
+        assert!((avg / 0.5 - 1.0).abs() < 0.01, "{incline}: average speed {avg}");
+        assert!((0.6..=0.7).contains(&peak), "{incline}: peak speed {peak} outside Fig. 10's 0.6-0.7 m/s");
+        assert!(r.points[0].tip_rate == [0.0, 0.0] && r.points[n].tip_rate[0].abs() < 1e-12, "zero speed at both ends");
+        // Motion from stretched to folded: the arm folds in.
+        assert!(r.points[n].q[1] > r.points[0].q[1] + 1.0);
+    }
+}
+
+#[test]
+fn piston_derivatives_are_consistent_with_finite_differences() {
+    let p = plant();
+    for incline in [-30.0, 0.0, 30.0] {
+        let spec = LineSpec { incline_deg: incline, ..Default::default() };
+        let r = Reference::new(&spec, p.front(), p.linkage(), 0.01, 0.0, 0.0).unwrap();
+        let dt = r.dt;
+        let mut worst_v: f64 = 0.0;
+        let mut worst_a: f64 = 0.0;
+        for k in 1..r.points.len() - 1 {
+            let (a, b, c) = (&r.points[k - 1], &r.points[k], &r.points[k + 1]);
+            for i in 0..3 {
+                let fd_v = (c.l[i] - a.l[i]) / (2.0 * dt);
+                let fd_a = (c.l[i] - 2.0 * b.l[i] + a.l[i]) / (dt * dt);
+                worst_v = worst_v.max((fd_v - b.ld[i]).abs());
+                worst_a = worst_a.max((fd_a - b.ldd[i]).abs());
+            }
+        }
+        // Central differences at 10 ms carry O(dt^2) error: ~1e-5 m/s and a few mm/s^2
+        // where the ramps change the acceleration.
+        assert!(worst_v < 1e-4, "{incline}: l_d' off by {worst_v} m/s");
+        assert!(worst_a < 2e-2, "{incline}: l_d'' off by {worst_a} m/s^2");
+    }
+}
+
+#[test]
+fn infeasible_lines_name_the_first_failing_point() {
+    let p = plant();
+    let far = LineSpec { start_m: Some([12.0, -1.95]), ..Default::default() };
+    match Reference::new(&far, p.front(), p.linkage(), 0.01, 1.0, 0.0) {
+        Err(e @ excavator_env::task::ReferenceError::Infeasible { index: 0, .. }) => assert!(e.to_string().contains("point 0")),
+        other => panic!("expected infeasible at point 0, got {other:?}"),
+    }
+    // A line that starts inside the workspace and runs into the machine fails later on.
+    let long = LineSpec { length_m: 9.0, ..Default::default() };
+    match Reference::new(&long, p.front(), p.linkage(), 0.01, 1.0, 0.0) {
+        Err(excavator_env::task::ReferenceError::Infeasible { index, t, .. }) => assert!(index > 10 && t > 0.1, "index {index}"),
+        other => panic!("expected a later infeasible point, got {other:?}"),
+    }
+    let steep = LineSpec { incline_deg: 50.0, ..Default::default() };
+    assert!(Reference::new(&steep, p.front(), p.linkage(), 0.01, 1.0, 0.0).is_err());
+    // Through an episode the error is typed too.
+    let s = Scenario { line: far, ..Scenario::default() };
+    assert!(matches!(Episode::new(s, 0), Err(TaskError::Reference(_))));
+}
+
+#[test]
+fn presets_of_the_paper_grid_are_feasible() {
+    for name in excavator_env::task::scenario::PRESETS {
+        let s = Scenario::preset(name).unwrap();
+        assert_eq!(s.name, name);
+        Episode::new(s, 0).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+    assert!(Scenario::preset("free-45").is_err());
+}
+
+fn roll(s: &Scenario, seed: u64, steps: usize) -> (Vec<[f64; OBS_DIM]>, Vec<f64>, excavator_env::task::EpisodeMetrics) {
+    let (mut ep, obs0) = Episode::new(s.clone(), seed).unwrap();
+    let mut obs = vec![obs0];
+    let mut rewards = vec![];
+    for k in 0..steps {
+        let t = k as f64 * 0.01;
+        let u = [0.6 * (1.3 * t).sin(), 0.5 * (0.7 * t).cos(), 0.4 * (2.0 * t).sin()];
+        let r = ep.step(&u).unwrap();
+        obs.push(r.obs);
+        rewards.push(r.reward);
+        if r.terminated || r.truncated {
+            break;
+        }
+    }
+    (obs, rewards, ep.metrics())
+}
+
+#[test]
+fn same_seed_same_episode_other_seed_differs_with_randomisation() {
+    let mut s = Scenario::gravel(0.0);
+    s.randomization = Randomization { front_mass_rel: 0.2, payload_kg: [0.0, 500.0], bulk_modulus_rel: 0.3, valve_gain_rel: 0.1, friction_rel: 0.2 };
+    s.angle_noise_rad = 2e-4;
+    s.limits.max_tracking_error_m = 100.0;
+    let a = roll(&s, 11, 300);
+    let b = roll(&s, 11, 300);
+    let c = roll(&s, 12, 300);
+    assert_eq!(a.0, b.0);
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.2, b.2);
+    assert_ne!(a.1, c.1);
+    assert_ne!(a.2, c.2);
+}
+
+#[test]
+fn observations_stay_within_their_declared_bounds() {
+    let mut s = Scenario::free_space(30.0);
+    s.limits.max_tracking_error_m = 100.0;
+    let (obs, _, _) = roll(&s, 3, 900);
+    for o in &obs {
+        for (v, (name, _, lo, hi)) in o.iter().zip(OBSERVATION_LAYOUT.iter()) {
+            assert!(v.is_finite() && *v >= *lo && *v <= *hi, "{name} = {v}");
+        }
+    }
+}
+
+#[test]
+fn bad_actions_are_rejected_and_change_nothing() {
+    let (mut ep, _) = Episode::new(Scenario::default(), 0).unwrap();
+    ep.step(&[0.1, 0.1, 0.1]).unwrap();
+    let state = *ep.plant().state();
+    let steps = ep.steps();
+    assert!(matches!(ep.step(&[0.0, 0.0]), Err(TaskError::ActionLength { expected: 3, got: 2 })));
+    assert!(matches!(ep.step(&[0.0, 0.0, 0.0, 0.0]), Err(TaskError::ActionLength { .. })));
+    assert!(matches!(ep.step(&[0.0, f64::NAN, 0.0]), Err(TaskError::Action(_))));
+    assert!(matches!(ep.step(&[2.0, 0.0, 0.0]), Err(TaskError::Action(_))));
+    assert_eq!(*ep.plant().state(), state);
+    assert_eq!(ep.steps(), steps);
+    // A failed reset keeps the episode too.
+    let bad = Scenario { line: LineSpec { incline_deg: 80.0, ..Default::default() }, ..Scenario::default() };
+    assert!(ep.reset(1, Some(bad)).is_err());
+    assert_eq!(*ep.plant().state(), state);
+}
+
+#[test]
+fn episode_terminates_when_the_tip_is_left_behind_and_truncates_at_the_end() {
+    // u = 0: the tip stays put while the reference moves on: terminated once it is 1 m
+    // behind (0.5 m/s average: a little after 2 s).
+    let (mut ep, _) = Episode::new(Scenario::default(), 0).unwrap();
+    let mut k = 0;
+    let end = loop {
+        let r = ep.step(&[0.0; 3]).unwrap();
+        k += 1;
+        if r.terminated || r.truncated {
+            break r;
+        }
+    };
+    assert!(end.terminated && !end.truncated);
+    assert!(end.info.termination.unwrap().contains("from its reference"));
+    assert!((150..400).contains(&k), "terminated after {k} steps");
+    assert!(matches!(ep.step(&[0.0; 3]), Err(TaskError::EpisodeOver)));
+    // With the limit lifted it runs to the end of the motion plus the settle time.
+    let mut s = Scenario::default();
+    s.limits.max_tracking_error_m = 100.0;
+    let (mut ep, _) = Episode::new(s, 0).unwrap();
+    let mut k = 0;
+    loop {
+        let r = ep.step(&[0.0; 3]).unwrap();
+        k += 1;
+        if r.terminated || r.truncated {
+            assert!(r.truncated);
+            break;
+        }
+    }
+    assert_eq!(k, 900, "8 s motion + 1 s settle at 100 Hz");
+    assert_eq!(ep.metrics().steps, 900);
+}
+
+#[test]
+fn scraping_ground_holds_the_bucket_up() {
+    // Pushing the boom down on the gravel surface: the tip stays within a few cm of it,
+    // while in free space the same command drops it far below.
+    let push = |contact: Contact| {
+        let mut s = Scenario { contact, ..Scenario::default() };
+        s.limits.max_tracking_error_m = 100.0;
+        s.limits.max_dig_depth_m = 100.0;
+        let (mut ep, _) = Episode::new(s, 0).unwrap();
+        let mut r = None;
+        for _ in 0..100 {
+            r = Some(ep.step(&[-0.6, 0.0, 0.0]).unwrap());
+        }
+        r.unwrap().info.vertical_error_m
+    };
+    let free = push(Contact::FreeSpace);
+    let gravel = push(Scenario::gravel(0.0).contact);
+    eprintln!("boom down 1 s: free space {free:.3} m, on gravel {gravel:.3} m");
+    assert!(free < -0.3);
+    assert!(gravel > -0.1 && gravel < 0.0);
+}
+
+#[test]
+fn psd_of_a_sine_peaks_at_its_frequency_and_dc_follows_the_normalisation() {
+    let fs = 100.0;
+    let f0 = 3.125; // on a bin of a 256-point segment
+    let x: Vec<f64> = (0..2000).map(|k| 2.0 * (2.0 * std::f64::consts::PI * f0 * k as f64 / fs).sin()).collect();
+    let (f, p) = welch_psd(&x, fs, 256);
+    let k = (0..p.len()).max_by(|&a, &b| p[a].total_cmp(&p[b])).unwrap();
+    assert!((f[k] - f0).abs() < 1e-9, "peak at {} Hz", f[k]);
+    // Parseval: the one-sided PSD integrates to the variance (A^2 / 2 = 2).
+    let var: f64 = p.iter().sum::<f64>() * fs / 256.0;
+    assert!((var - 2.0).abs() < 0.02, "integrated PSD {var}");
+    // A constant c: P(0) = c^2 N / (1.5 fs) for the Hann window.
+    let c = 0.03;
+    let (_, p) = welch_psd(&vec![c; 1000], fs, 256);
+    let expected = c * c * 256.0 / (1.5 * fs);
+    assert!((p[0] / expected - 1.0).abs() < 1e-9, "DC {} vs {expected}", p[0]);
+    assert!(p[5] < 1e-20, "a constant has no power away from DC");
+}
