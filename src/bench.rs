@@ -53,3 +53,41 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
     }
     Ok(())
 }
+
+/// Runs the episode benchmark: full episodes of the scenario (default free-0, tracking
+/// limit lifted so episodes run to their end) with sine commands, reset on end.
+pub fn episode(json: bool, seconds: f64, scenario: Option<&str>) -> Result<(), String> {
+    let mut s = crate::reference::load_scenario(scenario)?;
+    s.limits.max_tracking_error_m = 1e3;
+    s.limits.max_dig_depth_m = 1e3;
+    let (mut ep, _) = excavator_env::task::Episode::new(s, 0).map_err(|e| e.to_string())?;
+    let dt = ep.plant().control_period();
+    let steps = (seconds / dt).round().max(1.0) as u64;
+    let mut episodes = 1u64;
+    let start = Instant::now();
+    let mut k_ep = 0u64;
+    for _ in 0..steps {
+        let t = k_ep as f64 * dt;
+        let w = std::f64::consts::TAU;
+        let u = [0.6 * (w * t / 6.0).sin(), 0.6 * (w * t / 5.0).cos(), 0.5 * (w * t / 3.0).sin()];
+        let r = ep.step(&u).map_err(|e| e.to_string())?;
+        k_ep += 1;
+        if r.terminated || r.truncated {
+            ep.reset(episodes, None).map_err(|e| e.to_string())?;
+            episodes += 1;
+            k_ep = 0;
+        }
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let sps = steps as f64 / secs;
+    if json {
+        println!("{{\"bench\":\"episode\",\"steps\":{steps},\"episodes\":{episodes},\"seconds\":{secs},\"steps_per_second\":{sps},\"real_time_factor\":{}}}", sps * dt);
+    } else {
+        println!("episode benchmark (one thread: plant + reference + observation + reward)");
+        println!("  episode steps        {steps} in {episodes} episodes");
+        println!("  wall time            {secs:.3} s");
+        println!("  episode steps / s    {sps:.0}");
+        println!("  real-time factor     {:.0}x", sps * dt);
+    }
+    Ok(())
+}

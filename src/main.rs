@@ -2,6 +2,7 @@
 
 mod bench;
 mod plot;
+mod reference;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// Open-loop simulation of valve commands read from a CSV file.
     Simulate(simulate::Args),
+    /// Reference trajectory (tip, joints, pistons and their rates) of a straight line.
+    Reference(reference::Args),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -41,13 +44,27 @@ enum BenchWhat {
         #[arg(long)]
         params: Option<PathBuf>,
     },
+    /// Episode steps (plant, reference, observation, reward) per second on one thread.
+    Episode {
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Simulated seconds to run.
+        #[arg(long, default_value_t = 200.0)]
+        seconds: f64,
+        /// Scenario file or preset name (default free-0).
+        #[arg(long)]
+        scenario: Option<String>,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
+        Command::Reference(args) => reference::run(&args),
         Command::Bench { what: BenchWhat::Plant { json, seconds, params } } => bench::plant(json, seconds, params.as_deref()),
+        Command::Bench { what: BenchWhat::Episode { json, seconds, scenario } } => bench::episode(json, seconds, scenario.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

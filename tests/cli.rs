@@ -108,3 +108,59 @@ fn bench_plant_prints_json() {
     assert_eq!(v["steps"].as_u64().unwrap(), 200);
     assert!(v["substeps"].as_u64().unwrap() >= 1);
 }
+
+#[test]
+fn reference_writes_one_row_per_period_on_a_straight_line() {
+    let out = tmp("ref.csv");
+    let r = bin().args(["reference", "--incline", "-30", "--out"]).arg(&out).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().starts_with("t,tip_x_m,tip_y_m,q_boom_deg,q_arm_deg,q_bucket_deg,l_boom_m,l_arm_m,l_bucket_m"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 901, "8 s motion + 1 s settle at 10 ms, both ends included");
+    // Straight at -30 deg: every tip on the line through the first one.
+    let (x0, y0) = (rows[0][1], rows[0][2]);
+    let a = (-30f64).to_radians();
+    for r in &rows {
+        let off = -(r[1] - x0) * a.sin() + (r[2] - y0) * a.cos();
+        assert!(off.abs() < 1e-9);
+    }
+    let travelled = ((rows[800][1] - x0).powi(2) + (rows[800][2] - y0).powi(2)).sqrt();
+    assert!((travelled - 4.0).abs() < 1e-9);
+}
+
+#[test]
+fn reference_rejects_infeasible_lines_and_unknown_presets() {
+    let out = tmp("ref-bad.csv");
+    let r = bin().args(["reference", "--incline", "60", "--out"]).arg(&out).output().unwrap();
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("incline_deg"));
+    let scen = write(&tmp("far.toml"), "[line]\nincline_deg = 0.0\nstart_m = [11.0, -1.95]\n");
+    let r = bin().args(["reference", "--out"]).arg(&out).arg("--scenario").arg(&scen).output().unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success());
+    assert!(err.contains("infeasible at point 0"), "{err}");
+    let r = bin().args(["reference", "--out"]).arg(&out).args(["--scenario", "gravel-99"]).output().unwrap();
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("unknown scenario preset"));
+}
+
+#[test]
+fn bench_episode_prints_json() {
+    let r = bin().args(["bench", "episode", "--json", "--seconds", "2"]).output().unwrap();
+    assert!(r.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).expect("stdout is one JSON object");
+    assert_eq!(v["steps"].as_u64().unwrap(), 200);
+    assert!(v["steps_per_second"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn the_example_scenario_file_parses_and_runs() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/gravel_p30_payload.toml");
+    let out = tmp("ref-example.csv");
+    let r = bin().args(["reference", "--out"]).arg(&out).arg("--scenario").arg(&path).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = bin().args(["bench", "episode", "--json", "--seconds", "1", "--scenario"]).arg(&path).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+}
