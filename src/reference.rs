@@ -57,15 +57,22 @@ pub fn run(args: &Args) -> Result<(), String> {
         .map_err(io)?;
     }
     w.flush().map_err(io)?;
+    let d = r.flow_demand(ep.plant().params());
     eprintln!(
-        "wrote {} rows to {} (incline {} deg, start ({:.3}, {:.3}) m, {} m in {} s)",
+        "wrote {} rows to {} (incline {} deg, start ({:.3}, {:.3}) m, attack {:.1} deg, {} m in {} s); peak flow demand: boom {:.0} %, arm {:.0} %, bucket {:.0} %, pump 1 {:.0} %, pump 2 {:.0} %",
         r.points.len(),
         args.out.display(),
         r.spec.incline_deg,
         r.start[0],
         r.start[1],
+        (r.bucket_angle.to_degrees() - r.spec.incline_deg),
         r.spec.length_m,
-        r.spec.duration_s
+        r.spec.duration_s,
+        d.cylinder[0] * 100.0,
+        d.cylinder[1] * 100.0,
+        d.cylinder[2] * 100.0,
+        d.pump[0] * 100.0,
+        d.pump[1] * 100.0
     );
     Ok(())
 }

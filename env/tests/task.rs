@@ -1,6 +1,6 @@
 //! The scraping task: kinematics, reference geometry and timing, episodes, metrics.
 
-use excavator_env::task::{inverse_kinematics, welch_psd, Contact, Episode, LineSpec, Reference, Scenario, TaskError, OBSERVATION_LAYOUT, OBS_DIM};
+use excavator_env::task::{default_attack, inverse_kinematics, welch_psd, Contact, Episode, LineSpec, Reference, Scenario, TaskError, OBSERVATION_LAYOUT, OBS_DIM};
 use excavator_env::{Plant, PlantParams, Randomization};
 
 fn plant() -> Plant {
@@ -37,7 +37,7 @@ fn reference_is_straight_at_constant_attack_and_half_a_metre_per_second() {
     for incline in [-30.0, 0.0, 30.0] {
         let spec = LineSpec { incline_deg: incline, ..Default::default() };
         let r = Reference::new(&spec, p.front(), p.linkage(), 0.01, 1.0, 0f64.to_radians()).unwrap();
-        let phi3 = (incline + spec.attack_deg).to_radians();
+        let phi3 = (incline + default_attack(incline)).to_radians();
         let mut max_off: f64 = 0.0;
         let mut max_att: f64 = 0.0;
         let mut peak: f64 = 0.0;
@@ -60,8 +60,11 @@ fn reference_is_straight_at_constant_attack_and_half_a_metre_per_second() {
         assert!((avg / 0.5 - 1.0).abs() < 0.01, "{incline}: average speed {avg}");
         assert!((0.6..=0.7).contains(&peak), "{incline}: peak speed {peak} outside Fig. 10's 0.6-0.7 m/s");
         assert!(r.points[0].tip_rate == [0.0, 0.0] && r.points[n].tip_rate[0].abs() < 1e-12, "zero speed at both ends");
-        // Motion from stretched to folded: the arm folds in.
-        assert!(r.points[n].q[1] > r.points[0].q[1] + 1.0);
+        // Motion from stretched to folded: the arm folds in by more than 45 deg and the
+        // tip comes closer to the boom foot.
+        assert!(r.points[n].q[1] > r.points[0].q[1] + 45f64.to_radians());
+        let reach = |p: [f64; 2]| p[0].hypot(p[1]);
+        assert!(reach(r.points[n].tip) < reach(r.points[0].tip) - 1.0);
     }
 }
 
@@ -109,6 +112,34 @@ fn infeasible_lines_name_the_first_failing_point() {
     // Through an episode the error is typed too.
     let s = Scenario { line: far, ..Scenario::default() };
     assert!(matches!(Episode::new(s, 0), Err(TaskError::Reference(_))));
+}
+
+#[test]
+fn default_lines_are_feasible_at_every_incline_within_the_circuit_flow() {
+    // Any incline in [-45, 45] deg gets a feasible default line whose peak hydraulic
+    // demand stays below the paper's circuit capacity.
+    let p = plant();
+    let params = PlantParams::default();
+    let mut worst: f64 = 0.0;
+    for k in 0..=90 {
+        let incline = -45.0 + k as f64;
+        let spec = LineSpec { incline_deg: incline, ..Default::default() };
+        let r = Reference::new(&spec, p.front(), p.linkage(), 0.01, 1.0, 1f64.to_radians()).unwrap_or_else(|e| panic!("{incline} deg: {e}"));
+        let d = r.flow_demand(&params);
+        if [-30.0, 0.0, 30.0].contains(&incline) {
+            eprintln!("{incline:+} deg: cylinder demand {:.2} {:.2} {:.2}, pump demand {:.2} {:.2}", d.cylinder[0], d.cylinder[1], d.cylinder[2], d.pump[0], d.pump[1]);
+        }
+        worst = worst.max(d.worst());
+    }
+    eprintln!("worst peak demand over -45..45 deg: {worst:.3}");
+    assert!(worst < 0.95, "peak demand {worst}");
+    // Why the presets are where they are: a level line at track level (1.95 m below the
+    // boom foot) with the bucket at -125 deg asks the arm for more than its pump delivers.
+    let track_level = LineSpec { start_m: Some([7.6, -1.95]), attack_deg: Some(-125.0), ..Default::default() };
+    let r = Reference::new(&track_level, p.front(), p.linkage(), 0.01, 1.0, 1f64.to_radians()).unwrap();
+    let d = r.flow_demand(&params);
+    eprintln!("level line at track level: arm demand {:.2}", d.cylinder[1]);
+    assert!(d.cylinder[1] > 1.0);
 }
 
 #[test]

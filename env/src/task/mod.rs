@@ -9,5 +9,5 @@ pub mod scenario;
 
 pub use episode::{Episode, Observation, StepInfo, StepResult, TaskError, OBSERVATION_LAYOUT, OBS_DIM};
 pub use metrics::{welch_psd, EpisodeMetrics};
-pub use reference::{inverse_kinematics, LineSpec, RefPoint, Reference, ReferenceError};
+pub use reference::{default_attack, default_start, inverse_kinematics, FlowDemand, LineSpec, RefPoint, Reference, ReferenceError, PLACEMENTS};
 pub use scenario::{Contact, Scenario, ScenarioError};

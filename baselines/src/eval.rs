@@ -1,0 +1,100 @@
+//! Running a controller through an episode, and the paper's evaluation grid.
+
+use crate::gains::BaselineConfig;
+use crate::{make, ControlInput, Controller, Diagnostics};
+use excavator_env::task::{Contact, Episode, EpisodeMetrics, Scenario, TaskError};
+use serde::{Deserialize, Serialize};
+
+/// One time step of a run, for CSV and plots.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SeriesRow {
+    /// Time, s.
+    pub t: f64,
+    /// Tip height above the task line (true), m.
+    pub vertical_error_m: f64,
+    /// Reference minus true joint angles, deg.
+    pub joint_error_deg: [f64; 3],
+    /// Applied command.
+    pub u: [f64; 3],
+    /// Controller diagnostics.
+    pub diag: Diagnostics,
+}
+
+/// The result of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// Controller name.
+    pub controller: String,
+    /// Scenario name.
+    pub scenario: String,
+    /// Incline, deg.
+    pub incline_deg: f64,
+    /// Scraping (true) or free space.
+    pub contact: bool,
+    /// Episode seed.
+    pub seed: u64,
+    /// Metrics.
+    pub metrics: EpisodeMetrics,
+    /// Why the episode terminated early, if it did.
+    pub termination: Option<String>,
+    /// Time series (empty unless requested).
+    #[serde(skip)]
+    pub series: Vec<SeriesRow>,
+}
+
+/// Runs `controller` through one episode of `scenario` with `seed`.
+pub fn run_episode(controller: &mut dyn Controller, scenario: &Scenario, seed: u64, keep_series: bool) -> Result<RunResult, TaskError> {
+    let (mut ep, _) = Episode::new(scenario.clone(), seed)?;
+    controller.reset();
+    let dt = ep.plant().control_period();
+    let mut series = Vec::new();
+    let termination = loop {
+        let r = *ep.current_reference();
+        let input = ControlInput { t: ep.steps() as f64 * dt, l: ep.measurement().piston, l_d: r.l, ld_d: r.ld, ldd_d: r.ldd };
+        let out = controller.update(&input);
+        let res = ep.step(&out.u)?;
+        if keep_series {
+            series.push(SeriesRow {
+                t: res.info.time_s,
+                vertical_error_m: res.info.vertical_error_m,
+                joint_error_deg: res.info.joint_error_rad.map(f64::to_degrees),
+                u: out.u,
+                diag: out.diag,
+            });
+        }
+        if res.terminated || res.truncated {
+            break res.info.termination;
+        }
+    };
+    Ok(RunResult {
+        controller: controller.name().to_string(),
+        scenario: scenario.name.clone(),
+        incline_deg: scenario.line.incline_deg,
+        contact: matches!(scenario.contact, Contact::Scraping { .. }),
+        seed,
+        metrics: ep.metrics(),
+        termination,
+        series,
+    })
+}
+
+/// The default grid: TDC, TDCSA-PDSS and TDCSA-ISS at -30, 0, +30 deg in free space, and
+/// TDCSA-ISS scraping gravel at the same inclines.
+pub fn default_grid() -> Vec<(String, Scenario)> {
+    let mut v = Vec::new();
+    for c in ["tdc", "tdcsa-pdss", "tdcsa-iss"] {
+        for inc in [-30.0, 0.0, 30.0] {
+            v.push((c.to_string(), Scenario::free_space(inc)));
+        }
+    }
+    for inc in [-30.0, 0.0, 30.0] {
+        v.push(("tdcsa-iss".to_string(), Scenario::gravel(inc)));
+    }
+    v
+}
+
+/// Runs a controller by name on a scenario.
+pub fn run_named(name: &str, cfg: &BaselineConfig, scenario: &Scenario, seed: u64, keep_series: bool) -> Result<RunResult, String> {
+    let mut c = make(name, cfg, scenario.plant.integrator.control_period_s).map_err(|e| e.to_string())?;
+    run_episode(c.as_mut(), scenario, seed, keep_series).map_err(|e| e.to_string())
+}

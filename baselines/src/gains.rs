@@ -1,0 +1,199 @@
+//! Gains and compensator settings (the paper's eq. 30 parameters), with documented
+//! defaults from one tuning procedure.
+//!
+//! Tuning procedure (the same for every scenario; `cargo run --release -p
+//! excavator-baselines --example tune` repeats it):
+//! 1. Desired error dynamics: critically damped (`zeta = 1`) with `omega` as high as the
+//!    100 Hz loop and the ~0.1 s hydraulic lag allow without ringing; `omega = 6 rad/s`
+//!    on all links.
+//! 2. `M_bar` per link: with TDC alone on the nominal level line in free space, sweep a
+//!    common scale of `M_bar` and keep the value with the smallest RMS vertical error,
+//!    then take half of it ("selected in the stable range", with margin against the
+//!    resolver-quantisation noise that the TDE's second difference amplifies).
+//! 3. `phi` (boundary layer): the piston error scale at which the switching term should
+//!    saturate, 2 cm (boom, arm) and 3 cm (bucket), so that the command does not chatter.
+//! 4. `Kw`: raised from small values on the same nominal run with TDCSA-ISS until the RMS
+//!    error stops improving; PDSS uses the same `Kw`, `phi` and `lambda = omega`.
+//! 5. Compensators: `u_comp1` = the valve overlap (0.30, the dead zone); `u_comp2` raised
+//!    from small values until the start error stops improving.
+//! Nothing is tuned per incline or contact mode.
+
+use serde::{Deserialize, Serialize};
+
+/// Gains of TDC / TDCSA in piston-displacement space, per link (boom, arm, bucket).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gains {
+    /// `M_bar`: constant diagonal inertia estimate mapping piston acceleration to command,
+    /// s^2/m (command units per m/s^2).
+    pub m_bar: [f64; 3],
+    /// Damping ratio of the desired error dynamics, 1.
+    pub zeta: [f64; 3],
+    /// Natural frequency of the desired error dynamics, rad/s.
+    pub omega: [f64; 3],
+    /// Switching gain `Kw`, command units.
+    pub kw: [f64; 3],
+    /// Boundary-layer thickness `phi` of the sliding variable, m/s.
+    pub phi: [f64; 3],
+    /// Slope `lambda` of the PD-type sliding surface `s = e' + lambda e`, 1/s.
+    pub lambda: [f64; 3],
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self {
+            m_bar: [0.02, 0.02, 0.02],
+            zeta: [1.0; 3],
+            omega: [6.0; 3],
+            kw: [0.15, 0.15, 0.15],
+            phi: [0.12, 0.12, 0.18],
+            lambda: [6.0; 3],
+        }
+    }
+}
+
+impl Gains {
+    /// `Kv = 2 zeta omega`, 1/s.
+    pub fn kv(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| 2.0 * self.zeta[i] * self.omega[i])
+    }
+    /// `Kp = omega^2`, 1/s^2.
+    pub fn kp(&self) -> [f64; 3] {
+        self.omega.map(|w| w * w)
+    }
+}
+
+/// Dead-zone (`u_comp1`, eq. 25) and time-lag (`u_comp2`, Fig. 7) compensators.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CompensatorConfig {
+    /// Apply `u_comp1`.
+    pub dead_zone_on: bool,
+    /// Dead zone per valve, command units. Default 0.30: the spool overlap.
+    pub dead_zone: [f64; 3],
+    /// The dead-zone inverse is `d sat(u_law / eps)`: this `eps`, command units. Default
+    /// 0.02 (a hard sign would make the valve chatter across the overlap).
+    pub dead_zone_smoothing: f64,
+    /// Apply `u_comp2`.
+    pub time_lag_on: bool,
+    /// Time-lag boost per valve (boom and arm only in the paper), command units, added in
+    /// the direction of the reference motion until the link moves. Default 0.25, 0.25, 0.
+    pub time_lag_boost: [f64; 3],
+    /// Piston travel that counts as "the link has started to move", m. Default 2 mm.
+    pub motion_threshold_m: f64,
+    /// Time constant of the boost's decay once the link moves, s. Default 0.5 ("decreased
+    /// slowly to zero").
+    pub decay_s: f64,
+}
+
+impl Default for CompensatorConfig {
+    fn default() -> Self {
+        Self {
+            dead_zone_on: true,
+            dead_zone: [0.30; 3],
+            dead_zone_smoothing: 0.02,
+            time_lag_on: true,
+            time_lag_boost: [0.25, 0.25, 0.0],
+            motion_threshold_m: 0.002,
+            decay_s: 0.5,
+        }
+    }
+}
+
+/// PID gains (a plain reference controller), per link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PidGains {
+    /// Proportional gain, 1/m.
+    pub kp: [f64; 3],
+    /// Integral gain, 1/(m s).
+    pub ki: [f64; 3],
+    /// Derivative gain, s/m.
+    pub kd: [f64; 3],
+}
+
+impl Default for PidGains {
+    fn default() -> Self {
+        Self { kp: [8.0; 3], ki: [4.0; 3], kd: [0.0; 3] }
+    }
+}
+
+/// Everything a baseline needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaselineConfig {
+    /// TDC / TDCSA gains.
+    pub gains: Gains,
+    /// Compensators.
+    pub compensators: CompensatorConfig,
+    /// PID gains.
+    pub pid: PidGains,
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// Unreadable or malformed file.
+    #[error("controller config {path}: {message}")]
+    File {
+        /// Path.
+        path: String,
+        /// Parser message (names the field).
+        message: String,
+    },
+    /// A gain outside its range.
+    #[error("controller config `{field}` = {value}: {reason}")]
+    Field {
+        /// Field.
+        field: String,
+        /// Value.
+        value: f64,
+        /// Constraint.
+        reason: &'static str,
+    },
+}
+
+impl BaselineConfig {
+    /// Reads a JSON (`.json`) or TOML file; missing fields default; validated.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let err = |message: String| ConfigError::File { path: path.display().to_string(), message };
+        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        let c: Self = if path.extension().is_some_and(|e| e == "json") {
+            serde_json::from_str(&text).map_err(|e| err(e.to_string()))?
+        } else {
+            toml::from_str(&text).map_err(|e| err(e.to_string()))?
+        };
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks every gain: finite, positive where a division or stability needs it.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let g = &self.gains;
+        let check = |name: &str, v: &[f64; 3], strictly: bool| -> Result<(), ConfigError> {
+            for (i, &x) in v.iter().enumerate() {
+                let ok = x.is_finite() && if strictly { x > 0.0 } else { x >= 0.0 };
+                if !ok {
+                    return Err(ConfigError::Field { field: format!("{name}[{i}]"), value: x, reason: if strictly { "must be finite and > 0" } else { "must be finite and >= 0" } });
+                }
+            }
+            Ok(())
+        };
+        check("gains.m_bar", &g.m_bar, true)?;
+        check("gains.zeta", &g.zeta, true)?;
+        check("gains.omega", &g.omega, true)?;
+        check("gains.kw", &g.kw, false)?;
+        check("gains.phi", &g.phi, true)?;
+        check("gains.lambda", &g.lambda, true)?;
+        let c = &self.compensators;
+        check("compensators.dead_zone", &c.dead_zone, false)?;
+        check("compensators.time_lag_boost", &c.time_lag_boost, false)?;
+        check("compensators.dead_zone_smoothing", &[c.dead_zone_smoothing; 3], true)?;
+        check("compensators.motion_threshold_m", &[c.motion_threshold_m; 3], true)?;
+        check("compensators.decay_s", &[c.decay_s; 3], true)?;
+        check("pid.kp", &self.pid.kp, false)?;
+        check("pid.ki", &self.pid.ki, false)?;
+        check("pid.kd", &self.pid.kd, false)?;
+        Ok(())
+    }
+}
