@@ -1,22 +1,19 @@
 //! Gains and compensator settings (the paper's eq. 30 parameters), with documented
 //! defaults from one tuning procedure.
 //!
-//! Tuning procedure (the same for every scenario; `cargo run --release -p
-//! excavator-baselines --example tune` repeats it):
-//! 1. Desired error dynamics: critically damped (`zeta = 1`) with `omega` as high as the
-//!    100 Hz loop and the ~0.1 s hydraulic lag allow without ringing; `omega = 6 rad/s`
-//!    on all links.
-//! 2. `M_bar` per link: with TDC alone on the nominal level line in free space, sweep a
-//!    common scale of `M_bar` and keep the value with the smallest RMS vertical error,
-//!    then take half of it ("selected in the stable range", with margin against the
-//!    resolver-quantisation noise that the TDE's second difference amplifies).
-//! 3. `phi` (boundary layer): the piston error scale at which the switching term should
-//!    saturate, 2 cm (boom, arm) and 3 cm (bucket), so that the command does not chatter.
-//! 4. `Kw`: raised from small values on the same nominal run with TDCSA-ISS until the RMS
-//!    error stops improving; PDSS uses the same `Kw`, `phi` and `lambda = omega`.
-//! 5. Compensators: `u_comp1` = the valve overlap (0.30, the dead zone); `u_comp2` raised
-//!    from small values until the start error stops improving.
-//! Nothing is tuned per incline or contact mode.
+//! Status: work in progress (the baselines issue). The defaults below are provisional:
+//! the best of two grid searches over the paper's six scenarios (free space and gravel at
+//! -30, 0, +30 deg), which reach 5.8 cm max |vertical error| with TDCSA-ISS, not yet the
+//! paper's 4 cm:
+//! - `cargo run --release -p excavator-baselines --example tune_gains [CONTROLLER]`:
+//!   `M_bar`, `omega` (with `lambda = omega`), `Kw`, `phi` on the three free-space lines;
+//! - `cargo run --release -p excavator-baselines --example tune_compensators`: the
+//!   time-lag boost, dead zone, smoothing and decay with those gains on all six.
+//! The same values serve every scenario; nothing is tuned per incline or contact.
+//!
+//! Scale note: because the valve makes the plant velocity-like, the TDE's `u(t - L)`
+//! carries every previous switching term forward, so `Kw sat(s / phi)` acts as an
+//! integrator with gain `Kw / L`; useful `Kw` are of order 1e-3.
 
 use serde::{Deserialize, Serialize};
 
@@ -42,12 +39,12 @@ pub struct Gains {
 impl Default for Gains {
     fn default() -> Self {
         Self {
-            m_bar: [0.02, 0.02, 0.02],
+            m_bar: [0.005; 3],
             zeta: [1.0; 3],
-            omega: [6.0; 3],
-            kw: [0.15, 0.15, 0.15],
-            phi: [0.12, 0.12, 0.18],
-            lambda: [6.0; 3],
+            omega: [7.0; 3],
+            kw: [0.0015; 3],
+            phi: [0.005; 3],
+            lambda: [7.0; 3],
         }
     }
 }
@@ -69,15 +66,17 @@ impl Gains {
 pub struct CompensatorConfig {
     /// Apply `u_comp1`.
     pub dead_zone_on: bool,
-    /// Dead zone per valve, command units. Default 0.30: the spool overlap.
+    /// Dead zone per valve, command units. Default 0.33: the spool overlap (0.30) plus
+    /// the extra stroke the open-centre bypass needs before the pump pressure lifts a
+    /// typical load (provisional, from the grid search).
     pub dead_zone: [f64; 3],
     /// The dead-zone inverse is `d sat(u_law / eps)`: this `eps`, command units. Default
-    /// 0.02 (a hard sign would make the valve chatter across the overlap).
+    /// 0.005 (a hard sign would make the valve chatter across the overlap).
     pub dead_zone_smoothing: f64,
     /// Apply `u_comp2`.
     pub time_lag_on: bool,
     /// Time-lag boost per valve (boom and arm only in the paper), command units, added in
-    /// the direction of the reference motion until the link moves. Default 0.25, 0.25, 0.
+    /// the direction of the reference motion until the link moves. Default 0.3, 0.3, 0.
     pub time_lag_boost: [f64; 3],
     /// Piston travel that counts as "the link has started to move", m. Default 2 mm.
     pub motion_threshold_m: f64,
@@ -90,10 +89,10 @@ impl Default for CompensatorConfig {
     fn default() -> Self {
         Self {
             dead_zone_on: true,
-            dead_zone: [0.30; 3],
-            dead_zone_smoothing: 0.02,
+            dead_zone: [0.33; 3],
+            dead_zone_smoothing: 0.005,
             time_lag_on: true,
-            time_lag_boost: [0.25, 0.25, 0.0],
+            time_lag_boost: [0.3, 0.3, 0.0],
             motion_threshold_m: 0.002,
             decay_s: 0.5,
         }

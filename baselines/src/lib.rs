@@ -3,6 +3,9 @@
 //! on the integral sliding surface (TDCSA-ISS, the reference), the dead-zone and time-lag
 //! compensators, and a PID, behind one small [`Controller`] trait.
 //!
+//! Status: work in progress for the baselines issue; the control laws are implemented and
+//! run, the gains are provisional and the acceptance tests are not written yet.
+//!
 //! All controllers work in piston-displacement space, like the paper: the measurement is
 //! the piston displacement computed from the resolver angles, the reference is `l_d`,
 //! `l_d'`, `l_d''`, and the output is the three valve commands in [-1, 1].
