@@ -84,7 +84,7 @@ fn bad_input_fails_with_a_clear_message() {
     }
     for (params, needle) in [
         ("[mechanics.boom]\nlength_m = 5.68\nmass_kg = -10.0\ncom_m = [2.6, 0.3]\ninertia_kgm2 = 3000.0\n", "mechanics.boom.mass_kg"),
-        ("[actuators.boom]\ncount = 2\nbore_m = 0.0\nrod_m = 0.085\nstroke_m = 1.26\nretracted_length_m = 1.83\nhead_dead_volume_m3 = 0.0026\nrod_dead_volume_m3 = 0.0023\ncoulomb_friction_n = 4000.0\nstatic_friction_n = 6000.0\nstribeck_velocity_mps = 0.01\nviscous_friction_nspm = 20000.0\n", "actuators.boom.bore_m"),
+        ("[actuators.boom]\ncount = 2\nbore_m = 0.0\nrod_m = 0.085\nstroke_m = 1.26\nretracted_length_m = 1.83\nhead_dead_volume_m3 = 0.0026\nrod_dead_volume_m3 = 0.0023\ncoulomb_friction_n = 4000.0\nstatic_friction_n = 6000.0\nstribeck_velocity_mps = 0.01\nviscous_friction_nspm = 200000.0\n", "actuators.boom.bore_m"),
         ("[hydraulics]\nbulk_modulus = 1e9\n", "bulk_modulus"),
         ("[hydraulics\n", "malformed"),
     ] {

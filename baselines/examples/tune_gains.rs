@@ -11,6 +11,7 @@ fn main() {
         let mut worst: f64 = 0.0; let mut rms = 0.0;
         for inc in [-30.0, 0.0, 30.0] {
             let mut s = Scenario::free_space(inc); s.limits.max_tracking_error_m = 100.0; s.limits.max_dig_depth_m = 100.0;
+            if let Ok(f) = std::env::var("VISC") { let f: f64 = f.parse().unwrap(); for c in [&mut s.plant.actuators.boom, &mut s.plant.actuators.arm, &mut s.plant.actuators.bucket] { c.viscous_friction_nspm *= f; } }
             let r = eval::run_named(&ctrl, &cfg, &s, 0, false).unwrap();
             worst = worst.max(r.metrics.max_abs_vertical_error_cm); rms += r.metrics.rms_vertical_error_cm / 3.0;
         }

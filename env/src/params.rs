@@ -212,17 +212,22 @@ pub struct ActuatorParams {
     /// sheet). Retracted length 1.85 m (estimated: stroke + 0.59 m for eyes, piston and
     /// gland). Dead volumes: 2 x 0.25 L in the cylinders plus 2.1 L of hose (head) and
     /// 2 x 0.25 L + 1.8 L (rod) (estimated: ~4 m of 1" hose). Seal friction 4 kN Coulomb,
-    /// 6 kN breakaway, 20 kN s/m viscous (estimated: ~1 % of the 770 kN stall force).
+    /// 6 kN breakaway (estimated: ~1 % of the 770 kN stall force). Viscous 200 kN s/m
+    /// (estimated): it lumps seal viscous friction (~20 kN s/m) with the pin, hose and
+    /// structural damping of the front, which are not modelled separately. A u = 0.7 boom
+    /// step from rest then rings at 2.6 Hz with a head-pressure damping ratio of 0.19
+    /// (0.15 with seal friction alone), measured by log decrement of `excavator simulate`
+    /// output.
     pub boom: CylinderParams,
     /// Arm (stick): bore 140 mm, rod 100 mm (estimated for the 140 mm bore), stroke
     /// 1,504 mm (CAT 320). Retracted length 2.11 m (estimated). Dead volumes 0.4 L + 2.2 L
     /// hose (head), 0.4 L + 2.0 L (rod) (estimated: ~5 m of 1" hose along the boom).
-    /// Friction 3 kN / 4.5 kN / 15 kN s/m (estimated).
+    /// Friction 3 kN / 4.5 kN / 150 kN s/m (estimated; viscous lumped as for the boom).
     pub arm: CylinderParams,
     /// Bucket: bore 120 mm, rod 80 mm (estimated), stroke 1,104 mm (CAT 320). Retracted
     /// length 1.87 m (estimated). Dead volumes 0.25 L + 1.9 L (head), 0.25 L + 1.7 L
     /// (rod) (estimated: ~8 m of 3/4" hose along boom and arm). Friction 2 kN / 3 kN /
-    /// 10 kN s/m (estimated).
+    /// 100 kN s/m (estimated; viscous lumped as for the boom).
     pub bucket: CylinderParams,
     /// Mounting geometry.
     pub linkage: LinkageParams,
@@ -255,7 +260,7 @@ impl Default for ActuatorParams {
                 coulomb_friction_n: 4000.0,
                 static_friction_n: 6000.0,
                 stribeck_velocity_mps: 0.01,
-                viscous_friction_nspm: 2.0e4,
+                viscous_friction_nspm: 2.0e5,
             },
             arm: CylinderParams {
                 count: 1,
@@ -268,7 +273,7 @@ impl Default for ActuatorParams {
                 coulomb_friction_n: 3000.0,
                 static_friction_n: 4500.0,
                 stribeck_velocity_mps: 0.01,
-                viscous_friction_nspm: 1.5e4,
+                viscous_friction_nspm: 1.5e5,
             },
             bucket: CylinderParams {
                 count: 1,
@@ -281,7 +286,7 @@ impl Default for ActuatorParams {
                 coulomb_friction_n: 2000.0,
                 static_friction_n: 3000.0,
                 stribeck_velocity_mps: 0.01,
-                viscous_friction_nspm: 1.0e4,
+                viscous_friction_nspm: 1.0e5,
             },
             linkage: LinkageParams::default(),
             friction_smoothing_mps: 2e-3,
