@@ -1,6 +1,7 @@
 //! `excavator`: command-line front end of the excavator simulator.
 
 mod bench;
+mod eval;
 mod plot;
 mod reference;
 mod simulate;
@@ -23,6 +24,8 @@ enum Command {
     Simulate(simulate::Args),
     /// Reference trajectory (tip, joints, pistons and their rates) of a straight line.
     Reference(reference::Args),
+    /// Run baselines over scenarios: the paper's table, CSV, plots.
+    Eval(eval::Args),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -63,6 +66,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Reference(args) => reference::run(&args),
+        Command::Eval(args) => eval::run(&args),
         Command::Bench { what: BenchWhat::Plant { json, seconds, params } } => bench::plant(json, seconds, params.as_deref()),
         Command::Bench { what: BenchWhat::Episode { json, seconds, scenario } } => bench::episode(json, seconds, scenario.as_deref()),
     };

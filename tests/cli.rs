@@ -164,3 +164,48 @@ fn the_example_scenario_file_parses_and_runs() {
     let r = bin().args(["bench", "episode", "--json", "--seconds", "1", "--scenario"]).arg(&path).output().unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
 }
+
+#[test]
+fn eval_prints_json_for_the_default_grid_and_rejects_bad_input() {
+    let r = bin().args(["eval", "--json"]).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).expect("stdout is one JSON array and nothing else");
+    let runs = v.as_array().unwrap();
+    assert_eq!(runs.len(), 12, "TDC, PDSS, ISS x 3 inclines free, ISS x 3 gravel");
+    for run in runs {
+        for key in ["controller", "incline_deg", "contact", "seed", "max_abs_vertical_error_cm", "rms_vertical_error_cm", "mean_vertical_error_cm", "max_abs_joint_error_deg", "psd_dc"] {
+            assert!(run.get(key).is_some(), "missing {key}");
+        }
+        assert_eq!(run["max_abs_joint_error_deg"].as_array().unwrap().len(), 3);
+    }
+    assert_eq!(runs.iter().filter(|r| r["contact"] == true).count(), 3);
+    // Bad input: unknown controller, infeasible scenario, malformed config.
+    let r = bin().args(["eval", "--controller", "lqr"]).output().unwrap();
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("unknown controller `lqr`"));
+    let scen = write(&tmp("eval-far.toml"), "[line]\nstart_m = [11.0, -1.95]\n");
+    let r = bin().args(["eval", "--scenario"]).arg(&scen).output().unwrap();
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("infeasible"));
+    let cfg = write(&tmp("bad-gains.toml"), "[gains]\nm_bar = [0.0, 0.008, 0.008]\n");
+    let r = bin().args(["eval", "--config"]).arg(&cfg).output().unwrap();
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("gains.m_bar[0]"));
+    let cfg = write(&tmp("bad-gains2.toml"), "[gains]\nmbar = 1\n");
+    let r = bin().args(["eval", "--config"]).arg(&cfg).output().unwrap();
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("mbar"));
+}
+
+#[test]
+fn eval_out_writes_csv_and_plots() {
+    let dir = tmp("eval-out");
+    let r = bin().args(["eval", "--controller", "tdcsa-iss", "--incline", "0", "--out"]).arg(&dir).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for f in ["summary.json", "summary.txt", "tdcsa-iss_free-0_seed0.csv", "errors_free-0.svg", "psd.svg", "bode.svg"] {
+        let p = dir.join(f);
+        assert!(p.exists() && std::fs::metadata(&p).unwrap().len() > 100, "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.join("tdcsa-iss_free-0_seed0.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 901);
+}

@@ -5,7 +5,7 @@ fn main() {
     let mut res = vec![];
     for &c in &[0.0, 0.1, 0.2, 0.3] { for &cb in &[0.0, 0.15] { for &dz in &[0.27, 0.3, 0.33] { for &eps in &[0.005, 0.02, 0.05] { for &decay in &[0.2, 0.5] {
         let mut cfg = BaselineConfig::default();
-        cfg.gains.m_bar = [0.005;3]; cfg.gains.omega=[7.0;3]; cfg.gains.lambda=[7.0;3]; cfg.gains.kw=[0.0015;3]; cfg.gains.phi=[0.005;3];
+        cfg.gains.m_bar = [0.008;3]; cfg.gains.omega=[7.0;3]; cfg.gains.lambda=[7.0;3]; cfg.gains.kw=[0.0015;3]; cfg.gains.phi=[0.005;3];
         cfg.compensators.time_lag_boost = [c, c, cb]; cfg.compensators.dead_zone = [dz;3]; cfg.compensators.dead_zone_smoothing = eps; cfg.compensators.decay_s = decay;
         let mut worst: f64 = 0.0; let mut rms = 0.0;
         for s in [Scenario::free_space(-30.0), Scenario::free_space(0.0), Scenario::free_space(30.0), Scenario::gravel(-30.0), Scenario::gravel(0.0), Scenario::gravel(30.0)] {

@@ -39,7 +39,7 @@ pub struct Gains {
 impl Default for Gains {
     fn default() -> Self {
         Self {
-            m_bar: [0.005; 3],
+            m_bar: [0.008; 3],
             zeta: [1.0; 3],
             omega: [7.0; 3],
             kw: [0.0015; 3],
@@ -76,7 +76,7 @@ pub struct CompensatorConfig {
     /// Apply `u_comp2`.
     pub time_lag_on: bool,
     /// Time-lag boost per valve (boom and arm only in the paper), command units, added in
-    /// the direction of the reference motion until the link moves. Default 0.3, 0.3, 0.
+    /// the direction of the reference motion until the link moves. Default 0.2, 0.2, 0.
     pub time_lag_boost: [f64; 3],
     /// Piston travel that counts as "the link has started to move", m. Default 2 mm.
     pub motion_threshold_m: f64,
@@ -92,7 +92,7 @@ impl Default for CompensatorConfig {
             dead_zone: [0.33; 3],
             dead_zone_smoothing: 0.005,
             time_lag_on: true,
-            time_lag_boost: [0.3, 0.3, 0.0],
+            time_lag_boost: [0.2, 0.2, 0.0],
             motion_threshold_m: 0.002,
             decay_s: 0.5,
         }
