@@ -1,15 +1,17 @@
 //! Gains and compensator settings (the paper's eq. 30 parameters), with documented
 //! defaults from one tuning procedure.
 //!
-//! Status: work in progress (the baselines issue). The defaults below are provisional:
-//! the best of two grid searches over the paper's six scenarios (free space and gravel at
-//! -30, 0, +30 deg), which reach 5.8 cm max |vertical error| with TDCSA-ISS, not yet the
-//! paper's 4 cm:
-//! - `cargo run --release -p excavator-baselines --example tune_gains [CONTROLLER]`:
-//!   `M_bar`, `omega` (with `lambda = omega`), `Kw`, `phi` on the three free-space lines;
-//! - `cargo run --release -p excavator-baselines --example tune_compensators`: the
-//!   time-lag boost, dead zone, smoothing and decay with those gains on all six.
-//! The same values serve every scenario; nothing is tuned per incline or contact.
+//! Tuning procedure (one procedure, the same values for every scenario; nothing is tuned
+//! per incline or contact): `cargo run --release -p excavator-baselines --example tune`
+//! repeats it. On the free-space lines at -30, 0 and +30 deg, each with the nominal plant
+//! and four variations (front mass +/-20 %, 500 kg payload, bulk modulus -30 %), the
+//! objective is the mean RMS vertical error plus a quarter of the worst max |error|:
+//! 1. `M_bar` and `omega` (critically damped, `zeta = 1`) by grid search with TDC;
+//! 2. `Kw` and `phi` with TDCSA-ISS;
+//! 3. `lambda` with TDCSA-PDSS (same `Kw`, `phi`);
+//! 4. the time-lag boost and its decay with TDCSA-ISS.
+//! The dead zone is the valve overlap plus the stroke the open-centre bypass needs before
+//! the pump pressure lifts a typical load (0.33). Gravel runs are not used for tuning.
 //!
 //! Scale note: because the valve makes the plant velocity-like, the TDE's `u(t - L)`
 //! carries every previous switching term forward, so `Kw sat(s / phi)` acts as an
@@ -41,10 +43,10 @@ impl Default for Gains {
         Self {
             m_bar: [0.008; 3],
             zeta: [1.0; 3],
-            omega: [7.0; 3],
-            kw: [0.0015; 3],
+            omega: [6.0; 3],
+            kw: [0.0005; 3],
             phi: [0.005; 3],
-            lambda: [7.0; 3],
+            lambda: [10.0; 3],
         }
     }
 }
@@ -68,7 +70,7 @@ pub struct CompensatorConfig {
     pub dead_zone_on: bool,
     /// Dead zone per valve, command units. Default 0.33: the spool overlap (0.30) plus
     /// the extra stroke the open-centre bypass needs before the pump pressure lifts a
-    /// typical load (provisional, from the grid search).
+    /// typical load.
     pub dead_zone: [f64; 3],
     /// The dead-zone inverse is `d sat(u_law / eps)`: this `eps`, command units. Default
     /// 0.005 (a hard sign would make the valve chatter across the overlap).
@@ -76,11 +78,11 @@ pub struct CompensatorConfig {
     /// Apply `u_comp2`.
     pub time_lag_on: bool,
     /// Time-lag boost per valve (boom and arm only in the paper), command units, added in
-    /// the direction of the reference motion until the link moves. Default 0.2, 0.2, 0.
+    /// the direction of the reference motion until the link moves. Default 0.05, 0.05, 0.
     pub time_lag_boost: [f64; 3],
     /// Piston travel that counts as "the link has started to move", m. Default 2 mm.
     pub motion_threshold_m: f64,
-    /// Time constant of the boost's decay once the link moves, s. Default 0.5 ("decreased
+    /// Time constant of the boost's decay once the link moves, s. Default 1.0 ("decreased
     /// slowly to zero").
     pub decay_s: f64,
 }
@@ -92,9 +94,9 @@ impl Default for CompensatorConfig {
             dead_zone: [0.33; 3],
             dead_zone_smoothing: 0.005,
             time_lag_on: true,
-            time_lag_boost: [0.2, 0.2, 0.0],
+            time_lag_boost: [0.05, 0.05, 0.0],
             motion_threshold_m: 0.002,
-            decay_s: 0.5,
+            decay_s: 1.0,
         }
     }
 }

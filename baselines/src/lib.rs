@@ -3,8 +3,8 @@
 //! on the integral sliding surface (TDCSA-ISS, the reference), the dead-zone and time-lag
 //! compensators, and a PID, behind one small [`Controller`] trait.
 //!
-//! Status: work in progress for the baselines issue; the control laws are implemented and
-//! run, the gains are provisional and the acceptance tests are not written yet.
+//! Status: the baselines issue is open: two of the paper's orderings (ISS below PDSS in
+//! RMS, and in offset and DC at every incline) do not hold yet; see `tests/paper.rs`.
 //!
 //! All controllers work in piston-displacement space, like the paper: the measurement is
 //! the piston displacement computed from the resolver angles, the reference is `l_d`,
