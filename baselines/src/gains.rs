@@ -157,13 +157,7 @@ pub enum ConfigError {
 impl BaselineConfig {
     /// Reads a JSON (`.json`) or TOML file; missing fields default; validated.
     pub fn from_file(path: &std::path::Path) -> Result<Self, ConfigError> {
-        let err = |message: String| ConfigError::File { path: path.display().to_string(), message };
-        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
-        let c: Self = if path.extension().is_some_and(|e| e == "json") {
-            serde_json::from_str(&text).map_err(|e| err(e.to_string()))?
-        } else {
-            toml::from_str(&text).map_err(|e| err(e.to_string()))?
-        };
+        let c: Self = excavator_env::config_file::read(path).map_err(|e| ConfigError::File { path: path.display().to_string(), message: e.to_string() })?;
         c.validate()?;
         Ok(c)
     }

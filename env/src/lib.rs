@@ -14,6 +14,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod config_file;
 pub mod error;
 pub mod hydraulics;
 pub mod linkage;

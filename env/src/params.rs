@@ -648,15 +648,11 @@ impl PlantParams {
     /// Reads parameters from a JSON (`.json`) or TOML (any other extension) file. Missing
     /// fields take their defaults; unknown fields are an error. The result is validated.
     pub fn from_file(path: &std::path::Path) -> Result<Self, ParamError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ParamError::Io { path: path.display().to_string(), message: e.to_string() })?;
-        let params: Self = if path.extension().is_some_and(|e| e == "json") {
-            serde_json::from_str(&text)
-                .map_err(|e| ParamError::Parse { path: path.display().to_string(), message: e.to_string() })?
-        } else {
-            toml::from_str(&text)
-                .map_err(|e| ParamError::Parse { path: path.display().to_string(), message: e.to_string() })?
-        };
+        let path_s = path.display().to_string();
+        let params: Self = crate::config_file::read(path).map_err(|e| match e {
+            crate::config_file::FileError::Io(message) => ParamError::Io { path: path_s.clone(), message },
+            crate::config_file::FileError::Parse(message) => ParamError::Parse { path: path_s.clone(), message },
+        })?;
         params.validate()?;
         Ok(params)
     }

@@ -175,13 +175,7 @@ impl Scenario {
 
     /// Reads a scenario from JSON (`.json`) or TOML; missing fields default.
     pub fn from_file(path: &std::path::Path) -> Result<Self, ScenarioError> {
-        let err = |message: String| ScenarioError::File { path: path.display().to_string(), message };
-        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
-        let s: Self = if path.extension().is_some_and(|e| e == "json") {
-            serde_json::from_str(&text).map_err(|e| err(e.to_string()))?
-        } else {
-            toml::from_str(&text).map_err(|e| err(e.to_string()))?
-        };
+        let s: Self = crate::config_file::read(path).map_err(|e| ScenarioError::File { path: path.display().to_string(), message: e.to_string() })?;
         Ok(s)
     }
 
