@@ -209,3 +209,15 @@ fn eval_out_writes_csv_and_plots() {
     let csv = std::fs::read_to_string(dir.join("tdcsa-iss_free-0_seed0.csv")).unwrap();
     assert_eq!(csv.lines().count(), 901);
 }
+
+#[test]
+fn eval_seeds_run_randomised_plants() {
+    let r = bin().args(["eval", "--controller", "tdcsa-iss", "--incline", "0", "--seeds", "2", "--json"]).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let runs = v.as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[0]["seed"], 1);
+    assert_eq!(runs[1]["seed"], 2);
+    assert_ne!(runs[0]["rms_vertical_error_cm"], runs[1]["rms_vertical_error_cm"], "randomised plants differ");
+}
