@@ -1,0 +1,172 @@
+//! Session handling: every request, every error kind, TTL, cap, residual mode.
+
+use excavator_baselines::eval::run_named;
+use excavator_baselines::BaselineConfig;
+use excavator_env::task::{Episode, Scenario};
+use excavator_protocol::*;
+use excavator_server::{Limits, Sessions};
+
+fn req(id: u64, body: RequestBody) -> Request {
+    Request { version: PROTOCOL_VERSION, id, body }
+}
+
+fn server(limits: Limits) -> Sessions {
+    Sessions::new("test", limits, BaselineConfig::default())
+}
+
+fn create(s: &mut Sessions, scenario: &str, mode: ActionMode, seed: u64) -> (SessionId, Vec<f64>) {
+    match s.handle(req(1, RequestBody::CreateSession { scenario_json: scenario.into(), mode, seed }), 0.0).body {
+        ResponseBody::Created { session, obs } => (session, obs),
+        other => panic!("create failed: {other:?}"),
+    }
+}
+
+fn kind(r: &Response) -> ErrorKind {
+    match &r.body {
+        ResponseBody::Error(e) => e.kind,
+        other => panic!("expected an error, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_session_steps_bit_identically_to_the_episode_in_process() {
+    let mut s = server(Limits::default());
+    let (id, obs0) = create(&mut s, "gravel-0", ActionMode::Direct, 5);
+    let (mut ep, local0) = Episode::new(Scenario::preset("gravel-0").unwrap(), 5).unwrap();
+    assert_eq!(obs0, local0.to_vec());
+    for k in 0..300 {
+        let u = [0.6 * (k as f64 * 0.013).sin(), 0.5, -0.4];
+        let r = match s.handle(req(k, RequestBody::Step { session: id, action: u.to_vec() }), 0.1).body {
+            ResponseBody::Step(r) => r,
+            other => panic!("{other:?}"),
+        };
+        let l = ep.step(&u).unwrap();
+        assert_eq!(r.obs, l.obs.to_vec());
+        assert_eq!(r.reward.to_bits(), l.reward.to_bits());
+        assert_eq!((r.terminated, r.truncated), (l.terminated, l.truncated));
+        if r.terminated || r.truncated {
+            break;
+        }
+    }
+}
+
+#[test]
+fn zero_residual_equals_the_tdcsa_iss_baseline() {
+    let mut s = server(Limits::default());
+    let (id, _) = create(&mut s, "free-0", ActionMode::Residual, 0);
+    let mut errors = Vec::new();
+    loop {
+        let r = match s.handle(req(0, RequestBody::Step { session: id, action: vec![0.0; 3] }), 0.0).body {
+            ResponseBody::Step(r) => r,
+            other => panic!("{other:?}"),
+        };
+        errors.push(r.vertical_error_m);
+        if r.terminated || r.truncated {
+            break;
+        }
+    }
+    let base = run_named("tdcsa-iss", &BaselineConfig::default(), &Scenario::preset("free-0").unwrap(), 0, true).unwrap();
+    let expected: Vec<f64> = base.series.iter().map(|x| x.vertical_error_m).collect();
+    assert_eq!(errors.len(), expected.len());
+    assert!(errors.iter().zip(&expected).all(|(a, b)| a.to_bits() == b.to_bits()), "residual 0 must reproduce the baseline exactly");
+    // A non-zero residual changes the trajectory.
+    let (id2, _) = create(&mut s, "free-0", ActionMode::Residual, 0);
+    let r = match s.handle(req(0, RequestBody::Step { session: id2, action: vec![1.0, 1.0, 1.0] }), 0.0).body {
+        ResponseBody::Step(r) => r,
+        other => panic!("{other:?}"),
+    };
+    let mut s3 = server(Limits::default());
+    let (id3, _) = create(&mut s3, "free-0", ActionMode::Residual, 0);
+    let r0 = match s3.handle(req(0, RequestBody::Step { session: id3, action: vec![0.0; 3] }), 0.0).body {
+        ResponseBody::Step(r) => r,
+        other => panic!("{other:?}"),
+    };
+    assert_ne!(r.obs, r0.obs);
+}
+
+#[test]
+fn every_error_kind_is_typed_and_changes_nothing() {
+    let mut s = server(Limits { max_sessions: 2, ..Limits::default() });
+    let (id, _) = create(&mut s, "", ActionMode::Direct, 0);
+    let step = |s: &mut Sessions, a: Vec<f64>| s.handle(req(9, RequestBody::Step { session: id, action: a }), 1.0);
+    assert_eq!(kind(&step(&mut s, vec![0.0; 2])), ErrorKind::WrongActionLength);
+    assert_eq!(kind(&step(&mut s, vec![f64::NAN, 0.0, 0.0])), ErrorKind::NonFiniteAction);
+    assert_eq!(kind(&step(&mut s, vec![1.5, 0.0, 0.0])), ErrorKind::ActionOutOfRange);
+    assert_eq!(kind(&s.handle(req(1, RequestBody::Step { session: [7; 16], action: vec![0.0; 3] }), 1.0)), ErrorKind::UnknownSession);
+    assert_eq!(kind(&s.handle(Request { version: 99, id: 1, body: RequestBody::Spec }, 1.0)), ErrorKind::VersionMismatch);
+    assert_eq!(kind(&s.handle(req(1, RequestBody::CreateSession { scenario_json: "gravel-99".into(), mode: ActionMode::Direct, seed: 0 }), 1.0)), ErrorKind::InvalidScenario);
+    assert_eq!(kind(&s.handle(req(1, RequestBody::CreateSession { scenario_json: r#"{"line": {"start_m": [12.0, 0.0]}}"#.into(), mode: ActionMode::Direct, seed: 0 }), 1.0)), ErrorKind::InvalidScenario);
+    assert_eq!(kind(&s.handle(req(1, RequestBody::CreateSession { scenario_json: "{not json".into(), mode: ActionMode::Direct, seed: 0 }), 1.0)), ErrorKind::InvalidScenario);
+    // The session still works after all of that, from where it was.
+    match step(&mut s, vec![0.0; 3]).body {
+        ResponseBody::Step(r) => assert!((r.time_s - 0.01).abs() < 1e-12, "first step of the episode"),
+        other => panic!("{other:?}"),
+    }
+    // Cap.
+    create(&mut s, "", ActionMode::Direct, 1);
+    assert_eq!(kind(&s.handle(req(1, RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: 2 }), 1.0)), ErrorKind::ServerFull);
+    // Malformed bytes get a reply with id 0.
+    let reply = decode_response(&s.handle_bytes(&[1, 2, 3], 1.0)).unwrap();
+    assert_eq!((reply.id, kind(&reply)), (0, ErrorKind::MalformedMessage));
+    // Batch: each item on its own.
+    let batch = s.handle(req(3, RequestBody::StepBatch { items: vec![BatchItem { session: id, action: vec![0.0; 3] }, BatchItem { session: [1; 16], action: vec![0.0; 3] }, BatchItem { session: id, action: vec![0.0] }] }), 1.0);
+    match batch.body {
+        ResponseBody::Batch(v) => {
+            assert!(matches!(v[0], BatchResult::Ok(_)));
+            assert!(matches!(&v[1], BatchResult::Err(e) if e.kind == ErrorKind::UnknownSession));
+            assert!(matches!(&v[2], BatchResult::Err(e) if e.kind == ErrorKind::WrongActionLength));
+        }
+        other => panic!("{other:?}"),
+    }
+    let too_big = vec![BatchItem { session: id, action: vec![0.0; 3] }; 1025];
+    assert_eq!(kind(&s.handle(req(4, RequestBody::StepBatch { items: too_big }), 1.0)), ErrorKind::BatchTooLarge);
+    // Close, then the id is unknown.
+    assert!(matches!(s.handle(req(5, RequestBody::Close { session: id }), 1.0).body, ResponseBody::Closed));
+    assert_eq!(kind(&step(&mut s, vec![0.0; 3])), ErrorKind::UnknownSession);
+}
+
+#[test]
+fn idle_sessions_are_reclaimed_after_the_ttl() {
+    let mut s = server(Limits { session_ttl_s: 10.0, ..Limits::default() });
+    let (a, _) = create(&mut s, "", ActionMode::Direct, 0);
+    let (b, _) = create(&mut s, "", ActionMode::Direct, 1);
+    // b is used at t = 8, a is not.
+    assert!(matches!(s.handle(req(1, RequestBody::Step { session: b, action: vec![0.0; 3] }), 8.0).body, ResponseBody::Step(_)));
+    match s.handle(req(2, RequestBody::ListSessions), 12.0).body {
+        ResponseBody::Sessions(v) => assert_eq!(v.len(), 1, "a (idle 12 s) reclaimed, b (idle 4 s) kept"),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(kind(&s.handle(req(3, RequestBody::Step { session: a, action: vec![0.0; 3] }), 12.0)), ErrorKind::UnknownSession);
+}
+
+#[test]
+fn session_ids_are_distinct_and_random() {
+    let mut s = server(Limits::default());
+    let ids: Vec<SessionId> = (0..64).map(|k| create(&mut s, "", ActionMode::Direct, k).0).collect();
+    let mut sorted = ids.clone();
+    sorted.sort();
+    sorted.dedup();
+    assert_eq!(sorted.len(), ids.len());
+    // 128 random bits: no id is all zeros and bytes vary across ids.
+    assert!(ids.iter().all(|id| id.iter().any(|&b| b != 0)));
+    // Two servers draw from independent OS-seeded generators.
+    let mut t = server(Limits::default());
+    let first = create(&mut t, "", ActionMode::Direct, 0).0;
+    assert!(!ids.contains(&first));
+}
+
+#[test]
+fn reset_restarts_with_the_same_seed_and_a_new_scenario() {
+    let mut s = server(Limits::default());
+    let (id, obs0) = create(&mut s, "free-0", ActionMode::Direct, 3);
+    s.handle(req(1, RequestBody::Step { session: id, action: vec![0.3, 0.3, 0.3] }), 0.0);
+    match s.handle(req(2, RequestBody::Reset { session: id, seed: Some(3), scenario_json: None }), 0.0).body {
+        ResponseBody::Reset { obs } => assert_eq!(obs, obs0),
+        other => panic!("{other:?}"),
+    }
+    match s.handle(req(3, RequestBody::Reset { session: id, seed: None, scenario_json: Some("free-p30".into()) }), 0.0).body {
+        ResponseBody::Reset { obs } => assert_ne!(obs, obs0),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(kind(&s.handle(req(4, RequestBody::Reset { session: id, seed: None, scenario_json: Some("nope".into()) }), 0.0)), ErrorKind::InvalidScenario);
+}
