@@ -1,0 +1,96 @@
+//! The server over zenoh, started in-process on a free loopback port, multicast off.
+
+use excavator_baselines::BaselineConfig;
+use excavator_env::task::{Episode, Scenario};
+use excavator_protocol::*;
+use excavator_server::{run, Client, Limits, NetConfig, ServeConfig};
+use std::time::Duration;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+struct Running {
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<Result<(), String>>,
+    endpoint: String,
+}
+
+async fn start(server_id: &str, limits: Limits) -> Running {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let cfg = ServeConfig { server_id: server_id.into(), net: NetConfig { listen: vec![endpoint.clone()], ..Default::default() }, limits, baseline: BaselineConfig::default() };
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(run(cfg, async move {
+        let _ = rx.await;
+    }));
+    Running { stop: Some(tx), task, endpoint }
+}
+
+impl Running {
+    async fn client(&self, server_id: &str) -> Client {
+        let net = NetConfig { connect: vec![self.endpoint.clone()], ..Default::default() };
+        let c = Client::connect(&net, server_id, Duration::from_secs(5)).await.unwrap();
+        // The queryable is declared asynchronously: wait until the spec answers.
+        let mut c = c;
+        for _ in 0..100 {
+            if c.request(RequestBody::Spec).await.is_ok() {
+                return c;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        panic!("server did not answer");
+    }
+
+    async fn stop(mut self) {
+        let _ = self.stop.take().unwrap().send(());
+        self.task.await.unwrap().unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_episode_over_zenoh_is_bit_identical_to_in_process() {
+    let srv = start("t1", Limits::default()).await;
+    let mut c = srv.client("t1").await;
+    let (id, obs0) = match c.request(RequestBody::CreateSession { scenario_json: "gravel-p30".into(), mode: ActionMode::Direct, seed: 11 }).await.unwrap().body {
+        ResponseBody::Created { session, obs } => (session, obs),
+        other => panic!("{other:?}"),
+    };
+    let (mut ep, local0) = Episode::new(Scenario::preset("gravel-p30").unwrap(), 11).unwrap();
+    assert_eq!(obs0, local0.to_vec());
+    for k in 0..200 {
+        let u = [0.5 * (k as f64 * 0.02).sin(), 0.4, -0.3];
+        let r = match c.request(RequestBody::Step { session: id, action: u.to_vec() }).await.unwrap().body {
+            ResponseBody::Step(r) => r,
+            other => panic!("{other:?}"),
+        };
+        let l = ep.step(&u).unwrap();
+        assert_eq!(r.obs, l.obs.to_vec());
+        assert_eq!(r.reward.to_bits(), l.reward.to_bits());
+    }
+    c.close().await.unwrap();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_bytes_and_bad_requests_get_typed_replies_and_the_server_keeps_serving() {
+    let srv = start("t2", Limits::default()).await;
+    let mut c = srv.client("t2").await;
+    let (id, _) = match c.request(RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: 0 }).await.unwrap().body {
+        ResponseBody::Created { session, obs } => (session, obs),
+        other => panic!("{other:?}"),
+    };
+    // Random bytes, a truncated message, a length prefix claiming 2^60 elements.
+    let good = encode(&Request { version: PROTOCOL_VERSION, id: 5, body: RequestBody::Step { session: id, action: vec![0.0; 3] } });
+    let mut huge = good[..32].to_vec();
+    huge.extend((1u64 << 60).to_le_bytes());
+    for bytes in [vec![0xde, 0xad, 0xbe, 0xef, 1, 2, 3], good[..good.len() - 3].to_vec(), huge] {
+        let reply = decode_response(&c.request_bytes(bytes).await.unwrap()).unwrap();
+        assert!(matches!(reply.body, ResponseBody::Error(ErrorReply { kind: ErrorKind::MalformedMessage, .. })), "{reply:?}");
+    }
+    let r = c.request(RequestBody::Step { session: id, action: vec![0.0; 2] }).await.unwrap();
+    assert!(matches!(r.body, ResponseBody::Error(ErrorReply { kind: ErrorKind::WrongActionLength, .. })));
+    // And the session still steps.
+    assert!(matches!(c.request(RequestBody::Step { session: id, action: vec![0.0; 3] }).await.unwrap().body, ResponseBody::Step(_)));
+    c.close().await.unwrap();
+    srv.stop().await;
+}
