@@ -4,6 +4,7 @@ mod bench;
 mod eval;
 mod plot;
 mod reference;
+mod serve;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -26,6 +27,8 @@ enum Command {
     Reference(reference::Args),
     /// Run baselines over scenarios: the paper's table, CSV, plots.
     Eval(eval::Args),
+    /// Serve sessions over zenoh until SIGINT or SIGTERM.
+    Serve(serve::Args),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -67,6 +70,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Reference(args) => reference::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Serve(args) => serve::run_cli(&args),
         Command::Bench { what: BenchWhat::Plant { json, seconds, params } } => bench::plant(json, seconds, params.as_deref()),
         Command::Bench { what: BenchWhat::Episode { json, seconds, scenario } } => bench::episode(json, seconds, scenario.as_deref()),
     };

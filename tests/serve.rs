@@ -94,3 +94,28 @@ async fn bad_bytes_and_bad_requests_get_typed_replies_and_the_server_keeps_servi
     c.close().await.unwrap();
     srv.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn excavator_serve_answers_and_stops_cleanly_on_sigterm() {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_excavator"))
+        .args(["serve", "--server-id", "cli", "--listen", &endpoint])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let srv = Running { stop: None, task: tokio::spawn(async { Ok(()) }), endpoint };
+    let mut c = srv.client("cli").await;
+    match c.request(RequestBody::Spec).await.unwrap().body {
+        ResponseBody::Spec(s) => {
+            assert_eq!(s.server_id, "cli");
+            assert_eq!(s.protocol_version, PROTOCOL_VERSION);
+            assert_eq!(s.observation.len(), excavator_env::task::OBS_DIM);
+        }
+        other => panic!("{other:?}"),
+    }
+    c.close().await.unwrap();
+    std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "serve must exit cleanly on SIGTERM: {status:?}");
+}

@@ -1,0 +1,74 @@
+//! `excavator serve`: the simulation server over zenoh (a thin wrapper of
+//! `excavator_server::run`).
+
+use excavator_baselines::BaselineConfig;
+use excavator_server::{run, Limits, NetConfig, ServeConfig};
+use std::path::PathBuf;
+
+/// Arguments of `excavator serve`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Endpoint(s) to listen on (repeatable). Default tcp/127.0.0.1:7447; use
+    /// tcp/0.0.0.0:7447 to serve other machines.
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Endpoint(s) to connect to: a zenoh router or a remote peer (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// A full zenoh JSON5 config (TLS, user/password, access control); --listen and
+    /// --connect apply on top of it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// zenoh mode: peer (default), client or router.
+    #[arg(long)]
+    mode: Option<String>,
+    /// Enable multicast scouting (off by default).
+    #[arg(long)]
+    multicast: bool,
+    /// Server id: the key expressions are excavator/v1/<id>/rpc and .../alive.
+    #[arg(long, default_value = "default")]
+    server_id: String,
+    /// Most sessions held at once.
+    #[arg(long, default_value_t = 1024)]
+    max_sessions: usize,
+    /// Idle sessions are reclaimed after this many seconds.
+    #[arg(long, default_value_t = 300.0)]
+    session_ttl: f64,
+    /// Controller configuration for residual sessions (JSON or TOML).
+    #[arg(long)]
+    baseline: Option<PathBuf>,
+}
+
+/// Entry point: serves until SIGINT or SIGTERM.
+pub fn run_cli(args: &Args) -> Result<(), String> {
+    if !(args.session_ttl.is_finite() && args.session_ttl > 0.0) {
+        return Err(format!("--session-ttl must be > 0, got {}", args.session_ttl));
+    }
+    if args.max_sessions == 0 {
+        return Err("--max-sessions must be >= 1".into());
+    }
+    let baseline = match &args.baseline {
+        Some(p) => BaselineConfig::from_file(p).map_err(|e| e.to_string())?,
+        None => BaselineConfig::default(),
+    };
+    let listen = if args.listen.is_empty() && args.config.is_none() { vec!["tcp/127.0.0.1:7447".to_string()] } else { args.listen.clone() };
+    let cfg = ServeConfig {
+        server_id: args.server_id.clone(),
+        net: NetConfig { config_file: args.config.clone(), mode: args.mode.clone(), listen: listen.clone(), connect: args.connect.clone(), multicast: args.multicast },
+        limits: Limits { max_sessions: args.max_sessions, session_ttl_s: args.session_ttl, ..Limits::default() },
+        baseline,
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(|e| e.to_string())?;
+    rt.block_on(async move {
+        eprintln!("excavator serve: server id `{}`, listening on {:?}, key excavator/v1/{}/rpc", cfg.server_id, listen, cfg.server_id);
+        let shutdown = async {
+            let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).expect("SIGTERM handler");
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            eprintln!("excavator serve: shutting down");
+        };
+        run(cfg, shutdown).await
+    })
+}
