@@ -119,3 +119,87 @@ async fn excavator_serve_answers_and_stops_cleanly_on_sigterm() {
     let status = child.wait().unwrap();
     assert!(status.success(), "serve must exit cleanly on SIGTERM: {status:?}");
 }
+
+/// The action a load-test client sends for session `s` at step `k`.
+fn load_action(client: usize, s: usize, k: usize) -> Vec<f64> {
+    let x = (client * 31 + s * 7 + k) as f64;
+    vec![0.6 * (x * 0.05).sin(), 0.5 * (x * 0.03).cos(), 0.4 * (x * 0.07).sin()]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn load_8_clients_16_sessions_2000_steps_no_reply_lost_or_crossed() {
+    const CLIENTS: usize = 8;
+    const SESSIONS: usize = 16;
+    const STEPS: usize = 2000;
+    let srv = start("load", Limits::default()).await;
+    let mut tasks = Vec::new();
+    for client in 0..CLIENTS {
+        let mut c = srv.client("load").await;
+        tasks.push(tokio::spawn(async move {
+            let mut ids = Vec::new();
+            for s in 0..SESSIONS {
+                let seed = (client * SESSIONS + s) as u64;
+                match c.request(RequestBody::CreateSession { scenario_json: "free-0".into(), mode: ActionMode::Direct, seed }).await.unwrap().body {
+                    ResponseBody::Created { session, .. } => ids.push(session),
+                    other => panic!("{other:?}"),
+                }
+            }
+            // Per session: the rewards seen, for the replay check.
+            let mut rewards = vec![Vec::with_capacity(STEPS); SESSIONS];
+            for k in 0..STEPS {
+                let results: Vec<StepReply> = if k % 10 == 0 {
+                    // Single steps (each reply's id is checked by the client).
+                    let mut v = Vec::new();
+                    for (s, id) in ids.iter().enumerate() {
+                        match c.request(RequestBody::Step { session: *id, action: load_action(client, s, k) }).await.unwrap().body {
+                            ResponseBody::Step(r) => v.push(r),
+                            other => panic!("{other:?}"),
+                        }
+                    }
+                    v
+                } else {
+                    let items = ids.iter().enumerate().map(|(s, id)| BatchItem { session: *id, action: load_action(client, s, k) }).collect();
+                    match c.request(RequestBody::StepBatch { items }).await.unwrap().body {
+                        ResponseBody::Batch(v) => v.into_iter().map(|r| match r {
+                            BatchResult::Ok(r) => r,
+                            BatchResult::Err(e) => panic!("{e:?}"),
+                        }).collect(),
+                        other => panic!("{other:?}"),
+                    }
+                };
+                assert_eq!(results.len(), SESSIONS);
+                for (s, r) in results.into_iter().enumerate() {
+                    rewards[s].push(r.reward);
+                    if r.terminated || r.truncated {
+                        let id = ids[s];
+                        assert!(matches!(c.request(RequestBody::Reset { session: id, seed: None, scenario_json: None }).await.unwrap().body, ResponseBody::Reset { .. }));
+                    }
+                }
+            }
+            c.close().await.unwrap();
+            (client, rewards)
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.push(t.await.unwrap());
+    }
+    srv.stop().await;
+    // Replay every session in-process: the same rewards, bit for bit, so no reply was lost
+    // or delivered to the wrong session.
+    for (client, rewards) in all {
+        for (s, seen) in rewards.iter().enumerate() {
+            let mut seed = (client * SESSIONS + s) as u64;
+            let (mut ep, _) = Episode::new(Scenario::preset("free-0").unwrap(), seed).unwrap();
+            for (k, r) in seen.iter().enumerate() {
+                let a = load_action(client, s, k);
+                let l = ep.step(&a).unwrap();
+                assert_eq!(l.reward.to_bits(), r.to_bits(), "client {client} session {s} step {k}");
+                if l.terminated || l.truncated {
+                    seed += 1;
+                    ep.reset(seed, None).unwrap();
+                }
+            }
+        }
+    }
+}
