@@ -29,6 +29,8 @@ enum Command {
     Eval(eval::Args),
     /// Serve sessions over zenoh until SIGINT or SIGTERM.
     Serve(serve::Args),
+    /// A plain zenoh router for servers and clients to meet at.
+    Router(serve::RouterArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -71,6 +73,7 @@ fn main() -> ExitCode {
         Command::Reference(args) => reference::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::Serve(args) => serve::run_cli(&args),
+        Command::Router(args) => serve::run_router(&args),
         Command::Bench { what: BenchWhat::Plant { json, seconds, params } } => bench::plant(json, seconds, params.as_deref()),
         Command::Bench { what: BenchWhat::Episode { json, seconds, scenario } } => bench::episode(json, seconds, scenario.as_deref()),
     };

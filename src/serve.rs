@@ -72,3 +72,32 @@ pub fn run_cli(args: &Args) -> Result<(), String> {
         run(cfg, shutdown).await
     })
 }
+
+/// Arguments of `excavator router`.
+#[derive(clap::Args)]
+pub struct RouterArgs {
+    /// Endpoint(s) to listen on (repeatable).
+    #[arg(long, required = true)]
+    listen: Vec<String>,
+    /// A full zenoh JSON5 config; --listen applies on top of it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+/// `excavator router`: a plain zenoh router (no sessions of its own) that servers and
+/// clients on other machines can meet at. Runs until SIGINT or SIGTERM.
+pub fn run_router(args: &RouterArgs) -> Result<(), String> {
+    let net = NetConfig { config_file: args.config.clone(), mode: Some("router".into()), listen: args.listen.clone(), connect: vec![], multicast: false };
+    let cfg = net.zenoh_config()?;
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(|e| e.to_string())?;
+    rt.block_on(async move {
+        let session = zenoh::open(cfg).await.map_err(|e| format!("zenoh open: {e}"))?;
+        eprintln!("excavator router: listening on {:?}", args.listen);
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).map_err(|e| e.to_string())?;
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+        session.close().await.map_err(|e| e.to_string())
+    })
+}

@@ -203,3 +203,107 @@ async fn load_8_clients_16_sessions_2000_steps_no_reply_lost_or_crossed() {
         }
     }
 }
+
+/// Waits until something accepts TCP connections on a `tcp/HOST:PORT` endpoint.
+fn wait_for_port(endpoint: &str) {
+    let addr = endpoint.trim_start_matches("tcp/");
+    for _ in 0..200 {
+        if std::net::TcpStream::connect(addr).is_ok() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    panic!("nothing listens on {endpoint}");
+}
+
+struct Child(std::process::Child);
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("kill").args(["-TERM", &self.0.id().to_string()]).status();
+        let _ = self.0.wait();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_reaches_the_server_through_a_router() {
+    let router = format!("tcp/127.0.0.1:{}", free_port());
+    let _r = Child(std::process::Command::new(env!("CARGO_BIN_EXE_excavator")).args(["router", "--listen", &router]).stderr(std::process::Stdio::null()).spawn().unwrap());
+    // Server and client both only connect to the router.
+    let cfg = ServeConfig { server_id: "via".into(), net: NetConfig { mode: Some("client".into()), connect: vec![router.clone()], ..Default::default() }, limits: Limits::default(), baseline: BaselineConfig::default() };
+    wait_for_port(&router);
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let t = tokio::spawn(run(cfg, async move {
+        let _ = rx.await;
+    }));
+    let srv = Running { stop: Some(tx), task: t, endpoint: router.clone() };
+    let net = NetConfig { mode: Some("client".into()), connect: vec![router], ..Default::default() };
+    let mut c = Client::connect(&net, "via", Duration::from_secs(5)).await.unwrap();
+    let mut ok = false;
+    for _ in 0..100 {
+        if let Ok(r) = c.request(RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: 1 }).await {
+            ok = matches!(r.body, ResponseBody::Created { .. });
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(ok, "session created through the router");
+    c.close().await.unwrap();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_user_password_auth_a_client_without_credentials_gets_no_session() {
+    let dir = std::env::temp_dir().join(format!("excavator-auth-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let dict = dir.join("credentials.txt");
+    std::fs::write(&dict, "trainer:s3cret\n").unwrap();
+    let server_cfg = dir.join("server.json5");
+    std::fs::write(&server_cfg, format!(r#"{{ transport: {{ auth: {{ usrpwd: {{ user: "srv", password: "srvpw", dictionary_file: {:?} }} }} }} }}"#, dict.display().to_string())).unwrap();
+    let client_cfg = dir.join("client.json5");
+    std::fs::write(&client_cfg, r#"{ transport: { auth: { usrpwd: { user: "trainer", password: "s3cret" } } } }"#).unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let cfg = ServeConfig {
+        server_id: "auth".into(),
+        net: NetConfig { config_file: Some(server_cfg), listen: vec![endpoint.clone()], ..Default::default() },
+        limits: Limits::default(),
+        baseline: BaselineConfig::default(),
+    };
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(run(cfg, async move {
+        let _ = rx.await;
+    }));
+    wait_for_port(&endpoint);
+    let create = RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: 0 };
+    // Without credentials: no reply, so no session.
+    let anon = NetConfig { connect: vec![endpoint.clone()], ..Default::default() };
+    let mut c = Client::connect(&anon, "auth", Duration::from_millis(800)).await.unwrap();
+    for _ in 0..3 {
+        assert!(c.request(create.clone()).await.is_err(), "a client without credentials must get no session");
+    }
+    c.close().await.unwrap();
+    // With credentials: a session.
+    let good = NetConfig { config_file: Some(client_cfg), connect: vec![endpoint], ..Default::default() };
+    let mut c = Client::connect(&good, "auth", Duration::from_secs(5)).await.unwrap();
+    let mut created = false;
+    for _ in 0..50 {
+        if let Ok(r) = c.request(create.clone()).await {
+            created = matches!(r.body, ResponseBody::Created { .. });
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(created, "a client with credentials gets a session");
+    c.close().await.unwrap();
+    let _ = tx.send(());
+    task.await.unwrap().unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_example_zenoh_configs_parse() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/zenoh");
+    for f in ["server-usrpwd.json5", "client-usrpwd.json5", "tls.json5", "router.json5"] {
+        zenoh::Config::from_file(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    }
+}
