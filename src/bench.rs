@@ -91,3 +91,142 @@ pub fn episode(json: bool, seconds: f64, scenario: Option<&str>) -> Result<(), S
     }
     Ok(())
 }
+
+/// `excavator bench serve`: step round trip against a bare zenoh query round trip in the
+/// same run, and batched stepping throughput, over loopback with multicast off.
+pub fn serve(json: bool, queries: usize) -> Result<(), String> {
+    use excavator_protocol::{ActionMode, BatchItem, RequestBody, ResponseBody};
+    use excavator_server::{run, Client, Limits, NetConfig, ServeConfig};
+    use std::time::Duration;
+    let free_port = || std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).map_err(|e| e.to_string());
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(|e| e.to_string())?;
+    rt.block_on(async move {
+        // Bare zenoh: an echo queryable in its own session.
+        let echo_ep = format!("tcp/127.0.0.1:{}", free_port()?);
+        let echo_net = NetConfig { listen: vec![echo_ep.clone()], ..Default::default() };
+        let echo = zenoh::open(echo_net.zenoh_config()?).await.map_err(|e| e.to_string())?;
+        let q = echo.declare_queryable("bench/echo").await.map_err(|e| e.to_string())?;
+        tokio::spawn(async move {
+            while let Ok(query) = q.recv_async().await {
+                let p = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let _ = query.reply("bench/echo", p).await;
+            }
+        });
+        // The excavator server.
+        let srv_ep = format!("tcp/127.0.0.1:{}", free_port()?);
+        let cfg = ServeConfig { server_id: "bench".into(), net: NetConfig { listen: vec![srv_ep.clone()], ..Default::default() }, limits: Limits::default(), baseline: Default::default() };
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(run(cfg, async move {
+            let _ = rx.await;
+        }));
+        let client_net = NetConfig { connect: vec![echo_ep, srv_ep], ..Default::default() };
+        let cs = zenoh::open(client_net.zenoh_config()?).await.map_err(|e| e.to_string())?;
+        let mut client = Client::connect(&client_net, "bench", Duration::from_secs(5)).await?;
+        for _ in 0..200 {
+            if client.request(RequestBody::Spec).await.is_ok() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let step_payload = excavator_protocol::encode(&excavator_protocol::Request { version: 1, id: 1, body: RequestBody::Step { session: [0; 16], action: vec![0.0; 3] } });
+        let bare = |n: usize| {
+            let cs = &cs;
+            let payload = step_payload.clone();
+            async move {
+                let mut rtts = Vec::with_capacity(n);
+                for _ in 0..n {
+                    let t0 = Instant::now();
+                    let replies = cs.get("bench/echo").payload(payload.clone()).await.map_err(|e| e.to_string())?;
+                    let r = replies.recv_async().await.map_err(|e| e.to_string())?;
+                    r.result().map_err(|_| "echo error".to_string())?;
+                    rtts.push(t0.elapsed().as_secs_f64());
+                }
+                Ok::<Vec<f64>, String>(rtts)
+            }
+        };
+        let session = match client.request(RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: 0 }).await?.body {
+            ResponseBody::Created { session, .. } => session,
+            other => return Err(format!("{other:?}")),
+        };
+        // Warm-up of both paths.
+        bare(200).await?;
+        let mut step_rtts = Vec::new();
+        let mut bare_rtts = Vec::new();
+        // Interleave blocks so that both see the same machine state.
+        for _ in 0..10 {
+            bare_rtts.extend(bare(queries / 10).await?);
+            for k in 0..queries / 10 {
+                let t0 = Instant::now();
+                let r = client.request(RequestBody::Step { session, action: vec![0.3 * ((k as f64) * 0.1).sin(), 0.2, -0.1] }).await?;
+                step_rtts.push(t0.elapsed().as_secs_f64());
+                if let ResponseBody::Step(s) = r.body {
+                    if s.terminated || s.truncated {
+                        client.request(RequestBody::Reset { session, seed: None, scenario_json: None }).await?;
+                    }
+                } else {
+                    client.request(RequestBody::Reset { session, seed: None, scenario_json: None }).await?;
+                }
+            }
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let bare_med = median(&mut bare_rtts);
+        let step_med = median(&mut step_rtts);
+        // Batched throughput.
+        let mut batch_rows = Vec::new();
+        for &n in &[1usize, 16, 64, 256] {
+            let mut ids = Vec::new();
+            for k in 0..n {
+                match client.request(RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: k as u64 }).await?.body {
+                    ResponseBody::Created { session, .. } => ids.push(session),
+                    other => return Err(format!("{other:?}")),
+                }
+            }
+            let rounds = (20_000 / n).clamp(50, 2000);
+            let t0 = Instant::now();
+            for r in 0..rounds {
+                let items = ids.iter().map(|id| BatchItem { session: *id, action: vec![0.3 * (r as f64 * 0.05).sin(), 0.2, -0.1] }).collect();
+                let resp = client.request(RequestBody::StepBatch { items }).await?;
+                if let ResponseBody::Batch(v) = resp.body {
+                    for (k, res) in v.iter().enumerate() {
+                        let done = match res {
+                            excavator_protocol::BatchResult::Ok(s) => s.terminated || s.truncated,
+                            excavator_protocol::BatchResult::Err(_) => true,
+                        };
+                        if done {
+                            client.request(RequestBody::Reset { session: ids[k], seed: None, scenario_json: None }).await?;
+                        }
+                    }
+                }
+            }
+            let secs = t0.elapsed().as_secs_f64();
+            batch_rows.push((n, rounds, (rounds * n) as f64 / secs, secs / rounds as f64));
+            for id in ids {
+                client.request(RequestBody::Close { session: id }).await?;
+            }
+        }
+        client.close().await?;
+        let _ = tx.send(());
+        server.await.map_err(|e| e.to_string())??;
+        if json {
+            let rows: Vec<String> = batch_rows.iter().map(|(n, r, sps, rtt)| format!("{{\"sessions\":{n},\"requests\":{r},\"env_steps_per_second\":{sps},\"request_rtt_s\":{rtt}}}")).collect();
+            println!(
+                "{{\"bench\":\"serve\",\"bare_rtt_median_s\":{bare_med},\"step_rtt_median_s\":{step_med},\"ratio\":{},\"queries\":{},\"batches\":[{}]}}",
+                step_med / bare_med,
+                step_rtts.len(),
+                rows.join(",")
+            );
+        } else {
+            println!("serve benchmark (loopback, multicast off, {} queries each, medians)", step_rtts.len());
+            println!("  bare zenoh query RTT   {:8.1} us", bare_med * 1e6);
+            println!("  step RTT               {:8.1} us   ({:.2}x bare)", step_med * 1e6, step_med / bare_med);
+            println!("  sessions/request   requests   env steps/s   request RTT");
+            for (n, r, sps, rtt) in &batch_rows {
+                println!("  {n:16} {r:10} {sps:13.0}   {:8.1} us", rtt * 1e6);
+            }
+        }
+        Ok(())
+    })
+}

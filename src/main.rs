@@ -52,6 +52,15 @@ enum BenchWhat {
         #[arg(long)]
         params: Option<PathBuf>,
     },
+    /// Step round trip over zenoh against a bare query, and batched throughput.
+    Serve {
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Sequential queries for each round-trip measurement.
+        #[arg(long, default_value_t = 5000)]
+        queries: usize,
+    },
     /// Episode steps (plant, reference, observation, reward) per second on one thread.
     Episode {
         /// Print one JSON object instead of a table.
@@ -76,6 +85,7 @@ fn main() -> ExitCode {
         Command::Router(args) => serve::run_router(&args),
         Command::Bench { what: BenchWhat::Plant { json, seconds, params } } => bench::plant(json, seconds, params.as_deref()),
         Command::Bench { what: BenchWhat::Episode { json, seconds, scenario } } => bench::episode(json, seconds, scenario.as_deref()),
+        Command::Bench { what: BenchWhat::Serve { json, queries } } => bench::serve(json, queries),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,6 +8,9 @@ use rand::rngs::StdRng;
 use rand::{RngCore, SeedableRng};
 use std::collections::HashMap;
 
+/// Batches of at least this many distinct sessions are stepped on all cores.
+const PARALLEL_BATCH: usize = 32;
+
 /// Server limits.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Limits {
@@ -255,15 +258,49 @@ impl Sessions {
             return err(ErrorKind::BatchTooLarge, format!("{} items, limit {}", items.len(), self.limits.max_batch));
         }
         let scale = self.limits.residual_scale;
-        ResponseBody::Batch(
-            items
+        let mut distinct: Vec<&SessionId> = items.iter().map(|it| &it.session).collect();
+        distinct.sort_unstable();
+        distinct.dedup();
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if distinct.len() < items.len() || items.len() < PARALLEL_BATCH || threads < 2 {
+            // Sequential: a session listed twice steps twice, in order.
+            let results = items
                 .iter()
                 .map(|it| match self.session(&it.session, now_s).and_then(|s| s.step(&it.action, scale)) {
                     Ok(r) => BatchResult::Ok(r),
                     Err(e) => BatchResult::Err(e),
                 })
-                .collect(),
-        )
+                .collect();
+            return ResponseBody::Batch(results);
+        }
+        // Distinct sessions: take them out of the table and step them on all cores.
+        let mut work: Vec<(usize, Option<Session>)> = items.iter().enumerate().map(|(k, it)| (k, self.sessions.remove(&it.session))).collect();
+        let mut results: Vec<Option<BatchResult>> = vec![None; items.len()];
+        let chunk = items.len().div_ceil(threads);
+        std::thread::scope(|scope| {
+            for (w, r) in work.chunks_mut(chunk).zip(results.chunks_mut(chunk)) {
+                scope.spawn(move || {
+                    for ((k, s), out) in w.iter_mut().zip(r.iter_mut()) {
+                        *out = Some(match s {
+                            Some(s) => {
+                                s.last_used_s = now_s;
+                                match s.step(&items[*k].action, scale) {
+                                    Ok(r) => BatchResult::Ok(r),
+                                    Err(e) => BatchResult::Err(e),
+                                }
+                            }
+                            None => BatchResult::Err(error_reply(ErrorKind::UnknownSession, "unknown session (never created, closed or reclaimed)")),
+                        });
+                    }
+                });
+            }
+        });
+        for (k, s) in work {
+            if let Some(s) = s {
+                self.sessions.insert(items[k].session, s);
+            }
+        }
+        ResponseBody::Batch(results.into_iter().map(|r| r.expect("every item answered")).collect())
     }
 
     fn on_close(&mut self, id: SessionId) -> ResponseBody {

@@ -12,6 +12,7 @@ use excavator_protocol::{decode_response, encode, Request, RequestBody, Response
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use zenoh::Wait;
 
 /// Key of a server's queryable.
 pub fn rpc_key(server_id: &str) -> String {
@@ -78,37 +79,52 @@ pub struct ServeConfig {
     pub baseline: BaselineConfig,
 }
 
-/// Runs the server until `shutdown` resolves. Each query is handled on the blocking pool
-/// (stepping never blocks the zenoh runtime); exactly one reply per query.
+/// Runs the server until `shutdown` resolves. Queries go from the zenoh callback to a pool
+/// of worker threads, one per core, which decode, step and reply (`Wait`), so stepping
+/// never blocks the zenoh runtime; exactly one reply per query.
 pub async fn run(cfg: ServeConfig, shutdown: impl std::future::Future<Output = ()>) -> Result<(), String> {
     if cfg.server_id.is_empty() || cfg.server_id.contains(['/', '*', '$', '?', '#']) {
         return Err(format!("invalid server id `{}`", cfg.server_id));
     }
     let session = zenoh::open(cfg.net.zenoh_config()?).await.map_err(|e| format!("zenoh open: {e}"))?;
     let key = rpc_key(&cfg.server_id);
-    let queryable = session.declare_queryable(&key).await.map_err(|e| format!("declare queryable {key}: {e}"))?;
-    let _token = session.liveliness().declare_token(alive_key(&cfg.server_id)).await.map_err(|e| format!("liveliness: {e}"))?;
     let sessions = Arc::new(Mutex::new(Sessions::new(cfg.server_id.clone(), cfg.limits.clone(), cfg.baseline.clone())));
     let start = Instant::now();
+    let (tx, rx) = std::sync::mpsc::channel::<zenoh::query::Query>();
+    let rx = Arc::new(Mutex::new(rx));
+    let workers = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let mut handles = Vec::new();
+    for w in 0..workers {
+        let rx = rx.clone();
+        let sessions = sessions.clone();
+        let key = key.clone();
+        let h = std::thread::Builder::new()
+            .name(format!("excavator-worker-{w}"))
+            .spawn(move || loop {
+                let next = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
+                let Ok(query) = next else { break };
+                let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let reply = {
+                    let mut s = sessions.lock().unwrap_or_else(|p| p.into_inner());
+                    s.handle_bytes(&payload, start.elapsed().as_secs_f64())
+                };
+                let _ = query.reply(&key, reply).wait();
+            })
+            .map_err(|e| e.to_string())?;
+        handles.push(h);
+    }
+    let queryable = session
+        .declare_queryable(&key)
+        .callback(move |query| {
+            let _ = tx.send(query);
+        })
+        .await
+        .map_err(|e| format!("declare queryable {key}: {e}"))?;
+    let _token = session.liveliness().declare_token(alive_key(&cfg.server_id)).await.map_err(|e| format!("liveliness: {e}"))?;
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
-            q = queryable.recv_async() => {
-                let Ok(query) = q else { break };
-                let sessions = sessions.clone();
-                let key = key.clone();
-                tokio::spawn(async move {
-                    let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                    let reply = tokio::task::spawn_blocking(move || {
-                        let mut s = sessions.lock().unwrap_or_else(|p| p.into_inner());
-                        s.handle_bytes(&payload, start.elapsed().as_secs_f64())
-                    })
-                    .await
-                    .unwrap_or_else(|_| Vec::new());
-                    let _ = query.reply(&key, reply).await;
-                });
-            }
             _ = tick.tick() => {
                 let now = start.elapsed().as_secs_f64();
                 if let Ok(mut s) = sessions.lock() {
@@ -117,6 +133,11 @@ pub async fn run(cfg: ServeConfig, shutdown: impl std::future::Future<Output = (
             }
             _ = &mut shutdown => break,
         }
+    }
+    // Undeclaring drops the callback and with it the sender: the workers finish.
+    queryable.undeclare().await.map_err(|e| format!("undeclare: {e}"))?;
+    for h in handles {
+        let _ = h.join();
     }
     session.close().await.map_err(|e| format!("zenoh close: {e}"))?;
     Ok(())

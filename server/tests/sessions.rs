@@ -170,3 +170,26 @@ fn reset_restarts_with_the_same_seed_and_a_new_scenario() {
     }
     assert_eq!(kind(&s.handle(req(4, RequestBody::Reset { session: id, seed: None, scenario_json: Some("nope".into()) }), 0.0)), ErrorKind::InvalidScenario);
 }
+
+#[test]
+fn a_large_batch_steps_in_parallel_and_matches_in_process_episodes() {
+    let mut s = server(Limits::default());
+    let n = 64;
+    let ids: Vec<SessionId> = (0..n).map(|k| create(&mut s, "free-p30", ActionMode::Direct, k as u64).0).collect();
+    let mut local: Vec<Episode> = (0..n).map(|k| Episode::new(Scenario::preset("free-p30").unwrap(), k as u64).unwrap().0).collect();
+    for step in 0..50 {
+        let items: Vec<BatchItem> = ids.iter().enumerate().map(|(k, id)| BatchItem { session: *id, action: vec![0.01 * k as f64 - 0.3, 0.5, -0.2 + 0.001 * step as f64] }).collect();
+        let results = match s.handle(req(step, RequestBody::StepBatch { items: items.clone() }), 0.0).body {
+            ResponseBody::Batch(v) => v,
+            other => panic!("{other:?}"),
+        };
+        for (k, r) in results.iter().enumerate() {
+            let l = local[k].step(&items[k].action).unwrap();
+            match r {
+                BatchResult::Ok(r) => assert_eq!(r.obs, l.obs.to_vec(), "session {k} step {step}"),
+                BatchResult::Err(e) => panic!("{e:?}"),
+            }
+        }
+    }
+    assert_eq!(s.len(), n, "every session is back in the table");
+}
