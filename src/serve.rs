@@ -39,6 +39,14 @@ pub struct Args {
     baseline: Option<PathBuf>,
 }
 
+/// Structured logs on stderr; `RUST_LOG` selects (default: info for the server, warn for
+/// zenoh).
+fn init_logs() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,excavator_server=info"));
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_ansi(ansi).with_writer(std::io::stderr).try_init();
+}
+
 /// Entry point: serves until SIGINT or SIGTERM.
 pub fn run_cli(args: &Args) -> Result<(), String> {
     if !(args.session_ttl.is_finite() && args.session_ttl > 0.0) {
@@ -58,6 +66,7 @@ pub fn run_cli(args: &Args) -> Result<(), String> {
         limits: Limits { max_sessions: args.max_sessions, session_ttl_s: args.session_ttl, ..Limits::default() },
         baseline,
     };
+    init_logs();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(|e| e.to_string())?;
     rt.block_on(async move {
         eprintln!("excavator serve: server id `{}`, listening on {:?}, key excavator/v1/{}/rpc", cfg.server_id, listen, cfg.server_id);

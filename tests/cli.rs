@@ -221,3 +221,14 @@ fn eval_seeds_run_randomised_plants() {
     assert_eq!(runs[1]["seed"], 2);
     assert_ne!(runs[0]["rms_vertical_error_cm"], runs[1]["rms_vertical_error_cm"], "randomised plants differ");
 }
+
+#[test]
+fn bench_serve_prints_json() {
+    let r = bin().args(["bench", "serve", "--json", "--queries", "200"]).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).expect("one JSON object");
+    assert!(v["bare_rtt_median_s"].as_f64().unwrap() > 0.0);
+    assert!(v["step_rtt_median_s"].as_f64().unwrap() > 0.0);
+    let sessions: Vec<u64> = v["batches"].as_array().unwrap().iter().map(|b| b["sessions"].as_u64().unwrap()).collect();
+    assert_eq!(sessions, [1, 16, 64, 256]);
+}

@@ -184,6 +184,12 @@ impl Sessions {
                 RequestBody::ListSessions => self.on_list(now_s),
             }
         };
+        match &body {
+            ResponseBody::Error(e) => tracing::debug!(id = req.id, kind = ?e.kind, message = %e.message, "request failed"),
+            ResponseBody::Created { .. } => tracing::info!(live = self.sessions.len(), "session created"),
+            ResponseBody::Closed => tracing::info!(live = self.sessions.len(), "session closed"),
+            _ => {}
+        }
         Response { version: PROTOCOL_VERSION, id: req.id, body }
     }
 

@@ -121,6 +121,7 @@ pub async fn run(cfg: ServeConfig, shutdown: impl std::future::Future<Output = (
         .await
         .map_err(|e| format!("declare queryable {key}: {e}"))?;
     let _token = session.liveliness().declare_token(alive_key(&cfg.server_id)).await.map_err(|e| format!("liveliness: {e}"))?;
+    tracing::info!(server_id = %cfg.server_id, key = %key, workers, max_sessions = cfg.limits.max_sessions, session_ttl_s = cfg.limits.session_ttl_s, "serving");
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     tokio::pin!(shutdown);
     loop {
@@ -128,12 +129,16 @@ pub async fn run(cfg: ServeConfig, shutdown: impl std::future::Future<Output = (
             _ = tick.tick() => {
                 let now = start.elapsed().as_secs_f64();
                 if let Ok(mut s) = sessions.lock() {
-                    s.reclaim(now);
+                    let n = s.reclaim(now);
+                    if n > 0 {
+                        tracing::info!(reclaimed = n, live = s.len(), "idle sessions reclaimed");
+                    }
                 }
             }
             _ = &mut shutdown => break,
         }
     }
+    tracing::info!(server_id = %cfg.server_id, "shutting down");
     // Undeclaring drops the callback and with it the sender: the workers finish.
     queryable.undeclare().await.map_err(|e| format!("undeclare: {e}"))?;
     for h in handles {
