@@ -2,9 +2,8 @@
 //! a [`Sessions`] table and one handler per protocol request (like tokio-rs/mini-redis).
 //! The zenoh transport (`excavator serve`) is built on top of [`Sessions::handle_bytes`].
 //!
-//! Status: the server issue is open: the session logic, the zenoh transport and a client
-//! exist; `excavator serve`, the load, remote and authentication tests and `bench serve`
-//! do not yet.
+//! Tests: `server/tests/sessions.rs` (handlers) and the root package's `tests/serve.rs`
+//! (over zenoh: bit-identical episodes, hostile bytes, load, router, authentication).
 #![warn(missing_docs)]
 
 pub mod sessions;
