@@ -307,3 +307,47 @@ fn the_example_zenoh_configs_parse() {
         zenoh::Config::from_file(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
     }
 }
+
+fn error_kind(r: &Response) -> ErrorKind {
+    match &r.body {
+        ResponseBody::Error(e) => e.kind,
+        other => panic!("expected an error, got {other:?}"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_error_kind_over_zenoh_and_ttl_and_cap() {
+    let srv = start("errs", Limits { max_sessions: 2, session_ttl_s: 1.0, ..Limits::default() }).await;
+    let mut c = srv.client("errs").await;
+    let create = |seed| RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed };
+    let id = match c.request(create(0)).await.unwrap().body {
+        ResponseBody::Created { session, .. } => session,
+        other => panic!("{other:?}"),
+    };
+    let step = |a: Vec<f64>| RequestBody::Step { session: id, action: a };
+    assert_eq!(error_kind(&c.request(step(vec![0.0])).await.unwrap()), ErrorKind::WrongActionLength);
+    assert_eq!(error_kind(&c.request(step(vec![f64::INFINITY, 0.0, 0.0])).await.unwrap()), ErrorKind::NonFiniteAction);
+    assert_eq!(error_kind(&c.request(step(vec![0.0, -2.0, 0.0])).await.unwrap()), ErrorKind::ActionOutOfRange);
+    assert_eq!(error_kind(&c.request(RequestBody::Step { session: [9; 16], action: vec![0.0; 3] }).await.unwrap()), ErrorKind::UnknownSession);
+    assert_eq!(error_kind(&c.request(RequestBody::CreateSession { scenario_json: "free-99".into(), mode: ActionMode::Direct, seed: 0 }).await.unwrap()), ErrorKind::InvalidScenario);
+    let old = encode(&Request { version: 0, id: 77, body: RequestBody::Spec });
+    let r = decode_response(&c.request_bytes(old).await.unwrap()).unwrap();
+    assert_eq!((r.id, error_kind(&r)), (77, ErrorKind::VersionMismatch));
+    // Cap: a second session fits, a third is refused.
+    assert!(matches!(c.request(create(1)).await.unwrap().body, ResponseBody::Created { .. }));
+    let r = c.request(create(2)).await.unwrap();
+    assert_eq!(error_kind(&r), ErrorKind::ServerFull);
+    assert!(matches!(&r.body, ResponseBody::Error(e) if e.message.contains("server full")));
+    // The first session still steps, then both go idle past the 1 s TTL and are reclaimed.
+    assert!(matches!(c.request(step(vec![0.0; 3])).await.unwrap().body, ResponseBody::Step(_)));
+    tokio::time::sleep(Duration::from_millis(2500)).await;
+    match c.request(RequestBody::ListSessions).await.unwrap().body {
+        ResponseBody::Sessions(v) => assert!(v.is_empty(), "idle sessions reclaimed: {v:?}"),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(error_kind(&c.request(step(vec![0.0; 3])).await.unwrap()), ErrorKind::UnknownSession);
+    // And there is room again.
+    assert!(matches!(c.request(create(3)).await.unwrap().body, ResponseBody::Created { .. }));
+    c.close().await.unwrap();
+    srv.stop().await;
+}
