@@ -16,14 +16,32 @@ struct Running {
     endpoint: String,
 }
 
+/// The tests here share two cores: run them one at a time so that none starves another.
+static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 async fn start(server_id: &str, limits: Limits) -> Running {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let cfg = ServeConfig { server_id: server_id.into(), net: NetConfig { listen: vec![endpoint.clone()], ..Default::default() }, limits, baseline: BaselineConfig::default() };
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(run(cfg, async move {
-        let _ = rx.await;
-    }));
-    Running { stop: Some(tx), task, endpoint }
+    // A port from the OS can be taken again before the server binds it: retry with another.
+    for _ in 0..5 {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let cfg = ServeConfig { server_id: server_id.into(), net: NetConfig { listen: vec![endpoint.clone()], ..Default::default() }, limits: limits.clone(), baseline: BaselineConfig::default() };
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(run(cfg, async move {
+            let _ = rx.await;
+        }));
+        let addr = endpoint.trim_start_matches("tcp/").to_string();
+        for _ in 0..100 {
+            if task.is_finished() || std::net::TcpStream::connect(&addr).is_ok() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        if task.is_finished() {
+            eprintln!("server on {endpoint} failed to start: {:?}", task.await);
+            continue;
+        }
+        return Running { stop: Some(tx), task, endpoint };
+    }
+    panic!("could not start a server");
 }
 
 impl Running {
@@ -49,6 +67,7 @@ impl Running {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_episode_over_zenoh_is_bit_identical_to_in_process() {
+    let _serial = SERIAL.lock().await;
     let srv = start("t1", Limits::default()).await;
     let mut c = srv.client("t1").await;
     let (id, obs0) = match c.request(RequestBody::CreateSession { scenario_json: "gravel-p30".into(), mode: ActionMode::Direct, seed: 11 }).await.unwrap().body {
@@ -73,6 +92,7 @@ async fn an_episode_over_zenoh_is_bit_identical_to_in_process() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_bytes_and_bad_requests_get_typed_replies_and_the_server_keeps_serving() {
+    let _serial = SERIAL.lock().await;
     let srv = start("t2", Limits::default()).await;
     let mut c = srv.client("t2").await;
     let (id, _) = match c.request(RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: 0 }).await.unwrap().body {
@@ -97,6 +117,7 @@ async fn bad_bytes_and_bad_requests_get_typed_replies_and_the_server_keeps_servi
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn excavator_serve_answers_and_stops_cleanly_on_sigterm() {
+    let _serial = SERIAL.lock().await;
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_excavator"))
@@ -128,6 +149,7 @@ fn load_action(client: usize, s: usize, k: usize) -> Vec<f64> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn load_8_clients_16_sessions_2000_steps_no_reply_lost_or_crossed() {
+    let _serial = SERIAL.lock().await;
     const CLIENTS: usize = 8;
     const SESSIONS: usize = 16;
     const STEPS: usize = 2000;
@@ -227,6 +249,7 @@ impl Drop for Child {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_reaches_the_server_through_a_router() {
+    let _serial = SERIAL.lock().await;
     let router = format!("tcp/127.0.0.1:{}", free_port());
     let _r = Child(std::process::Command::new(env!("CARGO_BIN_EXE_excavator")).args(["router", "--listen", &router]).stderr(std::process::Stdio::null()).spawn().unwrap());
     // Server and client both only connect to the router.
@@ -254,6 +277,7 @@ async fn a_client_reaches_the_server_through_a_router() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn with_user_password_auth_a_client_without_credentials_gets_no_session() {
+    let _serial = SERIAL.lock().await;
     let dir = std::env::temp_dir().join(format!("excavator-auth-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let dict = dir.join("credentials.txt");
@@ -317,6 +341,7 @@ fn error_kind(r: &Response) -> ErrorKind {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_error_kind_over_zenoh_and_ttl_and_cap() {
+    let _serial = SERIAL.lock().await;
     let srv = start("errs", Limits { max_sessions: 2, session_ttl_s: 1.0, ..Limits::default() }).await;
     let mut c = srv.client("errs").await;
     let create = |seed| RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed };

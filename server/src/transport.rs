@@ -53,7 +53,10 @@ impl NetConfig {
         } else if self.config_file.is_none() {
             set(&mut c, "mode", "\"peer\"".into())?;
         }
-        if !self.listen.is_empty() {
+        if !self.listen.is_empty() || self.config_file.is_none() {
+            // Without endpoints a peer would listen on a random port by default; a client of
+            // the server needs no listener, and a random one can collide with ports that
+            // other processes picked.
             set(&mut c, "listen/endpoints", serde_json::to_string(&self.listen).expect("strings"))?;
         }
         if !self.connect.is_empty() {
