@@ -1,0 +1,230 @@
+"""The wire format of ``protocol/WIRE.md`` (bincode 2: little-endian, fixed-width
+integers, ``u64`` lengths, ``u32`` enum indices, ``u8`` option tags), written from that
+page alone.
+
+Messages are plain Python values in the shape serde gives them in JSON, the same shape as
+``protocol/golden/vectors.json``:
+
+- a struct is a ``dict`` of its fields;
+- an enum variant without fields is its name (``"Spec"``);
+- a variant with fields is ``{"Name": {...}}``, a variant wrapping one value is
+  ``{"Name": value}``;
+- ``Option`` is ``None`` or the value, and a ``SessionId`` is a list of 16 ints.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+PROTOCOL_VERSION = 1
+MAX_MESSAGE_BYTES = 4 << 20
+
+
+class WireError(ValueError):
+    """Bytes that are not a valid message (malformed, truncated, trailing bytes, too large)."""
+
+
+# Schemas: primitives are strings; composites are tuples.
+U8, BOOL, U32, U64, F64, STR, SID = "u8", "bool", "u32", "u64", "f64", "str", "sid"
+
+
+def vec(t):
+    return ("vec", t)
+
+
+def opt(t):
+    return ("opt", t)
+
+
+def struct_(*fields):
+    return ("struct", fields)
+
+
+def enum(*variants):
+    """Variants: (name, None) | (name, struct_(...)) for fields | (name, ("newtype", T))."""
+    return ("enum", variants)
+
+
+def newtype(t):
+    return ("newtype", t)
+
+
+ACTION_MODE = enum(("Direct", None), ("Residual", None))
+ERROR_KIND = enum(
+    *[(n, None) for n in (
+        "UnknownSession", "WrongActionLength", "NonFiniteAction", "ActionOutOfRange", "VersionMismatch",
+        "ServerFull", "InvalidScenario", "MalformedMessage", "EpisodeOver", "BatchTooLarge",
+    )]
+)
+BATCH_ITEM = struct_(("session", SID), ("action", vec(F64)))
+REQUEST_BODY = enum(
+    ("Spec", None),
+    ("CreateSession", struct_(("scenario_json", STR), ("mode", ACTION_MODE), ("seed", U64))),
+    ("Reset", struct_(("session", SID), ("seed", opt(U64)), ("scenario_json", opt(STR)))),
+    ("Step", struct_(("session", SID), ("action", vec(F64)))),
+    ("StepBatch", struct_(("items", vec(BATCH_ITEM)))),
+    ("Close", struct_(("session", SID))),
+    ("ListSessions", None),
+)
+REQUEST = struct_(("version", U32), ("id", U64), ("body", REQUEST_BODY))
+STEP_REPLY = struct_(
+    ("obs", vec(F64)), ("reward", F64), ("terminated", BOOL), ("truncated", BOOL),
+    ("time_s", F64), ("vertical_error_m", F64), ("termination", STR),
+)
+ERROR_REPLY = struct_(("kind", ERROR_KIND), ("message", STR))
+FIELD = struct_(("name", STR), ("unit", STR), ("low", F64), ("high", F64))
+SPEC = struct_(
+    ("protocol_version", U32), ("server_id", STR), ("dt", F64), ("observation", vec(FIELD)),
+    ("action", vec(FIELD)), ("residual_scale", F64), ("max_sessions", U64), ("max_batch", U64),
+    ("max_message_bytes", U64), ("session_ttl_s", F64),
+)
+SESSION_INFO = struct_(("scenario", STR), ("mode", ACTION_MODE), ("steps", U64), ("idle_s", F64))
+BATCH_RESULT = enum(("Ok", newtype(STEP_REPLY)), ("Err", newtype(ERROR_REPLY)))
+RESPONSE_BODY = enum(
+    ("Spec", newtype(SPEC)),
+    ("Created", struct_(("session", SID), ("obs", vec(F64)))),
+    ("Reset", struct_(("obs", vec(F64)))),
+    ("Step", newtype(STEP_REPLY)),
+    ("Batch", newtype(vec(BATCH_RESULT))),
+    ("Closed", None),
+    ("Sessions", newtype(vec(SESSION_INFO))),
+    ("Error", newtype(ERROR_REPLY)),
+)
+RESPONSE = struct_(("version", U32), ("id", U64), ("body", RESPONSE_BODY))
+
+_FMT = {U8: "<B", U32: "<I", U64: "<Q", F64: "<d"}
+
+
+def _encode(t, v, out: bytearray) -> None:
+    if t in _FMT:
+        out += struct.pack(_FMT[t], v)
+    elif t == BOOL:
+        out.append(1 if v else 0)
+    elif t == STR:
+        b = v.encode("utf-8")
+        out += struct.pack("<Q", len(b)) + b
+    elif t == SID:
+        if len(v) != 16:
+            raise WireError(f"session id must have 16 bytes, got {len(v)}")
+        out += bytes(v)
+    elif t[0] == "vec":
+        out += struct.pack("<Q", len(v))
+        for x in v:
+            _encode(t[1], x, out)
+    elif t[0] == "opt":
+        if v is None:
+            out.append(0)
+        else:
+            out.append(1)
+            _encode(t[1], v, out)
+    elif t[0] == "struct":
+        for name, ft in t[1]:
+            _encode(ft, v[name], out)
+    elif t[0] == "enum":
+        name, payload = (v, None) if isinstance(v, str) else next(iter(v.items()))
+        for i, (vn, vt) in enumerate(t[1]):
+            if vn == name:
+                out += struct.pack("<I", i)
+                if vt is not None:
+                    _encode(vt[1] if vt[0] == "newtype" else vt, payload, out)
+                return
+        raise WireError(f"unknown variant {name!r}")
+    else:
+        raise TypeError(t)
+
+
+class _Reader:
+    def __init__(self, b: bytes):
+        self.b, self.pos = b, 0
+
+    def take(self, n: int) -> bytes:
+        if n < 0 or self.pos + n > len(self.b):
+            raise WireError(f"message ends early: need {n} bytes at offset {self.pos}, have {len(self.b) - self.pos}")
+        s = self.b[self.pos:self.pos + n]
+        self.pos += n
+        return s
+
+
+def _decode(t, r: _Reader) -> Any:
+    if t in _FMT:
+        return struct.unpack(_FMT[t], r.take(struct.calcsize(_FMT[t])))[0]
+    if t == BOOL:
+        x = r.take(1)[0]
+        if x > 1:
+            raise WireError(f"invalid bool {x}")
+        return x == 1
+    if t == STR:
+        n = _decode(U64, r)
+        try:
+            return r.take(_length(n)).decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise WireError(f"invalid UTF-8: {e}") from None
+    if t == SID:
+        return list(r.take(16))
+    kind = t[0]
+    if kind == "vec":
+        n = _length(_decode(U64, r))
+        return [_decode(t[1], r) for _ in range(n)]
+    if kind == "opt":
+        tag = r.take(1)[0]
+        if tag == 0:
+            return None
+        if tag == 1:
+            return _decode(t[1], r)
+        raise WireError(f"invalid option tag {tag}")
+    if kind == "struct":
+        return {name: _decode(ft, r) for name, ft in t[1]}
+    if kind == "enum":
+        i = _decode(U32, r)
+        if i >= len(t[1]):
+            raise WireError(f"unknown variant index {i}")
+        name, vt = t[1][i]
+        if vt is None:
+            return name
+        return {name: _decode(vt[1] if vt[0] == "newtype" else vt, r)}
+    raise TypeError(t)
+
+
+def _length(n: int) -> int:
+    if n > MAX_MESSAGE_BYTES:
+        raise WireError(f"length prefix {n} exceeds the {MAX_MESSAGE_BYTES}-byte limit")
+    return n
+
+
+def _encode_msg(schema, msg) -> bytes:
+    out = bytearray()
+    _encode(schema, msg, out)
+    if len(out) > MAX_MESSAGE_BYTES:
+        raise WireError(f"message of {len(out)} bytes exceeds the limit")
+    return bytes(out)
+
+
+def _decode_msg(schema, b: bytes):
+    if len(b) > MAX_MESSAGE_BYTES:
+        raise WireError(f"message of {len(b)} bytes exceeds the {MAX_MESSAGE_BYTES}-byte limit")
+    r = _Reader(bytes(b))
+    v = _decode(schema, r)
+    if r.pos != len(b):
+        raise WireError(f"{len(b) - r.pos} trailing bytes after the message")
+    return v
+
+
+def encode_request(msg: dict) -> bytes:
+    """Encodes a ``Request`` given as its JSON-shaped dict."""
+    return _encode_msg(REQUEST, msg)
+
+
+def decode_request(b: bytes) -> dict:
+    """Decodes a ``Request``; raises ``WireError`` on invalid bytes."""
+    return _decode_msg(REQUEST, b)
+
+
+def encode_response(msg: dict) -> bytes:
+    """Encodes a ``Response`` given as its JSON-shaped dict."""
+    return _encode_msg(RESPONSE, msg)
+
+
+def decode_response(b: bytes) -> dict:
+    """Decodes a ``Response``; raises ``WireError`` on invalid bytes."""
+    return _decode_msg(RESPONSE, b)
