@@ -7,6 +7,7 @@
 //! Each cylinder length depends on its own joint angle only, so the Jacobian is diagonal.
 
 use crate::error::ParamError;
+use crate::mechanics::rot;
 use crate::params::{ActuatorParams, LinkageParams, LINK_NAMES};
 
 /// The cylinder mounting geometry with the link lengths it needs.
@@ -21,10 +22,6 @@ pub struct Linkage {
     range: [[f64; 2]; 3],
 }
 
-#[inline(always)]
-fn rot(c: f64, s: f64, v: [f64; 2]) -> [f64; 2] {
-    [c * v[0] - s * v[1], s * v[0] + c * v[1]]
-}
 
 impl Linkage {
     /// Builds the geometry and finds the joint range of each stroke. Fails if a cylinder
