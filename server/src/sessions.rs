@@ -44,6 +44,9 @@ pub struct Sessions {
     limits: Limits,
     baseline: BaselineConfig,
     sessions: HashMap<SessionId, Session>,
+    /// A lower bound on the oldest `last_used_s` of the table (sessions only get newer or
+    /// leave), so `reclaim` scans only when something may have expired.
+    oldest_use_s: f64,
     ids: StdRng,
 }
 
@@ -53,6 +56,10 @@ fn err(kind: ErrorKind, message: impl Into<String>) -> ResponseBody {
 
 fn error_reply(kind: ErrorKind, message: impl Into<String>) -> ErrorReply {
     ErrorReply { kind, message: message.into() }
+}
+
+fn unknown_session() -> ErrorReply {
+    error_reply(ErrorKind::UnknownSession, "unknown session (never created, closed or reclaimed)")
 }
 
 /// Parses `scenario_json`: empty = default, a preset name, or a JSON `Scenario`.
@@ -137,7 +144,7 @@ impl Session {
 impl Sessions {
     /// An empty table. Session ids come from an OS-seeded CSPRNG.
     pub fn new(server_id: impl Into<String>, limits: Limits, baseline: BaselineConfig) -> Self {
-        Self { server_id: server_id.into(), limits, baseline, sessions: HashMap::new(), ids: StdRng::from_os_rng() }
+        Self { server_id: server_id.into(), limits, baseline, sessions: HashMap::new(), oldest_use_s: f64::INFINITY, ids: StdRng::from_os_rng() }
     }
 
     /// Number of live sessions.
@@ -153,8 +160,12 @@ impl Sessions {
     /// Drops sessions idle for longer than the TTL at time `now_s`; returns how many.
     pub fn reclaim(&mut self, now_s: f64) -> usize {
         let ttl = self.limits.session_ttl_s;
+        if now_s - self.oldest_use_s <= ttl {
+            return 0;
+        }
         let before = self.sessions.len();
         self.sessions.retain(|_, s| now_s - s.last_used_s <= ttl);
+        self.oldest_use_s = self.sessions.values().map(|s| s.last_used_s).fold(f64::INFINITY, f64::min);
         before - self.sessions.len()
     }
 
@@ -228,6 +239,7 @@ impl Sessions {
                     }
                 }
                 self.sessions.insert(id, s);
+                self.oldest_use_s = self.oldest_use_s.min(now_s);
                 ResponseBody::Created { session: id, obs }
             }
             Err(e) => ResponseBody::Error(e),
@@ -235,7 +247,7 @@ impl Sessions {
     }
 
     fn session(&mut self, id: &SessionId, now_s: f64) -> Result<&mut Session, ErrorReply> {
-        let s = self.sessions.get_mut(id).ok_or_else(|| error_reply(ErrorKind::UnknownSession, "unknown session (never created, closed or reclaimed)"))?;
+        let s = self.sessions.get_mut(id).ok_or_else(unknown_session)?;
         s.last_used_s = now_s;
         Ok(s)
     }
@@ -295,7 +307,7 @@ impl Sessions {
                                     Err(e) => BatchResult::Err(e),
                                 }
                             }
-                            None => BatchResult::Err(error_reply(ErrorKind::UnknownSession, "unknown session (never created, closed or reclaimed)")),
+                            None => BatchResult::Err(unknown_session()),
                         });
                     }
                 });
@@ -312,7 +324,7 @@ impl Sessions {
     fn on_close(&mut self, id: SessionId) -> ResponseBody {
         match self.sessions.remove(&id) {
             Some(_) => ResponseBody::Closed,
-            None => err(ErrorKind::UnknownSession, "unknown session (never created, closed or reclaimed)"),
+            None => ResponseBody::Error(unknown_session()),
         }
     }
 
