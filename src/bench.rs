@@ -95,7 +95,7 @@ pub fn episode(json: bool, seconds: f64, scenario: Option<&str>) -> Result<(), S
 /// `excavator bench serve`: step round trip against a bare zenoh query round trip in the
 /// same run, and batched stepping throughput, over loopback with multicast off.
 pub fn serve(json: bool, queries: usize) -> Result<(), String> {
-    use excavator_protocol::{ActionMode, BatchItem, RequestBody, ResponseBody};
+    use excavator_protocol::{ActionMode, BatchOp, RequestBody, ResponseBody};
     use excavator_server::{run, Client, Limits, NetConfig, ServeConfig};
     use std::time::Duration;
     let free_port = || std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).map_err(|e| e.to_string());
@@ -186,23 +186,33 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
             }
             let rounds = (20_000 / n).clamp(50, 2000);
             let t0 = Instant::now();
+            // Episodes that end are reset inside the next batch (a vector env's autoreset),
+            // so every round is one round trip.
+            let mut done = vec![false; n];
+            let mut steps = 0usize;
             for r in 0..rounds {
-                let items = ids.iter().map(|id| BatchItem { session: *id, action: vec![0.3 * (r as f64 * 0.05).sin(), 0.2, -0.1] }).collect();
-                let resp = client.request(RequestBody::StepBatch { items }).await?;
-                if let ResponseBody::Batch(v) = resp.body {
-                    for (k, res) in v.iter().enumerate() {
-                        let done = match res {
-                            excavator_protocol::BatchResult::Ok(s) => s.terminated || s.truncated,
-                            excavator_protocol::BatchResult::Err(_) => true,
-                        };
-                        if done {
-                            client.request(RequestBody::Reset { session: ids[k], seed: None, scenario_json: None }).await?;
+                let ops = ids
+                    .iter()
+                    .zip(&done)
+                    .map(|(id, &d)| if d { BatchOp::Reset { session: *id, seed: None, scenario_json: None } } else { BatchOp::Step { session: *id, action: vec![0.3 * (r as f64 * 0.05).sin(), 0.2, -0.1] } })
+                    .collect();
+                let resp = client.request(RequestBody::Batch { ops }).await?;
+                match resp.body {
+                    ResponseBody::Batch(v) if v.len() == n => {
+                        steps += v.iter().filter(|r| matches!(r, excavator_protocol::BatchResult::Ok(_))).count();
+                        for (d, res) in done.iter_mut().zip(&v) {
+                            *d = match res {
+                                excavator_protocol::BatchResult::Ok(s) => s.terminated || s.truncated,
+                                excavator_protocol::BatchResult::Reset { .. } => false,
+                                excavator_protocol::BatchResult::Err(e) => return Err(format!("batch item failed: {e:?}")),
+                            };
                         }
                     }
+                    other => return Err(format!("unexpected reply {other:?}")),
                 }
             }
             let secs = t0.elapsed().as_secs_f64();
-            batch_rows.push((n, rounds, (rounds * n) as f64 / secs, secs / rounds as f64));
+            batch_rows.push((n, rounds, steps as f64 / secs, secs / rounds as f64));
             for id in ids {
                 client.request(RequestBody::Close { session: id }).await?;
             }

@@ -71,7 +71,7 @@ async fn an_episode_over_zenoh_is_bit_identical_to_in_process() {
     let srv = start("t1", Limits::default()).await;
     let mut c = srv.client("t1").await;
     let (id, obs0) = match c.request(RequestBody::CreateSession { scenario_json: "gravel-p30".into(), mode: ActionMode::Direct, seed: 11 }).await.unwrap().body {
-        ResponseBody::Created { session, obs } => (session, obs),
+        ResponseBody::Created { session, obs, .. } => (session, obs),
         other => panic!("{other:?}"),
     };
     let (mut ep, local0) = Episode::new(Scenario::preset("gravel-p30").unwrap(), 11).unwrap();
@@ -96,7 +96,7 @@ async fn bad_bytes_and_bad_requests_get_typed_replies_and_the_server_keeps_servi
     let srv = start("t2", Limits::default()).await;
     let mut c = srv.client("t2").await;
     let (id, _) = match c.request(RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Direct, seed: 0 }).await.unwrap().body {
-        ResponseBody::Created { session, obs } => (session, obs),
+        ResponseBody::Created { session, obs, .. } => (session, obs),
         other => panic!("{other:?}"),
     };
     // Random bytes, a truncated message, a length prefix claiming 2^60 elements.
@@ -184,7 +184,7 @@ async fn load_8_clients_16_sessions_2000_steps_no_reply_lost_or_crossed() {
                     match c.request(RequestBody::StepBatch { items }).await.unwrap().body {
                         ResponseBody::Batch(v) => v.into_iter().map(|r| match r {
                             BatchResult::Ok(r) => r,
-                            BatchResult::Err(e) => panic!("{e:?}"),
+                            other => panic!("{other:?}"),
                         }).collect(),
                         other => panic!("{other:?}"),
                     }

@@ -86,6 +86,33 @@ pub enum RequestBody {
     },
     /// The server's sessions (ids are not listed: only their count and ages).
     ListSessions,
+    /// Steps and resets of many sessions in one message (a vector environment's
+    /// autoreset); the reply is a [`ResponseBody::Batch`] with one result per op, in order.
+    Batch {
+        /// The operations.
+        ops: Vec<BatchOp>,
+    },
+}
+
+/// One operation of a [`RequestBody::Batch`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum BatchOp {
+    /// One control period of a session (as [`RequestBody::Step`]).
+    Step {
+        /// Session.
+        session: SessionId,
+        /// Action, three values.
+        action: Vec<f64>,
+    },
+    /// A new episode of a session (as [`RequestBody::Reset`]).
+    Reset {
+        /// Session.
+        session: SessionId,
+        /// New seed (else the session's next seed).
+        seed: Option<u64>,
+        /// New scenario (JSON or preset name; else the session's).
+        scenario_json: Option<String>,
+    },
 }
 
 /// One element of a batch.
@@ -119,11 +146,15 @@ pub enum ResponseBody {
         session: SessionId,
         /// First observation.
         obs: Vec<f64>,
+        /// The episode's task.
+        task: TaskInfo,
     },
     /// Reply to [`RequestBody::Reset`]: the first observation.
     Reset {
         /// First observation.
         obs: Vec<f64>,
+        /// The episode's task.
+        task: TaskInfo,
     },
     /// Reply to [`RequestBody::Step`].
     Step(StepReply),
@@ -144,6 +175,30 @@ pub enum BatchResult {
     Ok(StepReply),
     /// Why this item failed (the others are unaffected).
     Err(ErrorReply),
+    /// A reset op's new episode.
+    Reset {
+        /// First observation.
+        obs: Vec<f64>,
+        /// The episode's task.
+        task: TaskInfo,
+    },
+}
+
+/// What an episode is about: enough to draw it and to label results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskInfo {
+    /// Scenario name.
+    pub scenario: String,
+    /// Whether the bucket scrapes soil (else free space).
+    pub contact: bool,
+    /// Start of the task line (x forward, y up, boom foot at the origin), m.
+    pub line_start_m: Vec<f64>,
+    /// End of the task line, m.
+    pub line_end_m: Vec<f64>,
+    /// Arm pin, bucket pin and tooth tip at the start (x, y each), m.
+    pub pins_m: Vec<f64>,
+    /// Episode length if nothing ends it early, s.
+    pub duration_s: f64,
 }
 
 /// Result of a step.
@@ -163,6 +218,13 @@ pub struct StepReply {
     pub vertical_error_m: f64,
     /// Why the episode terminated (empty if it did not).
     pub termination: String,
+    /// Reference minus true joint angles (boom, arm, bucket), rad.
+    pub joint_error_rad: Vec<f64>,
+    /// Valve commands applied in this step (in residual mode: TDCSA-ISS plus the scaled
+    /// residual, clipped to [-1, 1]).
+    pub command: Vec<f64>,
+    /// Arm pin, bucket pin and tooth tip after the step (x, y each), m.
+    pub pins_m: Vec<f64>,
 }
 
 /// One session in [`ResponseBody::Sessions`].

@@ -8,7 +8,11 @@ fn sid(b: u8) -> SessionId {
 }
 
 fn step_reply() -> StepReply {
-    StepReply { obs: vec![0.5, -1.25], reward: -0.75, terminated: false, truncated: true, time_s: 9.0, vertical_error_m: 0.01, termination: String::new() }
+    StepReply { obs: vec![0.5, -1.25], reward: -0.75, terminated: false, truncated: true, time_s: 9.0, vertical_error_m: 0.01, termination: String::new(), joint_error_rad: vec![0.001, -0.002, 0.0], command: vec![0.3, -0.5, 1.0], pins_m: vec![3.0, 4.0, 6.0, 1.5, 6.5, 0.25] }
+}
+
+fn task_info() -> TaskInfo {
+    TaskInfo { scenario: "free-0".into(), contact: false, line_start_m: vec![8.0, -1.0], line_end_m: vec![4.0, -1.0], pins_m: vec![3.0, 4.0, 8.5, 1.0, 8.0, -1.0], duration_s: 9.0 }
 }
 
 /// One message of every kind, with a name.
@@ -24,6 +28,10 @@ fn examples() -> Vec<(&'static str, Msg)> {
         ("request_close", req(6, RequestBody::Close { session: sid(3) })),
         ("request_list", req(7, RequestBody::ListSessions)),
         (
+            "request_batch",
+            req(8, RequestBody::Batch { ops: vec![BatchOp::Step { session: sid(1), action: vec![0.0, 0.5, -0.5] }, BatchOp::Reset { session: sid(2), seed: None, scenario_json: Some("free-p30".into()) }] }),
+        ),
+        (
             "response_spec",
             resp(1, ResponseBody::Spec(Spec {
                 protocol_version: PROTOCOL_VERSION,
@@ -38,10 +46,10 @@ fn examples() -> Vec<(&'static str, Msg)> {
                 session_ttl_s: 300.0,
             })),
         ),
-        ("response_created", resp(2, ResponseBody::Created { session: sid(0x5a), obs: vec![1.0, 2.0] })),
-        ("response_reset", resp(3, ResponseBody::Reset { obs: vec![0.25] })),
+        ("response_created", resp(2, ResponseBody::Created { session: sid(0x5a), obs: vec![1.0, 2.0], task: task_info() })),
+        ("response_reset", resp(3, ResponseBody::Reset { obs: vec![0.25], task: task_info() })),
         ("response_step", resp(4, ResponseBody::Step(step_reply()))),
-        ("response_batch", resp(5, ResponseBody::Batch(vec![BatchResult::Ok(step_reply()), BatchResult::Err(ErrorReply { kind: ErrorKind::UnknownSession, message: "no such session".into() })]))),
+        ("response_batch", resp(5, ResponseBody::Batch(vec![BatchResult::Ok(step_reply()), BatchResult::Err(ErrorReply { kind: ErrorKind::UnknownSession, message: "no such session".into() }), BatchResult::Reset { obs: vec![0.5], task: task_info() }]))),
         ("response_closed", resp(6, ResponseBody::Closed)),
         ("response_sessions", resp(7, ResponseBody::Sessions(vec![SessionInfo { scenario: "free-0".into(), mode: ActionMode::Direct, steps: 12, idle_s: 0.5 }]))),
         ("response_error", resp(8, ResponseBody::Error(ErrorReply { kind: ErrorKind::WrongActionLength, message: "action must have 3 elements, got 2".into() }))),
@@ -169,7 +177,7 @@ proptest! {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 20_000, failure_persistence: None, ..ProptestConfig::default() })]
     #[test]
-    fn mutated_valid_messages_never_panic(idx in 0usize..15, pos in 0usize..400, byte in any::<u8>(), cut in 0usize..400) {
+    fn mutated_valid_messages_never_panic(idx in 0usize..16, pos in 0usize..400, byte in any::<u8>(), cut in 0usize..400) {
         let ex = examples();
         let mut b = bytes_of(&ex[idx % ex.len()].1);
         if !b.is_empty() {

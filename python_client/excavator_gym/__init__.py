@@ -1,5 +1,21 @@
-"""Python client of the excavator simulation server (see ``protocol/WIRE.md``)."""
+"""Python client of the excavator simulation server: Gymnasium environments over zenoh.
 
+- :class:`ExcavatorEnv` (``gymnasium.make("excavator_gym/StraightLine-v0", ...)``) and
+  :class:`ExcavatorVectorEnv` (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``);
+- ``python -m excavator_gym.compare``, ``python -m excavator_gym.train_residual`` and
+  ``python -m excavator_gym.bench``;
+- the wire codec of ``protocol/WIRE.md`` (:mod:`excavator_gym.wire`).
+"""
+
+import gymnasium
+
+from .errors import (
+    ExcavatorError,
+    InvalidAction,
+    ProtocolError,
+    ServerError,
+    ServerUnavailable,
+)
 from .wire import (
     MAX_MESSAGE_BYTES,
     PROTOCOL_VERSION,
@@ -9,10 +25,29 @@ from .wire import (
     encode_request,
     encode_response,
 )
+from .env import ExcavatorEnv
+from .vector import ExcavatorVectorEnv
+
+ENV_ID = "excavator_gym/StraightLine-v0"
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="excavator_gym.env:ExcavatorEnv",
+        vector_entry_point="excavator_gym.vector:ExcavatorVectorEnv",
+    )
 
 __all__ = [
+    "ENV_ID",
+    "ExcavatorEnv",
+    "ExcavatorError",
+    "ExcavatorVectorEnv",
+    "InvalidAction",
     "MAX_MESSAGE_BYTES",
     "PROTOCOL_VERSION",
+    "ProtocolError",
+    "ServerError",
+    "ServerUnavailable",
     "WireError",
     "decode_request",
     "decode_response",

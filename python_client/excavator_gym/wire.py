@@ -58,6 +58,10 @@ ERROR_KIND = enum(
     )]
 )
 BATCH_ITEM = struct_(("session", SID), ("action", vec(F64)))
+BATCH_OP = enum(
+    ("Step", struct_(("session", SID), ("action", vec(F64)))),
+    ("Reset", struct_(("session", SID), ("seed", opt(U64)), ("scenario_json", opt(STR)))),
+)
 REQUEST_BODY = enum(
     ("Spec", None),
     ("CreateSession", struct_(("scenario_json", STR), ("mode", ACTION_MODE), ("seed", U64))),
@@ -66,11 +70,17 @@ REQUEST_BODY = enum(
     ("StepBatch", struct_(("items", vec(BATCH_ITEM)))),
     ("Close", struct_(("session", SID))),
     ("ListSessions", None),
+    ("Batch", struct_(("ops", vec(BATCH_OP)))),
 )
 REQUEST = struct_(("version", U32), ("id", U64), ("body", REQUEST_BODY))
 STEP_REPLY = struct_(
     ("obs", vec(F64)), ("reward", F64), ("terminated", BOOL), ("truncated", BOOL),
     ("time_s", F64), ("vertical_error_m", F64), ("termination", STR),
+    ("joint_error_rad", vec(F64)), ("command", vec(F64)), ("pins_m", vec(F64)),
+)
+TASK_INFO = struct_(
+    ("scenario", STR), ("contact", BOOL), ("line_start_m", vec(F64)), ("line_end_m", vec(F64)),
+    ("pins_m", vec(F64)), ("duration_s", F64),
 )
 ERROR_REPLY = struct_(("kind", ERROR_KIND), ("message", STR))
 FIELD = struct_(("name", STR), ("unit", STR), ("low", F64), ("high", F64))
@@ -80,11 +90,15 @@ SPEC = struct_(
     ("max_message_bytes", U64), ("session_ttl_s", F64),
 )
 SESSION_INFO = struct_(("scenario", STR), ("mode", ACTION_MODE), ("steps", U64), ("idle_s", F64))
-BATCH_RESULT = enum(("Ok", newtype(STEP_REPLY)), ("Err", newtype(ERROR_REPLY)))
+BATCH_RESULT = enum(
+    ("Ok", newtype(STEP_REPLY)),
+    ("Err", newtype(ERROR_REPLY)),
+    ("Reset", struct_(("obs", vec(F64)), ("task", TASK_INFO))),
+)
 RESPONSE_BODY = enum(
     ("Spec", newtype(SPEC)),
-    ("Created", struct_(("session", SID), ("obs", vec(F64)))),
-    ("Reset", struct_(("obs", vec(F64)))),
+    ("Created", struct_(("session", SID), ("obs", vec(F64)), ("task", TASK_INFO))),
+    ("Reset", struct_(("obs", vec(F64)), ("task", TASK_INFO))),
     ("Step", newtype(STEP_REPLY)),
     ("Batch", newtype(vec(BATCH_RESULT))),
     ("Closed", None),

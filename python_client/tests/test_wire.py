@@ -23,7 +23,7 @@ def test_golden_vector_decodes_to_its_meaning_and_encodes_back(v):
 
 def test_every_message_kind_is_covered():
     names = {v["name"] for v in VECTORS}
-    assert len(names) == 15
+    assert len(names) == 16
     bodies = {next(iter(v["meaning"]["body"])) if isinstance(v["meaning"]["body"], dict) else v["meaning"]["body"] for v in VECTORS}
     assert bodies >= {"Spec", "CreateSession", "Reset", "Step", "StepBatch", "Close", "ListSessions", "Created", "Batch", "Closed", "Sessions", "Error"}
 

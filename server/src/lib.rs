@@ -9,5 +9,5 @@
 pub mod sessions;
 pub mod transport;
 
-pub use sessions::{Limits, Sessions};
+pub use sessions::{parse_scenario, Limits, Sessions};
 pub use transport::{run, Client, NetConfig, ServeConfig};

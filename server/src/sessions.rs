@@ -62,16 +62,51 @@ fn unknown_session() -> ErrorReply {
     error_reply(ErrorKind::UnknownSession, "unknown session (never created, closed or reclaimed)")
 }
 
-/// Parses `scenario_json`: empty = default, a preset name, or a JSON `Scenario`.
+/// Parses `scenario_json`: empty = default, a preset name, or a JSON object of `Scenario`
+/// fields. An object is merged field by field (recursively) over the default scenario, or
+/// over the preset named by its `"preset"` key, so `{"preset": "gravel-0", "payload_kg":
+/// 500, "line": {"incline_deg": 10}}` changes just those fields. An object whose `mode` tag
+/// differs from the base's (the contact mode) replaces it instead of merging.
 pub fn parse_scenario(text: &str) -> Result<Scenario, ErrorReply> {
     let t = text.trim();
     if t.is_empty() {
         return Ok(Scenario::default());
     }
-    if t.starts_with('{') {
-        return serde_json::from_str(t).map_err(|e| error_reply(ErrorKind::InvalidScenario, format!("scenario JSON: {e}")));
+    if !t.starts_with('{') {
+        return Scenario::preset(t).map_err(|e| error_reply(ErrorKind::InvalidScenario, e.to_string()));
     }
-    Scenario::preset(t).map_err(|e| error_reply(ErrorKind::InvalidScenario, e.to_string()))
+    let bad = |m: String| error_reply(ErrorKind::InvalidScenario, m);
+    let mut over: serde_json::Value = serde_json::from_str(t).map_err(|e| bad(format!("scenario JSON: {e}")))?;
+    let base = match over.as_object_mut().and_then(|o| o.remove("preset")) {
+        None => Scenario::default(),
+        Some(serde_json::Value::String(name)) => Scenario::preset(&name).map_err(|e| bad(e.to_string()))?,
+        Some(other) => return Err(bad(format!("scenario JSON: `preset` must be a preset name, got {other}"))),
+    };
+    let mut merged = serde_json::to_value(&base).map_err(|e| bad(format!("scenario JSON: {e}")))?;
+    merge(&mut merged, over);
+    serde_json::from_value(merged).map_err(|e| bad(format!("scenario JSON: {e}")))
+}
+
+fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+    use serde_json::Value;
+    match (base, over) {
+        (Value::Object(b), Value::Object(o)) => {
+            let retag = matches!((b.get("mode"), o.get("mode")), (Some(x), Some(y)) if x != y);
+            if retag {
+                *b = o;
+                return;
+            }
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
 }
 
 fn task_error(e: TaskError) -> ErrorReply {
@@ -84,7 +119,15 @@ fn task_error(e: TaskError) -> ErrorReply {
     }
 }
 
-fn step_reply(r: StepResult) -> StepReply {
+fn flat(pins: excavator_env::mechanics::Pins) -> Vec<f64> {
+    vec![pins.arm_pin[0], pins.arm_pin[1], pins.bucket_pin[0], pins.bucket_pin[1], pins.tip[0], pins.tip[1]]
+}
+
+fn current_pins(e: &Episode) -> Vec<f64> {
+    flat(e.plant().front().pins(&e.plant().state().mech.q))
+}
+
+fn step_reply(r: StepResult, command: [f64; 3], e: &Episode) -> StepReply {
     StepReply {
         obs: r.obs.to_vec(),
         reward: r.reward,
@@ -93,18 +136,37 @@ fn step_reply(r: StepResult) -> StepReply {
         time_s: r.info.time_s,
         vertical_error_m: r.info.vertical_error_m,
         termination: r.info.termination.unwrap_or_default(),
+        joint_error_rad: r.info.joint_error_rad.to_vec(),
+        command: command.to_vec(),
+        pins_m: current_pins(e),
+    }
+}
+
+/// The task of the episode `e` has just started.
+fn task_info(e: &Episode) -> TaskInfo {
+    let r = e.reference();
+    let sc = e.scenario();
+    let len = sc.line.length_m;
+    TaskInfo {
+        scenario: sc.name.clone(),
+        contact: !matches!(sc.contact, excavator_env::task::Contact::FreeSpace),
+        line_start_m: r.start.to_vec(),
+        line_end_m: vec![r.start[0] + len * r.direction[0], r.start[1] + len * r.direction[1]],
+        pins_m: current_pins(e),
+        duration_s: (r.points.len() - 1) as f64 * r.dt,
     }
 }
 
 impl Session {
-    fn new(scenario: Scenario, mode: ActionMode, seed: u64, baseline: &BaselineConfig, now_s: f64) -> Result<(Self, Vec<f64>), ErrorReply> {
+    fn new(scenario: Scenario, mode: ActionMode, seed: u64, baseline: &BaselineConfig, now_s: f64) -> Result<(Self, Vec<f64>, TaskInfo), ErrorReply> {
         let dt = scenario.plant.integrator.control_period_s;
         let (episode, obs) = Episode::new(scenario, seed).map_err(task_error)?;
         let controller = match mode {
             ActionMode::Direct => None,
             ActionMode::Residual => Some(make("tdcsa-iss", baseline, dt).expect("known controller")),
         };
-        Ok((Self { episode, mode, controller, next_seed: seed.wrapping_add(1), last_used_s: now_s }, obs.to_vec()))
+        let task = task_info(&episode);
+        Ok((Self { episode, mode, controller, next_seed: seed.wrapping_add(1), last_used_s: now_s }, obs.to_vec(), task))
     }
 
     /// One step; the action is checked before anything changes.
@@ -127,18 +189,39 @@ impl Session {
                 [0, 1, 2].map(|i| (base[i] + residual_scale * a[i]).clamp(-1.0, 1.0))
             }
         };
-        self.episode.step(&u).map(step_reply).map_err(task_error)
+        let r = self.episode.step(&u).map_err(task_error)?;
+        Ok(step_reply(r, u, &self.episode))
     }
 
-    fn reset(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<Vec<f64>, ErrorReply> {
+    fn reset(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<(Vec<f64>, TaskInfo), ErrorReply> {
         let seed = seed.unwrap_or(self.next_seed);
         let obs = self.episode.reset(seed, scenario).map_err(task_error)?;
         if let Some(c) = &mut self.controller {
             c.reset();
         }
         self.next_seed = seed.wrapping_add(1);
-        Ok(obs.to_vec())
+        Ok((obs.to_vec(), task_info(&self.episode)))
     }
+
+    /// One batch op (a reset's scenario is parsed by the caller).
+    fn apply(&mut self, op: &Op<'_>, residual_scale: f64) -> BatchResult {
+        match op {
+            Op::Step(action) => match self.step(action, residual_scale) {
+                Ok(r) => BatchResult::Ok(r),
+                Err(e) => BatchResult::Err(e),
+            },
+            Op::Reset(seed, scenario) => match self.reset(*seed, scenario.clone()) {
+                Ok((obs, task)) => BatchResult::Reset { obs, task },
+                Err(e) => BatchResult::Err(e),
+            },
+        }
+    }
+}
+
+/// A batch operation after parsing.
+enum Op<'a> {
+    Step(&'a [f64]),
+    Reset(Option<u64>, Option<Scenario>),
 }
 
 impl Sessions {
@@ -190,7 +273,20 @@ impl Sessions {
                 RequestBody::CreateSession { scenario_json, mode, seed } => self.on_create(&scenario_json, mode, seed, now_s),
                 RequestBody::Reset { session, seed, scenario_json } => self.on_reset(session, seed, scenario_json, now_s),
                 RequestBody::Step { session, action } => self.on_step(session, &action, now_s),
-                RequestBody::StepBatch { items } => self.on_batch(&items, now_s),
+                RequestBody::StepBatch { items } => {
+                    let ops: Vec<(SessionId, Result<Op<'_>, ErrorReply>)> = items.iter().map(|it| (it.session, Ok(Op::Step(&it.action)))).collect();
+                    self.on_batch(ops, now_s)
+                }
+                RequestBody::Batch { ops } => {
+                    let ops: Vec<(SessionId, Result<Op<'_>, ErrorReply>)> = ops
+                        .iter()
+                        .map(|op| match op {
+                            BatchOp::Step { session, action } => (*session, Ok(Op::Step(action))),
+                            BatchOp::Reset { session, seed, scenario_json } => (*session, scenario_json.as_deref().map(parse_scenario).transpose().map(|sc| Op::Reset(*seed, sc))),
+                        })
+                        .collect();
+                    self.on_batch(ops, now_s)
+                }
                 RequestBody::Close { session } => self.on_close(session),
                 RequestBody::ListSessions => self.on_list(now_s),
             }
@@ -230,7 +326,7 @@ impl Sessions {
             Err(e) => return ResponseBody::Error(e),
         };
         match Session::new(scenario, mode, seed, &self.baseline, now_s) {
-            Ok((s, obs)) => {
+            Ok((s, obs, task)) => {
                 let mut id = [0u8; 16];
                 loop {
                     self.ids.fill_bytes(&mut id);
@@ -240,7 +336,7 @@ impl Sessions {
                 }
                 self.sessions.insert(id, s);
                 self.oldest_use_s = self.oldest_use_s.min(now_s);
-                ResponseBody::Created { session: id, obs }
+                ResponseBody::Created { session: id, obs, task }
             }
             Err(e) => ResponseBody::Error(e),
         }
@@ -258,7 +354,7 @@ impl Sessions {
             Err(e) => return ResponseBody::Error(e),
         };
         match self.session(&id, now_s).and_then(|s| s.reset(seed, scenario)) {
-            Ok(obs) => ResponseBody::Reset { obs },
+            Ok((obs, task)) => ResponseBody::Reset { obs, task },
             Err(e) => ResponseBody::Error(e),
         }
     }
@@ -271,51 +367,54 @@ impl Sessions {
         }
     }
 
-    fn on_batch(&mut self, items: &[BatchItem], now_s: f64) -> ResponseBody {
-        if items.len() > self.limits.max_batch {
-            return err(ErrorKind::BatchTooLarge, format!("{} items, limit {}", items.len(), self.limits.max_batch));
+    /// Steps and resets; each op succeeds or fails on its own. Batches of at least
+    /// [`PARALLEL_BATCH`] distinct sessions run on all cores.
+    fn on_batch(&mut self, ops: Vec<(SessionId, Result<Op<'_>, ErrorReply>)>, now_s: f64) -> ResponseBody {
+        if ops.len() > self.limits.max_batch {
+            return err(ErrorKind::BatchTooLarge, format!("{} items, limit {}", ops.len(), self.limits.max_batch));
         }
         let scale = self.limits.residual_scale;
-        let mut distinct: Vec<&SessionId> = items.iter().map(|it| &it.session).collect();
+        let mut distinct: Vec<&SessionId> = ops.iter().map(|(id, _)| id).collect();
         distinct.sort_unstable();
         distinct.dedup();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if distinct.len() < items.len() || items.len() < PARALLEL_BATCH || threads < 2 {
-            // Sequential: a session listed twice steps twice, in order.
-            let results = items
+        if distinct.len() < ops.len() || ops.len() < PARALLEL_BATCH || threads < 2 {
+            // Sequential: a session listed twice is used twice, in order.
+            let results = ops
                 .iter()
-                .map(|it| match self.session(&it.session, now_s).and_then(|s| s.step(&it.action, scale)) {
-                    Ok(r) => BatchResult::Ok(r),
-                    Err(e) => BatchResult::Err(e),
+                .map(|(id, op)| match op {
+                    Err(e) => BatchResult::Err(e.clone()),
+                    Ok(op) => match self.session(id, now_s) {
+                        Ok(s) => s.apply(op, scale),
+                        Err(e) => BatchResult::Err(e),
+                    },
                 })
                 .collect();
             return ResponseBody::Batch(results);
         }
-        // Distinct sessions: take them out of the table and step them on all cores.
-        let mut work: Vec<(usize, Option<Session>)> = items.iter().enumerate().map(|(k, it)| (k, self.sessions.remove(&it.session))).collect();
-        let mut results: Vec<Option<BatchResult>> = vec![None; items.len()];
-        let chunk = items.len().div_ceil(threads);
+        // Distinct sessions: take them out of the table and run them on all cores.
+        let mut work: Vec<(SessionId, Result<Op<'_>, ErrorReply>, Option<Session>)> = ops.into_iter().map(|(id, op)| (id, op, self.sessions.remove(&id))).collect();
+        let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
+        let chunk = work.len().div_ceil(threads);
         std::thread::scope(|scope| {
             for (w, r) in work.chunks_mut(chunk).zip(results.chunks_mut(chunk)) {
                 scope.spawn(move || {
-                    for ((k, s), out) in w.iter_mut().zip(r.iter_mut()) {
-                        *out = Some(match s {
-                            Some(s) => {
+                    for ((_, op, s), out) in w.iter_mut().zip(r.iter_mut()) {
+                        *out = Some(match (op, s) {
+                            (Err(e), _) => BatchResult::Err(e.clone()),
+                            (Ok(op), Some(s)) => {
                                 s.last_used_s = now_s;
-                                match s.step(&items[*k].action, scale) {
-                                    Ok(r) => BatchResult::Ok(r),
-                                    Err(e) => BatchResult::Err(e),
-                                }
+                                s.apply(op, scale)
                             }
-                            None => BatchResult::Err(unknown_session()),
+                            (Ok(_), None) => BatchResult::Err(unknown_session()),
                         });
                     }
                 });
             }
         });
-        for (k, s) in work {
+        for (id, _, s) in work {
             if let Some(s) = s {
-                self.sessions.insert(items[k].session, s);
+                self.sessions.insert(id, s);
             }
         }
         ResponseBody::Batch(results.into_iter().map(|r| r.expect("every item answered")).collect())

@@ -16,7 +16,7 @@ fn server(limits: Limits) -> Sessions {
 
 fn create(s: &mut Sessions, scenario: &str, mode: ActionMode, seed: u64) -> (SessionId, Vec<f64>) {
     match s.handle(req(1, RequestBody::CreateSession { scenario_json: scenario.into(), mode, seed }), 0.0).body {
-        ResponseBody::Created { session, obs } => (session, obs),
+        ResponseBody::Created { session, obs, .. } => (session, obs),
         other => panic!("create failed: {other:?}"),
     }
 }
@@ -161,11 +161,11 @@ fn reset_restarts_with_the_same_seed_and_a_new_scenario() {
     let (id, obs0) = create(&mut s, "free-0", ActionMode::Direct, 3);
     s.handle(req(1, RequestBody::Step { session: id, action: vec![0.3, 0.3, 0.3] }), 0.0);
     match s.handle(req(2, RequestBody::Reset { session: id, seed: Some(3), scenario_json: None }), 0.0).body {
-        ResponseBody::Reset { obs } => assert_eq!(obs, obs0),
+        ResponseBody::Reset { obs, .. } => assert_eq!(obs, obs0),
         other => panic!("{other:?}"),
     }
     match s.handle(req(3, RequestBody::Reset { session: id, seed: None, scenario_json: Some("free-p30".into()) }), 0.0).body {
-        ResponseBody::Reset { obs } => assert_ne!(obs, obs0),
+        ResponseBody::Reset { obs, .. } => assert_ne!(obs, obs0),
         other => panic!("{other:?}"),
     }
     assert_eq!(kind(&s.handle(req(4, RequestBody::Reset { session: id, seed: None, scenario_json: Some("nope".into()) }), 0.0)), ErrorKind::InvalidScenario);
@@ -187,9 +187,97 @@ fn a_large_batch_steps_in_parallel_and_matches_in_process_episodes() {
             let l = local[k].step(&items[k].action).unwrap();
             match r {
                 BatchResult::Ok(r) => assert_eq!(r.obs, l.obs.to_vec(), "session {k} step {step}"),
-                BatchResult::Err(e) => panic!("{e:?}"),
+                other => panic!("{other:?}"),
             }
         }
     }
     assert_eq!(s.len(), n, "every session is back in the table");
+}
+
+/// A mixed batch (steps and resets, small and large) gives each op the result the same
+/// request alone would give, in order; a failing op changes nothing and fails alone.
+#[test]
+fn batch_ops_reset_and_step_like_single_requests() {
+    for n in [3usize, 40] {
+        let mut a = server(Limits::default());
+        let mut b = server(Limits::default());
+        let ids_a: Vec<SessionId> = (0..n).map(|k| create(&mut a, "free-0", ActionMode::Residual, k as u64).0).collect();
+        let ids_b: Vec<SessionId> = (0..n).map(|k| create(&mut b, "free-0", ActionMode::Residual, k as u64).0).collect();
+        for round in 0..20u64 {
+            let reset = |k: usize| (k as u64 + round) % 7 == 0;
+            let action = |k: usize| vec![0.1 * ((k as f64) + round as f64).sin(), 0.0, -0.05];
+            let ops: Vec<BatchOp> = ids_a
+                .iter()
+                .enumerate()
+                .map(|(k, id)| if reset(k) { BatchOp::Reset { session: *id, seed: Some(round), scenario_json: (k == 1).then(|| "free-p30".to_string()) } } else { BatchOp::Step { session: *id, action: action(k) } })
+                .collect();
+            let batch = match a.handle(req(round, RequestBody::Batch { ops }), 0.0).body {
+                ResponseBody::Batch(v) => v,
+                other => panic!("{other:?}"),
+            };
+            assert_eq!(batch.len(), n);
+            for (k, got) in batch.into_iter().enumerate() {
+                let single = if reset(k) {
+                    RequestBody::Reset { session: ids_b[k], seed: Some(round), scenario_json: (k == 1).then(|| "free-p30".to_string()) }
+                } else {
+                    RequestBody::Step { session: ids_b[k], action: action(k) }
+                };
+                match (got, b.handle(req(round, single), 0.0).body) {
+                    (BatchResult::Ok(x), ResponseBody::Step(y)) => assert_eq!(x, y, "op {k} round {round}"),
+                    (BatchResult::Reset { obs, task }, ResponseBody::Reset { obs: o2, task: t2 }) => {
+                        assert_eq!((obs, task), (o2, t2));
+                    }
+                    (got, want) => panic!("op {k} round {round}: {got:?} vs {want:?}"),
+                }
+            }
+        }
+        // Bad ops fail alone: an unknown session, an invalid scenario, a wrong length.
+        let ops = vec![
+            BatchOp::Reset { session: [9; 16], seed: None, scenario_json: None },
+            BatchOp::Reset { session: ids_a[0], seed: None, scenario_json: Some("nope".into()) },
+            BatchOp::Step { session: ids_a[0], action: vec![0.0; 2] },
+            BatchOp::Reset { session: ids_a[0], seed: Some(1), scenario_json: None },
+        ];
+        match a.handle(req(99, RequestBody::Batch { ops }), 0.0).body {
+            ResponseBody::Batch(v) => {
+                assert!(matches!(&v[0], BatchResult::Err(e) if e.kind == ErrorKind::UnknownSession));
+                assert!(matches!(&v[1], BatchResult::Err(e) if e.kind == ErrorKind::InvalidScenario));
+                assert!(matches!(&v[2], BatchResult::Err(e) if e.kind == ErrorKind::WrongActionLength));
+                match &v[3] {
+                    BatchResult::Reset { task, .. } => {
+                        assert_eq!(task.scenario, "free-0");
+                        // The line is 4 m long and the tooth tip starts on it.
+                        let d = ((task.line_end_m[0] - task.line_start_m[0]).powi(2) + (task.line_end_m[1] - task.line_start_m[1]).powi(2)).sqrt();
+                        assert!((d - 4.0).abs() < 1e-12, "{d}");
+                        assert!(((task.pins_m[4] - task.line_start_m[0]).powi(2) + (task.pins_m[5] - task.line_start_m[1]).powi(2)).sqrt() < 1e-6);
+                        assert!((task.duration_s - 9.0).abs() < 1e-9, "{}", task.duration_s);
+                    }
+                    other => panic!("{other:?}"),
+                }
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(a.len(), n);
+    }
+}
+
+/// Scenario JSON merges over the default or over a named preset, field by field.
+#[test]
+fn scenario_json_overrides_fields_of_a_preset() {
+    use excavator_server::parse_scenario;
+    let s = parse_scenario(r#"{"preset": "gravel-p30", "payload_kg": 500, "line": {"length_m": 3.5}}"#).unwrap();
+    let mut want = Scenario::preset("gravel-p30").unwrap();
+    want.payload_kg = 500.0;
+    want.line.length_m = 3.5;
+    assert_eq!(s, want);
+    // Without a preset the base is the default scenario.
+    let s = parse_scenario(r#"{"line": {"incline_deg": 12.5}}"#).unwrap();
+    assert_eq!(s.line.incline_deg, 12.5);
+    assert_eq!(s.line.length_m, Scenario::default().line.length_m);
+    // A different contact mode replaces the preset's contact.
+    let s = parse_scenario(r#"{"preset": "gravel-0", "contact": {"mode": "free_space"}}"#).unwrap();
+    assert_eq!(s.contact, excavator_env::task::Contact::FreeSpace);
+    for bad in [r#"{"preset": "nope"}"#, r#"{"preset": 3}"#, r#"{"payload_kg": "heavy"}"#, r#"{"no_such_field": 1}"#, "{"] {
+        assert_eq!(parse_scenario(bad).unwrap_err().kind, ErrorKind::InvalidScenario, "{bad}");
+    }
 }

@@ -1,0 +1,427 @@
+"""A zenoh client of ``excavator serve``.
+
+One :class:`Connection` is one zenoh session (peer mode, multicast scouting off, no
+listener, connected to the given endpoints, or configured by a zenoh JSON5 file). It
+discovers servers through their liveliness tokens ``excavator/v1/<id>/alive`` and hands out
+:class:`Server` handles, which send one query per request to ``excavator/v1/<id>/rpc`` and
+read its single reply.
+
+Every query is read to its end (the reply, then the query's final message), so no query
+is left open (zenoh issue #1409). A server that does not answer within ``timeout`` raises
+:class:`~excavator_gym.errors.ServerUnavailable`; an error reply raises the
+:class:`~excavator_gym.errors.ServerError` subclass of its kind.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import struct
+import time
+from dataclasses import dataclass
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import zenoh
+
+from . import wire
+from .errors import ProtocolError, ServerError, ServerUnavailable, server_error
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_TIMEOUT_S = 5.0
+
+
+def rpc_key(server_id: str) -> str:
+    """Key expression of a server's queryable."""
+    return f"excavator/v1/{server_id}/rpc"
+
+
+ALIVE_KEYS = "excavator/v1/*/alive"
+
+
+def zenoh_config(endpoint: str | Sequence[str] | None = None, config: str | None = None) -> zenoh.Config:
+    """The zenoh configuration: a JSON5 file if given (its own endpoints and security), else
+    peer mode without listener or multicast scouting; ``endpoint`` (one or several) is
+    added to the endpoints to connect to. Reconnection is retried every 0.1-0.5 s, so a
+    restarted server is reached again quickly."""
+    if config is not None:
+        c = zenoh.Config.from_file(str(config))
+    else:
+        c = zenoh.Config()
+        c.insert_json5("mode", '"peer"')
+        c.insert_json5("listen/endpoints", "[]")
+        c.insert_json5("scouting/multicast/enabled", "false")
+        if endpoint is None:
+            endpoint = DEFAULT_ENDPOINT
+    if endpoint is not None:
+        eps = [endpoint] if isinstance(endpoint, str) else list(endpoint)
+        c.insert_json5("connect/endpoints", json.dumps(eps))
+    c.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}')
+    return c
+
+
+@dataclass(frozen=True)
+class Field:
+    """One element of the observation or action layout."""
+
+    name: str
+    unit: str
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A server's spec reply (see ``protocol/WIRE.md``)."""
+
+    protocol_version: int
+    server_id: str
+    dt: float
+    observation: tuple[Field, ...]
+    action: tuple[Field, ...]
+    residual_scale: float
+    max_sessions: int
+    max_batch: int
+    max_message_bytes: int
+    session_ttl_s: float
+
+    @classmethod
+    def from_wire(cls, d: dict) -> "Spec":
+        return cls(
+            d["protocol_version"], d["server_id"], d["dt"],
+            tuple(Field(**f) for f in d["observation"]), tuple(Field(**f) for f in d["action"]),
+            d["residual_scale"], d["max_sessions"], d["max_batch"], d["max_message_bytes"], d["session_ttl_s"],
+        )
+
+
+class Connection:
+    """A zenoh session to one or more servers.
+
+    Arguments:
+        endpoint: zenoh endpoint(s) to connect to, e.g. ``"tcp/127.0.0.1:7447"`` (the
+            default when neither this nor ``config`` is given).
+        config: path of a zenoh JSON5 config (routers, TLS, user/password).
+        timeout: seconds to wait for a server's reply.
+    """
+
+    def __init__(self, endpoint: str | Sequence[str] | None = None, config: str | None = None, timeout: float = DEFAULT_TIMEOUT_S):
+        self.timeout = float(timeout)
+        self.session = zenoh.open(zenoh_config(endpoint, config))
+        self._ids = itertools.count(1)
+        self._closed = False
+
+    def next_id(self) -> int:
+        return next(self._ids)
+
+    def discover(self, timeout: float | None = None) -> list[str]:
+        """Server ids seen through liveliness tokens, sorted; waits up to ``timeout`` for
+        the first one (an empty list if there is none)."""
+        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        while True:
+            ids = set()
+            for reply in self.session.liveliness().get(ALIVE_KEYS, timeout=min(1.0, self.timeout)):
+                if reply.ok is not None:
+                    parts = str(reply.ok.key_expr).split("/")
+                    if len(parts) == 4:
+                        ids.add(parts[2])
+            if ids or time.monotonic() >= deadline:
+                return sorted(ids)
+            time.sleep(0.05)
+
+    def server(self, server_id: str | None = None) -> "Server":
+        """A handle to ``server_id``, or to the first discovered server; waits until it
+        answers a spec request (at most ``timeout``)."""
+        if server_id is None:
+            ids = self.discover()
+            if not ids:
+                raise ServerUnavailable(f"no excavator server found ({ALIVE_KEYS}) within {self.timeout:g} s")
+            server_id = ids[0]
+        return Server(self, server_id)
+
+    def servers(self, server_ids: Iterable[str] | None = None) -> list["Server"]:
+        """Handles to the given servers, or to every discovered one."""
+        if server_ids is None:
+            server_ids = self.discover()
+            if not server_ids:
+                raise ServerUnavailable(f"no excavator server found ({ALIVE_KEYS}) within {self.timeout:g} s")
+        return [Server(self, sid) for sid in server_ids]
+
+    def close(self) -> None:
+        """Closes the zenoh session (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            self.session.close()
+
+
+class Server:
+    """Requests to one server. Created by :meth:`Connection.server`."""
+
+    def __init__(self, conn: Connection, server_id: str):
+        self.conn = conn
+        self.server_id = server_id
+        self.key = rpc_key(server_id)
+        self.spec = self._wait_for_spec()
+
+    # -- transport -----------------------------------------------------------------------
+
+    def send(self, payload: bytes):
+        """Sends a query; returns the handle that :meth:`receive` reads."""
+        return self.conn.session.get(self.key, payload=payload, timeout=self.conn.timeout)
+
+    def receive(self, handle) -> bytes:
+        """The reply's payload (the query is read to its end)."""
+        out = None
+        for reply in handle:
+            if out is not None:
+                continue
+            if reply.ok is not None:
+                out = reply.ok.payload.to_bytes()
+            else:
+                raise ProtocolError(f"error reply from {self.key}: {reply.err.payload.to_bytes()!r}")
+        if out is None:
+            raise ServerUnavailable(f"no reply from {self.key} within {self.conn.timeout:g} s (is the server running?)")
+        return out
+
+    def _wait_for_spec(self) -> Spec:
+        deadline = time.monotonic() + self.conn.timeout
+        while True:
+            try:
+                return Spec.from_wire(self.request("Spec")["Spec"])
+            except ServerUnavailable:
+                if time.monotonic() >= deadline:
+                    raise ServerUnavailable(f"server `{self.server_id}` did not answer on {self.key} within {self.conn.timeout:g} s") from None
+                time.sleep(0.02)
+
+    # -- requests ------------------------------------------------------------------------
+
+    def request(self, body: Any) -> Any:
+        """Sends one request body (JSON-shaped, see :mod:`excavator_gym.wire`) and returns
+        the response body; error replies raise."""
+        rid = self.conn.next_id()
+        raw = self.receive(self.send(wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": body})))
+        return self._check(wire.decode_response(raw), rid)
+
+    @staticmethod
+    def _check(resp: dict, rid: int) -> Any:
+        body = resp["body"]
+        if isinstance(body, dict) and "Error" in body:
+            raise server_error(body["Error"]["kind"], body["Error"]["message"])
+        if resp["id"] != rid:
+            raise ProtocolError(f"reply id {resp['id']} does not answer request {rid}")
+        return body
+
+    def create(self, scenario: str, mode: str, seed: int) -> tuple[bytes, np.ndarray, dict]:
+        b = self.request({"CreateSession": {"scenario_json": scenario, "mode": mode, "seed": int(seed)}})["Created"]
+        return bytes(b["session"]), np.asarray(b["obs"]), b["task"]
+
+    def reset(self, session: bytes, seed: int | None, scenario: str | None) -> tuple[np.ndarray, dict]:
+        b = self.request({"Reset": {"session": list(session), "seed": seed, "scenario_json": scenario}})["Reset"]
+        return np.asarray(b["obs"]), b["task"]
+
+    def step(self, session: bytes, action: np.ndarray) -> dict:
+        """One step: the ``StepReply`` as a dict (fast path, no generic decoding)."""
+        rid = self.conn.next_id()
+        raw = self.receive(self.send(encode_step(rid, session, action)))
+        return decode_step(raw, rid)
+
+    def close_session(self, session: bytes) -> None:
+        self.request({"Close": {"session": list(session)}})
+
+    def list_sessions(self) -> list[dict]:
+        return self.request("ListSessions")["Sessions"]
+
+
+# -- fast paths for the hot requests ---------------------------------------------------------
+
+_HDR = struct.Struct("<IQI")  # version, id, variant
+_STEP_TAIL = struct.Struct("<d??ddQ")  # reward, terminated, truncated, time_s, vertical_error_m, len
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+
+
+def encode_step(rid: int, session: bytes, action: np.ndarray) -> bytes:
+    """A ``Step`` request."""
+    a = np.ascontiguousarray(action, dtype="<f8").ravel()
+    return _HDR.pack(wire.PROTOCOL_VERSION, rid, 3) + session + _U64.pack(a.size) + a.tobytes()
+
+
+def _f64s(buf: bytes, pos: int) -> tuple[np.ndarray, int]:
+    n = _U64.unpack_from(buf, pos)[0]
+    if n > wire.MAX_MESSAGE_BYTES or pos + 8 + 8 * n > len(buf):
+        raise ProtocolError(f"bad vector length {n} at offset {pos}")
+    return np.frombuffer(buf, dtype="<f8", count=n, offset=pos + 8), pos + 8 + 8 * n
+
+
+def _step_reply(buf: bytes, pos: int) -> tuple[dict, int]:
+    obs, pos = _f64s(buf, pos)
+    reward, term, trunc, t, verr, n = _STEP_TAIL.unpack_from(buf, pos)
+    pos += _STEP_TAIL.size
+    termination = buf[pos:pos + n].decode("utf-8")
+    pos += n
+    joint, pos = _f64s(buf, pos)
+    command, pos = _f64s(buf, pos)
+    pins, pos = _f64s(buf, pos)
+    return {
+        "obs": obs, "reward": reward, "terminated": term, "truncated": trunc, "time_s": t,
+        "vertical_error_m": verr, "termination": termination, "joint_error_rad": joint,
+        "command": command, "pins_m": pins,
+    }, pos
+
+
+def _header(buf: bytes, rid: int) -> tuple[int, int]:
+    """The body variant and its offset; error replies raise."""
+    try:
+        _, got, variant = _HDR.unpack_from(buf, 0)
+    except struct.error:
+        raise ProtocolError(f"reply of {len(buf)} bytes is too short") from None
+    if variant == 7:
+        body = wire.decode_response(buf)["body"]["Error"]
+        raise server_error(body["kind"], body["message"])
+    if got != rid:
+        raise ProtocolError(f"reply id {got} does not answer request {rid}")
+    return variant, _HDR.size
+
+
+def decode_step(buf: bytes, rid: int) -> dict:
+    """The ``StepReply`` of a ``Step`` response."""
+    variant, pos = _header(buf, rid)
+    if variant != 3:
+        raise ProtocolError(f"expected a Step reply, got variant {variant}")
+    try:
+        r, pos = _step_reply(buf, pos)
+    except (struct.error, UnicodeDecodeError) as e:
+        raise ProtocolError(f"malformed Step reply: {e}") from None
+    if pos != len(buf):
+        raise ProtocolError(f"{len(buf) - pos} trailing bytes after the Step reply")
+    return r
+
+
+def encode_batch(rid: int, sessions: Sequence[bytes], actions: np.ndarray, resets: dict[int, tuple[int | None, str | None]] | None = None) -> bytes:
+    """A ``Batch`` request: op ``k`` resets ``sessions[k]`` with ``resets[k] = (seed,
+    scenario_json)`` if ``k`` is in ``resets``, else steps it with ``actions[k]``."""
+    a = np.ascontiguousarray(actions, dtype="<f8")
+    n = len(sessions)
+    parts = [_HDR.pack(wire.PROTOCOL_VERSION, rid, 7), _U64.pack(n)]
+    three = _U32.pack(0)
+    for k in range(n):
+        if resets and k in resets:
+            seed, scenario = resets[k]
+            op = bytearray(_U32.pack(1))
+            op += sessions[k]
+            op += b"\x00" if seed is None else b"\x01" + _U64.pack(int(seed))
+            if scenario is None:
+                op += b"\x00"
+            else:
+                s = scenario.encode("utf-8")
+                op += b"\x01" + _U64.pack(len(s)) + s
+            parts.append(bytes(op))
+        else:
+            row = a[k]
+            parts.append(three + sessions[k] + _U64.pack(row.size) + row.tobytes())
+    return b"".join(parts)
+
+
+@dataclass
+class BatchReply:
+    """Results of a ``Batch`` request as arrays, one row per op. ``kind[k]`` is 0 for a
+    step (its row of the arrays is filled), 1 for an error (``errors[k]``) and 2 for a
+    reset (``resets[k] = (obs, task)``)."""
+
+    kind: np.ndarray
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    time_s: np.ndarray
+    vertical_error_m: np.ndarray
+    joint_error_rad: np.ndarray
+    command: np.ndarray
+    pins_m: np.ndarray
+    termination: dict[int, str]
+    errors: dict[int, ServerError]
+    resets: dict[int, tuple[np.ndarray, dict]]
+
+
+def _uniform_dtype(obs_dim: int) -> np.dtype:
+    """The layout of a ``BatchResult::Ok`` with an empty termination string: fixed size,
+    so a whole batch of them is read as one structured array."""
+    return np.dtype([
+        ("tag", "<u4"), ("n_obs", "<u8"), ("obs", "<f8", (obs_dim,)), ("reward", "<f8"), ("terminated", "u1"),
+        ("truncated", "u1"), ("time_s", "<f8"), ("vertical_error_m", "<f8"), ("n_term", "<u8"),
+        ("n_joint", "<u8"), ("joint_error_rad", "<f8", (3,)), ("n_command", "<u8"), ("command", "<f8", (3,)),
+        ("n_pins", "<u8"), ("pins_m", "<f8", (6,)),
+    ])
+
+
+_DTYPES: dict[int, np.dtype] = {}
+
+
+def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 37) -> BatchReply:
+    """The results of a ``Batch`` response with ``n`` ops. A batch of plain steps (the
+    common case) is read in one vectorised pass; anything else item by item."""
+    variant, pos = _header(buf, rid)
+    if variant != 4:
+        raise ProtocolError(f"expected a Batch reply, got variant {variant}")
+    try:
+        count = _U64.unpack_from(buf, pos)[0]
+    except struct.error:
+        raise ProtocolError("malformed Batch reply: no count") from None
+    pos += 8
+    if count != n:
+        raise ProtocolError(f"batch reply has {count} results for {n} ops")
+    dt = _DTYPES.get(obs_dim)
+    if dt is None:
+        dt = _DTYPES[obs_dim] = _uniform_dtype(obs_dim)
+    if len(buf) - pos == n * dt.itemsize:
+        a = np.frombuffer(buf, dtype=dt, count=n, offset=pos)
+        if (
+            (a["tag"] == 0).all() and (a["n_obs"] == obs_dim).all() and (a["n_term"] == 0).all()
+            and (a["n_joint"] == 3).all() and (a["n_command"] == 3).all() and (a["n_pins"] == 6).all()
+            and (a["terminated"] <= 1).all() and (a["truncated"] <= 1).all()
+        ):
+            return BatchReply(
+                np.zeros(n, dtype=np.int8), a["obs"], a["reward"], a["terminated"].astype(bool), a["truncated"].astype(bool),
+                a["time_s"], a["vertical_error_m"], a["joint_error_rad"], a["command"], a["pins_m"], {}, {}, {},
+            )
+    out = BatchReply(
+        np.zeros(n, dtype=np.int8), np.zeros((n, obs_dim)), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
+        np.zeros(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 6)), {}, {}, {},
+    )
+    try:
+        for k in range(n):
+            tag = _U32.unpack_from(buf, pos)[0]
+            pos += 4
+            if tag == 0:
+                r, pos = _step_reply(buf, pos)
+                if r["obs"].size != obs_dim or r["joint_error_rad"].size != 3 or r["command"].size != 3 or r["pins_m"].size != 6:
+                    raise ProtocolError(f"batch item {k}: unexpected vector lengths")
+                out.obs[k], out.reward[k], out.terminated[k], out.truncated[k] = r["obs"], r["reward"], r["terminated"], r["truncated"]
+                out.time_s[k], out.vertical_error_m[k] = r["time_s"], r["vertical_error_m"]
+                out.joint_error_rad[k], out.command[k], out.pins_m[k] = r["joint_error_rad"], r["command"], r["pins_m"]
+                if r["termination"]:
+                    out.termination[k] = r["termination"]
+            elif tag in (1, 2):
+                rd = wire._Reader(buf)
+                rd.pos = pos
+                if tag == 1:
+                    e = wire._decode(wire.ERROR_REPLY, rd)
+                    out.errors[k] = server_error(e["kind"], e["message"])
+                else:
+                    obs = np.asarray(wire._decode(wire.vec(wire.F64), rd))
+                    out.resets[k] = (obs, wire._decode(wire.TASK_INFO, rd))
+                out.kind[k] = tag
+                pos = rd.pos
+            else:
+                raise ProtocolError(f"unknown batch result variant {tag}")
+    except (struct.error, UnicodeDecodeError, wire.WireError) as e:
+        raise ProtocolError(f"malformed Batch reply: {e}") from None
+    if pos != len(buf):
+        raise ProtocolError(f"{len(buf) - pos} trailing bytes after the Batch reply")
+    return out
+
+
+__all__ = [
+    "ALIVE_KEYS", "BatchReply", "Connection", "DEFAULT_ENDPOINT", "DEFAULT_TIMEOUT_S", "Field",
+    "Server", "ServerError", "Spec", "decode_batch", "decode_step", "encode_batch", "encode_step",
+    "rpc_key", "zenoh_config",
+]

@@ -1,0 +1,212 @@
+"""The straight-line scraping task as a Gymnasium environment, simulated by
+``excavator serve`` and reached over zenoh."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import scenarios as sc
+from .client import DEFAULT_TIMEOUT_S, Connection, Server
+from .errors import InvalidAction, UnknownSession
+from .render import draw
+
+MODES = ("direct", "residual")
+_WIRE_MODE = {"direct": "Direct", "residual": "Residual"}
+
+
+def observation_space(server: Server) -> spaces.Box:
+    """The observation space declared by the server's spec (float32)."""
+    lo = np.array([f.low for f in server.spec.observation], dtype=np.float32)
+    hi = np.array([f.high for f in server.spec.observation], dtype=np.float32)
+    return spaces.Box(lo, hi, dtype=np.float32)
+
+
+def action_space(server: Server) -> spaces.Box:
+    """The normalised action space declared by the server's spec (float32, [-1, 1])."""
+    lo = np.array([f.low for f in server.spec.action], dtype=np.float32)
+    hi = np.array([f.high for f in server.spec.action], dtype=np.float32)
+    return spaces.Box(lo, hi, dtype=np.float32)
+
+
+def to_obs(x: np.ndarray, space: spaces.Box) -> np.ndarray:
+    """float32 observations, clipped into the declared bounds (the server clips in float64;
+    rounding to float32 must not step outside)."""
+    return np.clip(np.asarray(x, dtype=np.float32), space.low, space.high)
+
+
+def check_action(action: Any, n: int = 3) -> np.ndarray:
+    """The action as float64 values; a wrong shape raises :class:`InvalidAction`. NaN and
+    out-of-range values are the server's to refuse (typed errors with its message)."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidAction(f"action must be {n} numbers, got {action!r}: {e}") from None
+    if a.shape != (n,):
+        raise InvalidAction(f"action must have shape ({n},), got shape {a.shape}")
+    return a
+
+
+class ExcavatorEnv(gym.Env):
+    """Straight-line scraping with a 21-ton hydraulic excavator (Lee & Chang 2002).
+
+    ## Description
+
+    The bucket's tooth tip must follow a straight 4 m line on a surface of any incline in
+    8 s (raised-cosine speed profile) with a constant bucket attack angle, in free space or
+    scraping gravel. The plant is a full hydraulic model (boom, arm and bucket rigid bodies,
+    cylinders, spool valves with a ~30 % overlap dead zone, two pumps, pilot stage, oil
+    compressibility, reliefs, friction, end stops, soil contact, 100 Hz resolvers),
+    simulated by ``excavator serve``; this class talks to it over zenoh.
+
+    ## Action Space
+
+    ``Box(-1, 1, (3,), float32)``: boom, arm, bucket.
+
+    - ``mode="direct"``: the valve commands.
+    - ``mode="residual"``: a residual added to the TDCSA-ISS baseline computed on the
+      server: the applied command is ``clip(u_TDCSA-ISS + residual_scale * action, -1, 1)``
+      with the server's ``residual_scale`` (spec; 0.2 by default). A zero action reproduces
+      the baseline exactly.
+
+    ## Observation Space
+
+    ``Box(low, high, (37,), float32)`` with the bounds of the server's spec
+    (``self.spec.observation`` names each element and its unit): joint angles and rates,
+    piston errors, their integrals and previews at 10, 50 and 100 ms, reference piston
+    velocities, pump and chamber pressures, the previous command, the motion's progress and
+    the measured vertical tip error.
+
+    ## Rewards
+
+    Per step: ``-(vertical_error / 0.04 m)^2 - 0.1 * mean_j (joint_error_j / 2 deg)^2
+    - 0.01 * |u - u_prev|^2`` (weights set by the scenario's ``reward``).
+
+    ## Starting State
+
+    The front at the start of the line, at rest, with the pressures of holding it there.
+    With parameter randomisation in the scenario, masses, payload, bulk modulus, valve
+    gains and friction are drawn from the episode's seed.
+
+    ## Episode End
+
+    Terminated when the plant diverges, the tip is more than 1 m from its reference, or
+    digs more than 0.3 m below the line. Truncated after the 8 s motion and 1 s settle
+    (900 steps of 10 ms).
+
+    ## Arguments
+
+    - ``endpoint``: zenoh endpoint(s) of the server, default ``tcp/127.0.0.1:7447``.
+    - ``config``: a zenoh JSON5 config file instead (routers, TLS, user/password).
+    - ``server_id``: the server to use; default: the first one discovered through the
+      servers' liveliness tokens.
+    - ``mode``: ``"residual"`` (default) or ``"direct"``.
+    - ``scenario``: a preset name (``free-0``, ``gravel-p30``, ...) or a dict of scenario
+      fields, optionally with ``"preset"`` (see :mod:`excavator_gym.scenarios`).
+    - ``timeout``: seconds to wait for the server, default 5.
+    - ``render_mode``: ``None`` or ``"rgb_array"``.
+
+    ``reset(seed=..., options=...)``: ``options={"scenario": ...}`` replaces the scenario;
+    any other keys are scenario fields merged over the current one, e.g.
+    ``options={"payload_kg": 500, "line": {"incline_deg": 10}}``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+
+    def __init__(
+        self,
+        endpoint: str | Sequence[str] | None = None,
+        config: str | None = None,
+        server_id: str | None = None,
+        mode: str = "residual",
+        scenario: sc.Scenario | None = None,
+        timeout: float = DEFAULT_TIMEOUT_S,
+        render_mode: str | None = None,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.mode = mode
+        self.scenario = scenario
+        self.render_mode = render_mode
+        self._conn = Connection(endpoint, config, timeout)
+        try:
+            self.server = self._conn.server(server_id)
+        except BaseException:
+            self._conn.close()
+            raise
+        self.spec_reply = self.server.spec
+        self.observation_space = observation_space(self.server)
+        self.action_space = action_space(self.server)
+        self._session: bytes | None = None
+        self._task: dict | None = None
+        self._pins: np.ndarray | None = None
+        self._trace: list[tuple[float, float]] = []
+        self._closed = False
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        if "scenario" in options:
+            self.scenario = options.pop("scenario")
+        scenario = sc.merge(self.scenario, options) if options else self.scenario
+        # The episode seed: the given one, else drawn from the env's generator (seeded by
+        # the first reset's seed), so a seeded sequence of resets is reproducible.
+        ep_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63 - 1))
+        text = sc.to_json(scenario)
+        obs = None
+        if self._session is not None:
+            try:
+                obs, task = self.server.reset(self._session, ep_seed, text)
+            except UnknownSession:
+                # Reclaimed, or the server restarted: start a new session.
+                self._session = None
+        if self._session is None:
+            self._session, obs, task = self.server.create(text, _WIRE_MODE[self.mode], ep_seed)
+        self._task = task
+        self._pins = np.asarray(task["pins_m"])
+        self._trace = [tuple(self._pins[4:6])]
+        return to_obs(obs, self.observation_space), {"task": task, "seed": ep_seed}
+
+    def step(self, action):
+        if self._session is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = check_action(action)
+        r = self.server.step(self._session, a)
+        self._pins = r["pins_m"]
+        self._trace.append((float(r["pins_m"][4]), float(r["pins_m"][5])))
+        info = {
+            "time_s": r["time_s"],
+            "vertical_error_m": r["vertical_error_m"],
+            "joint_error_rad": np.array(r["joint_error_rad"]),
+            "command": np.array(r["command"]),
+            "tip_m": np.array(r["pins_m"][4:6]),
+        }
+        if r["termination"]:
+            info["termination"] = r["termination"]
+        return to_obs(r["obs"], self.observation_space), float(r["reward"]), bool(r["terminated"]), bool(r["truncated"]), info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._task is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        return draw(self._task, self._pins, self._trace)
+
+    def close(self):
+        """Closes the server session and the zenoh session; idempotent, and quiet when the
+        server is already gone."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._session is not None:
+            try:
+                self.server.close_session(self._session)
+            except Exception:
+                pass
+            self._session = None
+        self._conn.close()

@@ -1,0 +1,119 @@
+"""Typed exceptions of the client.
+
+Every failure a user can meet is an :class:`ExcavatorError`:
+
+- :class:`ServerUnavailable`: no server answered within the timeout (none running, wrong
+  endpoint or server id, or the server went away);
+- :class:`ServerError` and its subclasses, one per ``ErrorKind`` of ``protocol/WIRE.md``:
+  the server refused the request and changed nothing; the exception carries the server's
+  message;
+- :class:`ProtocolError`: a reply that does not answer the request (bad bytes, wrong id);
+- :class:`InvalidAction`: an action the client can reject before sending (wrong shape).
+"""
+
+from __future__ import annotations
+
+
+class ExcavatorError(Exception):
+    """Base class of the client's errors."""
+
+
+class ServerUnavailable(ExcavatorError, TimeoutError):
+    """No server answered within the timeout."""
+
+
+class ProtocolError(ExcavatorError):
+    """A reply that cannot be the answer to the request."""
+
+
+class InvalidAction(ExcavatorError, ValueError):
+    """An action with the wrong shape (checked before anything is sent)."""
+
+
+class ServerError(ExcavatorError):
+    """The server answered with an error reply; nothing changed on the server.
+
+    Attributes:
+        kind: the ``ErrorKind`` name, e.g. ``"UnknownSession"``.
+        message: the server's message.
+    """
+
+    kind = "ServerError"
+
+    def __init__(self, message: str, kind: str | None = None):
+        super().__init__(f"{kind or self.kind}: {message}")
+        self.message = message
+        if kind is not None:
+            self.kind = kind
+
+
+class UnknownSession(ServerError):
+    """The session was never created, was closed, or was reclaimed (or the server restarted)."""
+
+    kind = "UnknownSession"
+
+
+class WrongActionLength(ServerError, ValueError):
+    """The action does not have 3 elements."""
+
+    kind = "WrongActionLength"
+
+
+class NonFiniteAction(ServerError, ValueError):
+    """An action element is NaN or infinite."""
+
+    kind = "NonFiniteAction"
+
+
+class ActionOutOfRange(ServerError, ValueError):
+    """An action element is outside [-1, 1]."""
+
+    kind = "ActionOutOfRange"
+
+
+class VersionMismatch(ServerError):
+    """The server speaks another protocol version."""
+
+    kind = "VersionMismatch"
+
+
+class ServerFull(ServerError):
+    """The server holds its maximum number of sessions."""
+
+    kind = "ServerFull"
+
+
+class InvalidScenario(ServerError, ValueError):
+    """The scenario cannot be parsed, or its line is infeasible."""
+
+    kind = "InvalidScenario"
+
+
+class MalformedMessage(ServerError):
+    """The server could not decode the request."""
+
+    kind = "MalformedMessage"
+
+
+class EpisodeOver(ServerError):
+    """The episode has ended: call ``reset``."""
+
+    kind = "EpisodeOver"
+
+
+class BatchTooLarge(ServerError, ValueError):
+    """More items in one batch than the server's ``max_batch``."""
+
+    kind = "BatchTooLarge"
+
+
+_BY_KIND = {c.kind: c for c in (
+    UnknownSession, WrongActionLength, NonFiniteAction, ActionOutOfRange, VersionMismatch,
+    ServerFull, InvalidScenario, MalformedMessage, EpisodeOver, BatchTooLarge,
+)}
+
+
+def server_error(kind: str, message: str) -> ServerError:
+    """The exception for an ``ErrorReply``."""
+    cls = _BY_KIND.get(kind)
+    return cls(message) if cls is not None else ServerError(message, kind)

@@ -1,0 +1,102 @@
+"""Scenarios as the server takes them, and the default training and evaluation sets.
+
+A scenario is a preset name (``free-m30``, ``free-0``, ``free-p30``, ``gravel-m30``,
+``gravel-0``, ``gravel-p30``), or a dict of ``Scenario`` fields (see
+``excavator_env::task::Scenario``) merged by the server over the default scenario or over
+the preset named by its ``"preset"`` key, e.g.
+``{"preset": "gravel-0", "payload_kg": 500, "line": {"incline_deg": 10}}``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any, Union
+
+Scenario = Union[str, dict]
+
+# Parameter variations drawn from each episode's seed: the range a residual policy is
+# trained on (the robustness ranges of the baselines issue, halved for training).
+TRAIN_RANDOMIZATION = {"front_mass_rel": 0.1, "bulk_modulus_rel": 0.15, "payload_kg": [0.0, 250.0]}
+
+
+def _named(name: str, base: str, **fields: Any) -> dict:
+    return {"preset": base, "name": name, **fields}
+
+
+# What `train_residual` trains on by default.
+TRAIN_SCENARIOS: list[Scenario] = [
+    _named("train-free-m30", "free-m30", randomization=TRAIN_RANDOMIZATION),
+    _named("train-free-0", "free-0", randomization=TRAIN_RANDOMIZATION),
+    _named("train-free-p30", "free-p30", randomization=TRAIN_RANDOMIZATION),
+    _named("train-gravel-0", "gravel-0", randomization=TRAIN_RANDOMIZATION),
+]
+
+# What `compare` evaluates by default: the paper's grid, plus inclines, payloads and oil
+# conditions the default training set does not contain (marked held_out).
+COMPARE_SCENARIOS: list[tuple[Scenario, bool]] = [
+    ("free-m30", False),
+    ("free-0", False),
+    ("free-p30", False),
+    ("gravel-0", False),
+    ("gravel-m30", True),
+    ("gravel-p30", True),
+    (_named("free-m15", "free-0", line={"incline_deg": -15.0}), True),
+    (_named("free-p15", "free-0", line={"incline_deg": 15.0}), True),
+    (_named("gravel-p10-500kg", "gravel-0", line={"incline_deg": 10.0}, payload_kg=500.0), True),
+    (_named("free-0-bulk-m30", "free-0", plant={"hydraulics": {"bulk_modulus_pa": 0.84e9}}), True),
+]
+
+
+def to_json(s: Scenario | None) -> str:
+    """The ``scenario_json`` string of the protocol."""
+    if s is None:
+        return ""
+    if isinstance(s, str):
+        return s
+    return json.dumps(s)
+
+
+def merge(base: Scenario | None, overrides: dict) -> dict:
+    """``overrides`` merged field by field over ``base`` (the server completes the rest)."""
+    if base is None:
+        out: dict = {}
+    elif isinstance(base, str):
+        if base.strip().startswith("{"):
+            out = json.loads(base)
+        else:
+            out = {"preset": base} if base else {}
+    else:
+        out = copy.deepcopy(base)
+
+    def rec(a: dict, b: dict) -> None:
+        for k, v in b.items():
+            if isinstance(v, dict) and isinstance(a.get(k), dict) and a[k].get("mode", v.get("mode")) == v.get("mode", a[k].get("mode")):
+                rec(a[k], v)
+            else:
+                a[k] = copy.deepcopy(v)
+
+    rec(out, overrides)
+    return out
+
+
+def name_of(s: Scenario | None) -> str:
+    if s is None or s == "":
+        return "free-0"
+    if isinstance(s, str):
+        return s if not s.strip().startswith("{") else json.loads(s).get("name", "custom")
+    return s.get("name") or s.get("preset") or "custom"
+
+
+def load_file(path: str) -> list[tuple[Scenario, bool]]:
+    """A scenario set from a JSON file: a list of scenarios (preset names or dicts); a dict
+    may carry ``"held_out": true``."""
+    items = json.loads(Path(path).read_text())
+    if not isinstance(items, list):
+        raise ValueError(f"{path}: expected a JSON list of scenarios")
+    out = []
+    for s in items:
+        held = bool(s.pop("held_out", False)) if isinstance(s, dict) else False
+        out.append((s, held))
+    return out

@@ -1,0 +1,238 @@
+"""Many sessions stepped together: one batched request per server per step."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import scenarios as sc
+from . import wire
+from .client import DEFAULT_TIMEOUT_S, BatchReply, Connection, Server, decode_batch, encode_batch
+from .env import _WIRE_MODE, MODES, action_space, observation_space, to_obs
+from .errors import ActionOutOfRange, InvalidAction, NonFiniteAction, UnknownSession
+
+
+class ExcavatorVectorEnv(VectorEnv):
+    """``num_envs`` sessions of the straight-line scraping task (see
+    :class:`~excavator_gym.env.ExcavatorEnv` for the task, spaces and rewards), stepped
+    with one ``Batch`` request per server and step.
+
+    ## Autoreset
+
+    ``autoreset_mode`` is ``NEXT_STEP``: after a sub-environment's episode ends, the next
+    ``step`` resets it (its action is ignored; reward 0, not terminated, not truncated), in
+    the same batched request as the other sub-environments' steps.
+
+    ## Arguments
+
+    - ``num_envs``: number of sessions.
+    - ``endpoint``: zenoh endpoint(s) to connect to (one zenoh session reaches them all).
+    - ``config``: a zenoh JSON5 config file.
+    - ``server_id``: a server id, a list of them, or ``None`` for every server discovered
+      through liveliness tokens. Sessions are spread round-robin over the servers.
+    - ``mode``: ``"residual"`` (default) or ``"direct"``.
+    - ``scenario``: one scenario for all, or a list of ``num_envs`` scenarios.
+    - ``timeout``: seconds to wait for a server, default 5.
+
+    ``reset(seed=s)`` gives sub-environment ``i`` the episode seed ``s + i`` (or ``s[i]``
+    for a list); later automatic resets draw their seeds from the vector env's generator.
+    ``infos`` holds ``time_s``, ``vertical_error_m``, ``joint_error_rad`` and ``command``,
+    each with its ``_name`` mask of the sub-environments that stepped.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int,
+        endpoint: str | Sequence[str] | None = None,
+        config: str | None = None,
+        server_id: str | Sequence[str] | None = None,
+        mode: str = "residual",
+        scenario: sc.Scenario | Sequence[sc.Scenario] | None = None,
+        timeout: float = DEFAULT_TIMEOUT_S,
+        render_mode: str | None = None,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if render_mode is not None:
+            raise ValueError("ExcavatorVectorEnv does not render; use ExcavatorEnv(render_mode='rgb_array')")
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = int(num_envs)
+        self.mode = mode
+        if isinstance(scenario, (list, tuple)):
+            if len(scenario) != self.num_envs:
+                raise ValueError(f"{len(scenario)} scenarios for {self.num_envs} envs")
+            self.scenarios = list(scenario)
+        else:
+            self.scenarios = [scenario] * self.num_envs
+        self._conn = Connection(endpoint, config, timeout)
+        try:
+            ids = [server_id] if isinstance(server_id, str) else server_id
+            self.servers: list[Server] = self._conn.servers(ids)
+        except BaseException:
+            self._conn.close()
+            raise
+        first = self.servers[0]
+        for s in self.servers[1:]:
+            if s.spec.observation != first.spec.observation or s.spec.action != first.spec.action:
+                raise ValueError(f"servers {first.server_id} and {s.server_id} declare different spaces")
+        self.single_observation_space = observation_space(first)
+        self.single_action_space = action_space(first)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        # Sub-environment i lives on server i % S.
+        self._server_of = [i % len(self.servers) for i in range(self.num_envs)]
+        self._groups = [[i for i in range(self.num_envs) if self._server_of[i] == s] for s in range(len(self.servers))]
+        self._sessions: list[bytes | None] = [None] * self.num_envs
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._obs = np.zeros((self.num_envs,) + self.single_observation_space.shape, dtype=np.float32)
+        self._closed = False
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    def _batch(self, resets: dict[int, tuple[int | None, str | None]], actions: np.ndarray | None) -> BatchReply:
+        """Sends one Batch request per server (all in flight at once); the results are
+        gathered into one :class:`BatchReply` indexed by sub-environment."""
+        pending = []
+        for s, group in enumerate(self._groups):
+            if not group:
+                continue
+            server = self.servers[s]
+            rid = self._conn.next_id()
+            sess = [self._sessions[i] for i in group]
+            acts = np.zeros((len(group), 3)) if actions is None else actions[group]
+            local = {k: resets[i] for k, i in enumerate(group) if i in resets}
+            pending.append((server, rid, group, server.send(encode_batch(rid, sess, acts, local))))
+        d = self._obs.shape[1]
+        replies = [(group, decode_batch(server.receive(handle), rid, len(group), d)) for server, rid, group, handle in pending]
+        if len(replies) == 1 and len(replies[0][0]) == self.num_envs:
+            return replies[0][1]
+        n = self.num_envs
+        out = BatchReply(
+            np.zeros(n, dtype=np.int8), np.zeros((n, d)), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
+            np.zeros(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 6)), {}, {}, {},
+        )
+        for group, r in replies:
+            g = np.asarray(group)
+            for name in ("kind", "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m"):
+                getattr(out, name)[g] = getattr(r, name)
+            for name in ("termination", "errors", "resets"):
+                getattr(out, name).update({group[k]: v for k, v in getattr(r, name).items()})
+        return out
+
+    def _create_missing(self, seeds: list[int], texts: list[str]) -> None:
+        """Creates the sessions that do not exist yet (requests in flight together)."""
+        pending = []
+        for i in range(self.num_envs):
+            if self._sessions[i] is None:
+                server = self.servers[self._server_of[i]]
+                rid = self._conn.next_id()
+                body = {"CreateSession": {"scenario_json": texts[i], "mode": _WIRE_MODE[self.mode], "seed": seeds[i]}}
+                pending.append((i, server, rid, server.send(wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": body}))))
+        for i, server, rid, handle in pending:
+            b = Server._check(wire.decode_response(server.receive(handle)), rid)["Created"]
+            self._sessions[i] = bytes(b["session"])
+            self._obs[i] = to_obs(b["obs"], self.single_observation_space)
+
+    # -- VectorEnv API ------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None:
+            seeds = [int(x) for x in self.np_random.integers(0, 2**63 - 1, size=self.num_envs)]
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = [int(x) for x in seed]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        options = dict(options or {})
+        if "scenario" in options:
+            s = options.pop("scenario")
+            self.scenarios = list(s) if isinstance(s, (list, tuple)) else [s] * self.num_envs
+        if options:
+            self.scenarios = [sc.merge(s, options) for s in self.scenarios]
+        texts = [sc.to_json(s) for s in self.scenarios]
+        existing = {i: (seeds[i], texts[i]) for i in range(self.num_envs) if self._sessions[i] is not None}
+        if existing:
+            r = self._batch(existing, None)
+            for i in existing:
+                if i in r.resets:
+                    self._obs[i] = to_obs(r.resets[i][0], self.single_observation_space)
+                elif isinstance(r.errors.get(i), UnknownSession):
+                    self._sessions[i] = None  # reclaimed, or the server restarted
+                else:
+                    raise r.errors[i]
+        self._create_missing(seeds, texts)
+        self._needs_reset[:] = False
+        return self._obs.copy(), {}
+
+    def step(self, actions):
+        if any(s is None for s in self._sessions):
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 3):
+            raise InvalidAction(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
+        # Checked for the whole batch before anything is sent, so a bad row changes no
+        # sub-environment (the server would refuse just that row and step the others).
+        live = ~self._needs_reset
+        bad = ~np.isfinite(a) & live[:, None]
+        if bad.any():
+            i, j = map(int, np.argwhere(bad)[0])
+            raise NonFiniteAction(f"sub-environment {i}: action element {j} is {a[i, j]} (must be finite)")
+        bad = (np.abs(a) > 1.0) & live[:, None]
+        if bad.any():
+            i, j = map(int, np.argwhere(bad)[0])
+            raise ActionOutOfRange(f"sub-environment {i}: action element {j} = {a[i, j]} is outside [-1, 1]")
+        resets = {}
+        if self._needs_reset.any():
+            draws = self.np_random.integers(0, 2**63 - 1, size=int(self._needs_reset.sum()))
+            for k, i in enumerate(np.flatnonzero(self._needs_reset)):
+                resets[int(i)] = (int(draws[k]), None)
+        r = self._batch(resets, a)
+        stepped = r.kind == 0
+        obs = np.where(stepped[:, None], r.obs, self._obs)
+        for i, (o, _) in r.resets.items():
+            obs[i] = o
+        terminated = r.terminated & stepped
+        truncated = r.truncated & stepped
+        rewards = np.where(stepped, r.reward, 0.0)
+        ok = r.kind != 1
+        self._obs[ok] = to_obs(obs[ok], self.single_observation_space)
+        self._needs_reset[ok] = (terminated | truncated)[ok]
+        if r.errors:
+            # The other sub-environments stepped or reset and stay consistent; the failed
+            # ones changed nothing on the server.
+            i = min(r.errors)
+            e = r.errors[i]
+            raise type(e)(f"sub-environment {i}: {e.message}")
+        infos = {
+            "time_s": r.time_s, "_time_s": stepped,
+            "vertical_error_m": r.vertical_error_m, "_vertical_error_m": stepped,
+            "joint_error_rad": r.joint_error_rad, "_joint_error_rad": stepped,
+            "command": r.command, "_command": stepped,
+        }
+        if r.termination:
+            infos["termination"] = np.array([r.termination.get(i, "") for i in range(self.num_envs)], dtype=object)
+            infos["_termination"] = stepped
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def close_extras(self, **kwargs):
+        """Closes every session and the zenoh session (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for i, sid in enumerate(self._sessions):
+            if sid is not None:
+                try:
+                    self.servers[self._server_of[i]].close_session(sid)
+                except Exception:
+                    pass
+        self._sessions = [None] * self.num_envs
+        self._conn.close()
