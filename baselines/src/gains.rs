@@ -16,6 +16,18 @@
 //! Scale note: because the valve makes the plant velocity-like, the TDE's `u(t - L)`
 //! carries every previous switching term forward, so `Kw sat(s / phi)` acts as an
 //! integrator with gain `Kw / L`; useful `Kw` are of order 1e-3.
+//!
+//! Regime note (measured with `--example boundary_layer`): with the defaults the sliding
+//! variable is outside the boundary layer 63-88 % of the time (`phi` = 5 mm/s is thinner
+//! than one resolver count of `e'` per period, 11-29 mm/s, and `s` has an RMS of
+//! 80-160 mm/s), so the switching action works as a rate-limited relay, not in the linear
+//! regime of the paper's eqs. 16-24. In that regime ISS does not remove the offset better
+//! than PDSS. With a layer thick enough to contain `s` (e.g. `phi` = 0.1 m/s,
+//! `Kw / (M_bar phi)` = 5 1/s) ISS has by far the smallest |mean| and PSD DC on every
+//! incline, as in Fig. 16, but its integral action then winds up against the ground
+//! (gravel max 4.8 cm) and drives the arm into a 1-2 Hz oscillation with the 500 kg
+//! payload (12 cm), and PDSS with its tuned `lambda` keeps the lower RMS on some
+//! inclines; the procedure above therefore keeps the thin layer.
 
 use serde::{Deserialize, Serialize};
 
@@ -32,7 +44,9 @@ pub struct Gains {
     pub omega: [f64; 3],
     /// Switching gain `Kw`, command units.
     pub kw: [f64; 3],
-    /// Boundary-layer thickness `phi` of the sliding variable, m/s.
+    /// Boundary-layer thickness `phi` of the sliding variable, m/s. Default 0.005 from
+    /// step 2 of the tuning procedure; thinner than one resolver count of `e'` per control
+    /// period, so `s` is mostly outside the layer (see the regime note above).
     pub phi: [f64; 3],
     /// Slope `lambda` of the PD-type sliding surface `s = e' + lambda e`, 1/s.
     pub lambda: [f64; 3],

@@ -4,7 +4,8 @@
 //! compensators, and a PID, behind one small [`Controller`] trait.
 //!
 //! Status: the baselines issue is open: two of the paper's orderings (ISS below PDSS in
-//! RMS, and in offset and DC at every incline) do not hold yet; see `tests/paper.rs`.
+//! RMS, and in offset and DC at every incline) do not hold with the tuned gains; see
+//! `tests/paper.rs`, the regime note in [`gains`] and `examples/boundary_layer.rs`.
 //!
 //! All controllers work in piston-displacement space, like the paper: the measurement is
 //! the piston displacement computed from the resolver angles, the reference is `l_d`,
@@ -76,6 +77,12 @@ pub trait Controller: Send {
     fn reset(&mut self);
     /// One control step.
     fn update(&mut self, input: &ControlInput) -> ControlOutput;
+    /// Tells the controller the command actually applied after its last `update`, when
+    /// something else changed it (the server's residual mode adds a policy's residual).
+    /// Time-delay controllers then estimate the plant with the applied `u(t - L)`, so the
+    /// change acts on the plant instead of being cancelled as a disturbance. Not calling
+    /// it, or calling it with the controller's own output, changes nothing.
+    fn applied(&mut self, _u: [f64; 3]) {}
 }
 
 /// The controllers by name.

@@ -19,6 +19,9 @@ pub struct TdcCore {
     history: Option<[[f64; 3]; 2]>,
     e_prev: Option<[f64; 3]>,
     u_prev: [f64; 3],
+    /// The compensator terms `u_comp1`, `u_comp2` of the last step (to split an applied
+    /// command).
+    comp_prev: [[f64; 3]; 2],
     comp: Compensators,
 }
 
@@ -39,7 +42,7 @@ impl TdcCore {
     /// New core.
     pub fn new(cfg: BaselineConfig, dt: f64) -> Self {
         let comp = Compensators::new(cfg.compensators.clone());
-        Self { cfg, dt, history: None, e_prev: None, u_prev: [0.0; 3], comp }
+        Self { cfg, dt, history: None, e_prev: None, u_prev: [0.0; 3], comp_prev: [[0.0; 3]; 2], comp }
     }
 
     /// Forgets the episode.
@@ -76,10 +79,23 @@ impl TdcCore {
             // Anti-windup: the law's share of what was actually applied.
             self.u_prev[i] = u[i] - c1[i] - c2[i];
         }
+        self.comp_prev = [c1, c2];
         diag.comp_dead_zone = c1;
         diag.comp_time_lag = c2;
         diag.u_law = u_law;
         ControlOutput { u, diag }
+    }
+}
+
+impl TdcCore {
+    /// The command actually applied after the last step (see [`Controller::applied`]):
+    /// the law's share of it becomes `u(t - L)`.
+    pub fn applied(&mut self, u: [f64; 3]) {
+        for i in 0..3 {
+            // The same expression as in `finish`, so the controller's own output gives
+            // bit-identical memory.
+            self.u_prev[i] = u[i] - self.comp_prev[0][i] - self.comp_prev[1][i];
+        }
     }
 }
 
@@ -99,6 +115,9 @@ impl Tdc {
 impl Controller for Tdc {
     fn name(&self) -> &'static str {
         "tdc"
+    }
+    fn applied(&mut self, u: [f64; 3]) {
+        self.core.applied(u);
     }
     fn reset(&mut self) {
         self.core.reset();

@@ -27,6 +27,9 @@ impl Controller for TdcsaIss {
     fn name(&self) -> &'static str {
         "tdcsa-iss"
     }
+    fn applied(&mut self, u: [f64; 3]) {
+        self.core.applied(u);
+    }
     fn reset(&mut self) {
         self.core.reset();
         self.integral = [0.0; 3];

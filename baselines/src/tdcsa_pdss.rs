@@ -22,6 +22,9 @@ impl Controller for TdcsaPdss {
     fn name(&self) -> &'static str {
         "tdcsa-pdss"
     }
+    fn applied(&mut self, u: [f64; 3]) {
+        self.core.applied(u);
+    }
     fn reset(&mut self) {
         self.core.reset();
     }

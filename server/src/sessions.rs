@@ -186,7 +186,11 @@ impl Session {
                 let dt = self.episode.plant().control_period();
                 let input = ControlInput { t: self.episode.steps() as f64 * dt, l: self.episode.measurement().piston, l_d: r.l, ld_d: r.ld, ldd_d: r.ldd };
                 let base = c.update(&input).u;
-                [0, 1, 2].map(|i| (base[i] + residual_scale * a[i]).clamp(-1.0, 1.0))
+                let u = [0, 1, 2].map(|i| (base[i] + residual_scale * a[i]).clamp(-1.0, 1.0));
+                // The time-delay estimate uses the applied command, so the residual acts on
+                // the plant instead of being cancelled as a disturbance at the next step.
+                c.applied(u);
+                u
             }
         };
         let r = self.episode.step(&u).map_err(task_error)?;

@@ -281,3 +281,28 @@ fn scenario_json_overrides_fields_of_a_preset() {
         assert_eq!(parse_scenario(bad).unwrap_err().kind, ErrorKind::InvalidScenario, "{bad}");
     }
 }
+
+/// A constant residual keeps acting: the time-delay estimate sees the applied command, so
+/// the baseline does not cancel the residual as a disturbance at the next step (it only
+/// corrects the tracking error that the residual causes, through its feedback gains).
+#[test]
+fn a_constant_residual_keeps_acting_on_the_plant() {
+    let mut s = server(Limits::default());
+    let (with, _) = create(&mut s, "free-0", ActionMode::Residual, 0);
+    let (zero, _) = create(&mut s, "free-0", ActionMode::Residual, 0);
+    let scale = Limits::default().residual_scale;
+    let mut diffs = Vec::new();
+    for k in 0..60u64 {
+        let mut cmd = |id: SessionId, a: f64| match s.handle(req(k, RequestBody::Step { session: id, action: vec![0.0, a, 0.0] }), 0.0).body {
+            ResponseBody::Step(r) => r.command[1],
+            other => panic!("{other:?}"),
+        };
+        let (cw, cz) = (cmd(with, 0.5), cmd(zero, 0.0));
+        diffs.push(cw - cz);
+    }
+    // The first step applies exactly the scaled residual; over the next 0.3 s at least half
+    // of it is still applied on average.
+    assert!((diffs[0] - 0.5 * scale).abs() < 1e-12, "{}", diffs[0]);
+    let mean: f64 = diffs[1..31].iter().sum::<f64>() / 30.0;
+    assert!(mean > 0.25 * scale, "mean applied residual over 0.3 s: {mean} (diffs {:?})", &diffs[..10]);
+}

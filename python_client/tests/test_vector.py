@@ -1,0 +1,125 @@
+"""ExcavatorVectorEnv against real server processes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import excavator_gym
+from excavator_gym import ExcavatorEnv, ExcavatorVectorEnv
+from excavator_gym import errors as E
+from excavator_gym.client import Connection
+
+from conftest import ServerProcess
+
+
+def test_make_vec_returns_the_batched_env(server):
+    env = gym.make_vec(excavator_gym.ENV_ID, num_envs=4, vectorization_mode="vector_entry_point", endpoint=server.endpoint, mode="residual")
+    u = env.unwrapped if hasattr(env, "unwrapped") else env
+    assert isinstance(u, ExcavatorVectorEnv)
+    assert u.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert env.observation_space.shape == (4, 37) and env.observation_space.dtype == np.float32
+    assert env.action_space.shape == (4, 3)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4, 37) and obs.dtype == np.float32
+    assert env.observation_space.contains(obs)
+    env.close()
+
+
+def test_sub_environments_equal_single_envs_with_the_same_seeds(server):
+    n = 3
+    venv = ExcavatorVectorEnv(n, endpoint=server.endpoint, server_id=server.server_id, mode="residual", scenario=["free-0", "gravel-p30", {"preset": "free-m30", "payload_kg": 300}])
+    singles = [ExcavatorEnv(endpoint=server.endpoint, server_id=server.server_id, mode="residual", scenario=s) for s in venv.scenarios]
+    vo, _ = venv.reset(seed=10)
+    so = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    assert np.array_equal(vo, np.stack(so))
+    rng = np.random.default_rng(1)
+    for _ in range(150):
+        a = rng.uniform(-0.3, 0.3, size=(n, 3)).astype(np.float32)
+        vo, vr, vte, vtr, info = venv.step(a)
+        for i, e in enumerate(singles):
+            o, r, te, tr, inf = e.step(a[i])
+            assert np.array_equal(vo[i], o) and vr[i] == r and vte[i] == te and vtr[i] == tr
+            assert info["vertical_error_m"][i] == inf["vertical_error_m"]
+    venv.close()
+    for e in singles:
+        e.close()
+
+
+def test_next_step_autoreset(server):
+    # Sub-env 0 follows the baseline to its truncation (900 steps); sub-env 1 pushes a full
+    # residual against a 2 cm tracking limit and terminates early.
+    tight = {"preset": "free-0", "limits": {"max_tracking_error_m": 0.02}}
+    venv = ExcavatorVectorEnv(2, endpoint=server.endpoint, server_id=server.server_id, mode="residual", scenario=["free-0", tight])
+    venv.reset(seed=0)
+    a = np.zeros((2, 3), np.float32)
+    a[1] = [-1.0, 1.0, 1.0]
+    done_at = [None, None]
+    for k in range(1000):
+        obs, rew, term, trunc, info = venv.step(a)
+        for i in range(2):
+            if done_at[i] is None and (term[i] or trunc[i]):
+                done_at[i] = (k, bool(term[i]), bool(trunc[i]))
+                if term[i]:
+                    assert "from its reference" in info["termination"][i]
+            elif done_at[i] is not None and done_at[i][1] != "reset" and done_at[i][0] == k - 1:
+                # The step after the end: a reset, not a step.
+                assert rew[i] == 0.0 and not term[i] and not trunc[i]
+                assert not info["_vertical_error_m"][i]
+                assert obs[i][35] == 0.0  # progress starts again
+                done_at[i] = (k, "reset")
+        if all(d is not None and d[1] == "reset" for d in done_at):
+            break
+    assert done_at[0] == (900, "reset"), done_at
+    assert done_at[1][1] == "reset" and done_at[1][0] < 900
+    # After the autoreset the sub-environment steps normally again.
+    obs, rew, term, trunc, info = venv.step(np.zeros((2, 3), np.float32))
+    assert info["_vertical_error_m"].all()
+    venv.close()
+
+
+def test_bad_actions_raise_and_change_no_sub_environment(server):
+    venv = ExcavatorVectorEnv(3, endpoint=server.endpoint, server_id=server.server_id, mode="direct")
+    twin = ExcavatorVectorEnv(3, endpoint=server.endpoint, server_id=server.server_id, mode="direct")
+    venv.reset(seed=4)
+    twin.reset(seed=4)
+    good = np.full((3, 3), 0.2, np.float32)
+    for bad, exc, text in [
+        (np.zeros((2, 3)), E.InvalidAction, "shape"),
+        (np.zeros(9), E.InvalidAction, "shape"),
+        (np.where(np.eye(3, dtype=bool), np.nan, 0.2), E.NonFiniteAction, "sub-environment 0"),
+        (np.array([[0.2] * 3, [0.2, 0.2, -1.01], [0.2] * 3]), E.ActionOutOfRange, "sub-environment 1"),
+    ]:
+        with pytest.raises(exc, match=text):
+            venv.step(bad)
+    assert np.array_equal(venv.step(good)[0], twin.step(good)[0])
+    venv.close()
+    twin.close()
+
+
+def test_spreads_sessions_over_two_servers():
+    a, b = ServerProcess().start(), ServerProcess().start()
+    try:
+        venv = ExcavatorVectorEnv(6, endpoint=[a.endpoint, b.endpoint], mode="residual")
+        assert sorted(s.server_id for s in venv.servers) == sorted([a.server_id, b.server_id])
+        obs, _ = venv.reset(seed=0)
+        for _ in range(20):
+            obs, *_ = venv.step(np.zeros((6, 3), np.float32))
+        conn = Connection([a.endpoint, b.endpoint])
+        counts = [len(conn.server(s.server_id).list_sessions()) for s in (a, b)]
+        assert counts == [3, 3]
+        # Each sub-environment equals a single env on whichever server holds it.
+        single = ExcavatorEnv(endpoint=a.endpoint, server_id=a.server_id, mode="residual")
+        o, _ = single.reset(seed=5)
+        for _ in range(20):
+            o, *_ = single.step(np.zeros(3, np.float32))
+        assert np.array_equal(obs[5], o)
+        single.close()
+        venv.close()
+        assert [len(conn.server(s.server_id).list_sessions()) for s in (a, b)] == [0, 0]
+        conn.close()
+    finally:
+        a.stop()
+        b.stop()
