@@ -143,7 +143,9 @@ class ExcavatorVectorEnv(VectorEnv):
     # -- VectorEnv API ------------------------------------------------------------------------
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        # The vector env's own generator (for later automatic resets) is seeded by the
+        # first seed.
+        super().reset(seed=None if seed is None else int(seed if isinstance(seed, (int, np.integer)) else list(seed)[0]))
         if seed is None:
             seeds = [int(x) for x in self.np_random.integers(0, 2**63 - 1, size=self.num_envs)]
         elif isinstance(seed, (int, np.integer)):

@@ -400,20 +400,28 @@ impl Sessions {
         let mut work: Vec<(SessionId, Result<Op<'_>, ErrorReply>, Option<Session>)> = ops.into_iter().map(|(id, op)| (id, op, self.sessions.remove(&id))).collect();
         let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
         let chunk = work.len().div_ceil(threads);
-        std::thread::scope(|scope| {
-            for (w, r) in work.chunks_mut(chunk).zip(results.chunks_mut(chunk)) {
-                scope.spawn(move || {
-                    for ((_, op, s), out) in w.iter_mut().zip(r.iter_mut()) {
-                        *out = Some(match (op, s) {
-                            (Err(e), _) => BatchResult::Err(e.clone()),
-                            (Ok(op), Some(s)) => {
-                                s.last_used_s = now_s;
-                                s.apply(op, scale)
-                            }
-                            (Ok(_), None) => BatchResult::Err(unknown_session()),
-                        });
+        let run = move |w: &mut [(SessionId, Result<Op<'_>, ErrorReply>, Option<Session>)], r: &mut [Option<BatchResult>]| {
+            for ((_, op, s), out) in w.iter_mut().zip(r.iter_mut()) {
+                *out = Some(match (op, s) {
+                    (Err(e), _) => BatchResult::Err(e.clone()),
+                    (Ok(op), Some(s)) => {
+                        s.last_used_s = now_s;
+                        s.apply(op, scale)
                     }
+                    (Ok(_), None) => BatchResult::Err(unknown_session()),
                 });
+            }
+        };
+        std::thread::scope(|scope| {
+            let mut chunks = work.chunks_mut(chunk).zip(results.chunks_mut(chunk));
+            let first = chunks.next();
+            for (w, r) in chunks {
+                scope.spawn(move || run(w, r));
+            }
+            // The calling thread takes the first chunk itself: one thread fewer to start
+            // and to wait for.
+            if let Some((w, r)) = first {
+                run(w, r);
             }
         });
         for (id, _, s) in work {
