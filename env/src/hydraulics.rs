@@ -23,6 +23,10 @@ pub struct Circuit {
     power_pressure: f64,
     /// Standby displacement fraction.
     standby: f64,
+    /// `1 / A_nc^2` of the negative-control orifice, 1/m^4.
+    inv_nc_area2: f64,
+    /// `1 / (Cd A_nc sqrt(2/rho))`.
+    inv_k_nc: f64,
     /// Parameters.
     pub p: HydraulicParams,
 }
@@ -39,6 +43,8 @@ impl Circuit {
             inv_nfc_span: 1.0 / (p.negative_control_destroke_pa - p.negative_control_full_pa),
             power_pressure: p.pump_power_limit_w / p.pump_max_flow_m3ps,
             standby: p.pump_standby_flow_m3ps / p.pump_max_flow_m3ps,
+            inv_nc_area2: 1.0 / (p.negative_control_orifice_m2 * p.negative_control_orifice_m2),
+            inv_k_nc: 1.0 / (p.discharge_coefficient * (2.0 / p.density_kgpm3).sqrt() * p.negative_control_orifice_m2),
             p: p.clone(),
         }
     }
@@ -52,6 +58,64 @@ impl Circuit {
             return 0.0;
         }
         self.k_orifice * a * dp / (dp * dp + self.p_lam2).sqrt().sqrt()
+    }
+
+    /// [`Self::orifice`] split for batched evaluation: `(num, den4)` with the flow
+    /// `num / den4^(1/4)` (`num = Cd A sqrt(2/rho) dp`, `den4 = dp^2 + p_lam^2 > 0`), so
+    /// the roots and the division of several orifices can be done together
+    /// ([`crate::lanes`]).
+    #[inline(always)]
+    pub fn orifice_split(&self, a: f64, dp: f64) -> (f64, f64) {
+        (self.k_orifice * a * dp, dp * dp + self.p_lam2)
+    }
+
+    /// As [`Self::orifice_split`] for two orifices in series, areas `a1` and `a2 > 0`
+    /// (equivalent area `a1 a2 / sqrt(a1^2 + a2^2)`): `num = Cd sqrt(2/rho) a1 a2 dp`,
+    /// `den4 = (a1^2 + a2^2)^2 (dp^2 + p_lam^2)`.
+    #[inline(always)]
+    pub fn series_orifice_split(&self, a1: f64, a2: f64, dp: f64) -> (f64, f64) {
+        let g = a1 * a1 + a2 * a2;
+        (self.k_orifice * a1 * a2 * dp, g * g * (dp * dp + self.p_lam2))
+    }
+
+    /// As [`Self::orifice_split`] for the orifice of area `1 / sqrt(inv_a2)` (passages in
+    /// series add their `1 / A^2`): `num = Cd sqrt(2/rho) dp`,
+    /// `den4 = inv_a2^2 (dp^2 + p_lam^2)`. A closed passage (`inv_a2 = inf`) gives
+    /// `den4 = inf`, zero flow.
+    #[inline(always)]
+    pub fn inverse_area_orifice_split(&self, inv_a2: f64, dp: f64) -> (f64, f64) {
+        (self.k_orifice * dp, inv_a2 * inv_a2 * (dp * dp + self.p_lam2))
+    }
+
+    /// [`Self::pressure_rate`] split as `num / den` for batched division.
+    #[inline(always)]
+    pub fn pressure_rate_split(&self, p: f64, v: f64, q: f64) -> (f64, f64) {
+        let pa = (p + P_ATM).max(self.p_abs_min);
+        let pa2 = pa * pa;
+        (q * pa2, v * (pa2 * self.inv_beta + self.air_term))
+    }
+
+    /// `1 / A_nc^2` of the negative-control orifice, 1/m^4.
+    #[inline(always)]
+    pub fn negative_control_inv_area2(&self) -> f64 {
+        self.inv_nc_area2
+    }
+
+    /// Completes [`Self::bypass`] from the flow `q` through the bypass passages (whose
+    /// `1 / A^2` is `inv_a2_bypass`) in series with the negative-control orifice at pump
+    /// pressure `p_pump`: the negative-control pressure, and the flow again if that
+    /// pressure opens the negative-control relief.
+    #[inline(always)]
+    pub fn bypass_finish(&self, q: f64, inv_a2_bypass: f64, p_pump: f64) -> (f64, f64) {
+        let r = q * self.inv_k_nc;
+        let p_nc = r * r.abs();
+        if p_nc > self.p.negative_control_relief_pa {
+            let p_nc = self.p.negative_control_relief_pa;
+            let (num, den4) = self.inverse_area_orifice_split(inv_a2_bypass, p_pump - p_nc);
+            (num / den4.sqrt().sqrt(), p_nc)
+        } else {
+            (q, p_nc)
+        }
     }
 
     /// Largest conductance dQ/dp of the orifice law for area `a`, m^3/(s Pa) (at dp = 0).
@@ -159,6 +223,58 @@ pub fn bypass_area(v: &ValveParams, x: f64) -> f64 {
         v.bypass_area_m2 * (r + (1.0 - r) * c * c)
     } else {
         v.bypass_area_m2 * r * (1.0 - (ax - v.overlap) / (1.0 - v.overlap)).max(0.0)
+    }
+}
+
+/// A valve's metering and bypass geometry with its reciprocals precomputed, for the
+/// derivative's hot path: [`metering_areas`] and [`bypass_area`] with multiplications in
+/// place of their divisions (equal to rounding).
+#[derive(Debug, Clone, Copy)]
+pub struct ValveShape {
+    /// The valve.
+    pub v: ValveParams,
+    /// `1 / overlap`.
+    inv_overlap: f64,
+    /// `1 / (1 - overlap)`.
+    inv_open_span: f64,
+}
+
+impl ValveShape {
+    /// Prepares the reciprocals.
+    pub fn new(v: &ValveParams) -> Self {
+        Self { v: *v, inv_overlap: 1.0 / v.overlap, inv_open_span: 1.0 / (1.0 - v.overlap) }
+    }
+
+    /// Metering shape `s^n` at spool position `x` (0 inside the overlap): the meter-in
+    /// notch area is `meter_in_area_m2` times it, the meter-out area `meter_out_area_m2`
+    /// times it ([`metering_areas`]).
+    #[inline(always)]
+    pub fn opening(&self, x: f64) -> f64 {
+        let s = ((x.abs() - self.v.overlap) * self.inv_open_span).clamp(0.0, 1.0);
+        let n = self.v.area_exponent;
+        if n == 2.0 {
+            s * s
+        } else if n == 1.0 {
+            s
+        } else if s <= 0.0 {
+            0.0
+        } else {
+            s.powf(n)
+        }
+    }
+
+    /// [`bypass_area`].
+    #[inline(always)]
+    pub fn bypass_area(&self, x: f64) -> f64 {
+        let v = &self.v;
+        let ax = x.abs();
+        let r = v.bypass_residual;
+        if ax < v.overlap {
+            let c = 1.0 - ax * self.inv_overlap;
+            v.bypass_area_m2 * (r + (1.0 - r) * c * c)
+        } else {
+            v.bypass_area_m2 * r * (1.0 - (ax - v.overlap) * self.inv_open_span).max(0.0)
+        }
     }
 }
 

@@ -17,6 +17,7 @@
 pub mod config_file;
 pub mod error;
 pub mod hydraulics;
+mod lanes;
 pub mod linkage;
 pub mod mechanics;
 pub mod params;

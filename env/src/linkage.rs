@@ -7,6 +7,7 @@
 //! Each cylinder length depends on its own joint angle only, so the Jacobian is diagonal.
 
 use crate::error::ParamError;
+use crate::lanes::{div2, sqrt2};
 use crate::mechanics::rot;
 use crate::params::{ActuatorParams, LinkageParams, LINK_NAMES};
 
@@ -180,6 +181,62 @@ impl Linkage {
         let d = [k[0] - base[0], k[1] - base[1]];
         let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
         Some((len, (d[0] * dk[0] + d[1] * dk[1]) / len))
+    }
+
+    /// [`Self::piston_geom_sc`] of all three joints at once, as the plant's derivative
+    /// needs it: the same geometry with the square roots and divisions paired
+    /// ([`crate::lanes`]) and the bucket four-bar's divisions merged into one, so the
+    /// results agree with `piston_geom_sc` to rounding (a few ulps). Where the four-bar
+    /// cannot close, the bucket gets `(0, 1e-3)`, the plant's fallback.
+    #[inline(always)]
+    pub(crate) fn piston_geom3(&self, sc: &[(f64, f64); 3]) -> ([f64; 3], [f64; 3]) {
+        let g = &self.g;
+        // Boom (see `boom`).
+        let (s, c) = sc[0];
+        let b = rot(c, s, g.boom_cyl_rod_m);
+        let d0 = [b[0] - g.boom_cyl_base_m[0], b[1] - g.boom_cyl_base_m[1]];
+        let n0 = d0[0] * -b[1] + d0[1] * b[0];
+        // Arm (see `arm`).
+        let (s, c) = sc[1];
+        let r = rot(c, -s, g.arm_cyl_rod_m);
+        let d1 = [self.boom_length + r[0] - g.arm_cyl_base_m[0], r[1] - g.arm_cyl_base_m[1]];
+        let n1 = d1[0] * r[1] + d1[1] * -r[0];
+        // Bucket four-bar (see `bucket`).
+        let (s, c) = sc[2];
+        let r = rot(c, -s, g.h_link_pin_m);
+        let h = [self.arm_length + r[0], r[1]];
+        let dh = [r[1], -r[0]];
+        let f = g.side_link_pivot_m;
+        let (r1, r2) = (g.side_link_length_m, g.h_link_length_m);
+        let fh = [h[0] - f[0], h[1] - f[1]];
+        let dist2 = fh[0] * fh[0] + fh[1] * fh[1];
+        // K = F + a e + hh e_perp with e = FH / |FH|: the coefficients of FH and its
+        // normal, a / |FH| and hh / |FH|, need |FH|^2 only.
+        let inv_d2 = 1.0 / dist2;
+        let alpha = (r1 * r1 - r2 * r2 + dist2) * (0.5 * inv_d2);
+        let beta = (r1 * r1 * inv_d2 - alpha * alpha).max(0.0).sqrt();
+        let k = [f[0] + alpha * fh[0] - beta * fh[1], f[1] + alpha * fh[1] + beta * fh[0]];
+        let u = [k[0] - f[0], k[1] - f[1]];
+        let v = [k[0] - h[0], k[1] - h[1]];
+        let det = u[0] * v[1] - u[1] * v[0];
+        let rhs = v[0] * dh[0] + v[1] * dh[1];
+        let base = g.bucket_cyl_base_m;
+        let d2 = [k[0] - base[0], k[1] - base[1]];
+        let [len0, len1] = sqrt2([d0[0] * d0[0] + d0[1] * d0[1], d1[0] * d1[0] + d1[1] * d1[1]]);
+        let [j0, j1] = div2([n0, n1], [len0, len1]);
+        // d len / d q2 = d . K' / len with K' = (-u_y, u_x) rhs / det; the reciprocals of
+        // det and len^2 together, then len from 1 / len (one long operation less on the
+        // derivative's critical path).
+        let len2_sq = d2[0] * d2[0] + d2[1] * d2[1];
+        let [inv_det, inv_len2_sq] = div2([1.0; 2], [det, len2_sq]);
+        let inv_len2 = inv_len2_sq.sqrt();
+        let len2 = len2_sq * inv_len2;
+        let j2 = rhs * (d2[1] * u[0] - d2[0] * u[1]) * inv_det * inv_len2;
+        // `bucket`'s conditions on |FH| (squared here) and the determinant.
+        let (rs, rd) = (r1 + r2, r1 - r2);
+        let closes = !(dist2 >= rs * rs || dist2 <= rd * rd || dist2 < 1e-18 || det.abs() < 1e-12);
+        let (l2, j2) = if closes { (len2 - self.retracted[2], j2) } else { (0.0, 1e-3) };
+        ([len0 - self.retracted[0], len1 - self.retracted[1], l2], [j0, j1, j2])
     }
 
     /// Joint angle for a piston displacement (inverse of [`Self::piston_geom`]) by bisection

@@ -84,6 +84,59 @@ struct Body {
 pub struct RigidFront {
     bodies: [Body; 3],
     gravity: f64,
+    closed: Closed,
+}
+
+/// Constants of the closed-form equations of motion ([`RigidFront::dynamics`]).
+///
+/// With `C_ij = cos(phi_i - phi_j)`, `S_ij = sin(phi_i - phi_j)` and the centre of mass
+/// `r_i = (x_i, y_i)` in link `i`'s frame, Kane's sums expand to
+/// `M_00 = I_0 + m_0 |r_0|^2 + (m_1 + m_2) L_0^2`, `M_11 = I_1 + m_1 |r_1|^2 + m_2 L_1^2`,
+/// `M_22 = I_2 + m_2 |r_2|^2`, `M_10 = L_0 (m_1 B_10 + m_2 L_1 C_10)`,
+/// `M_20 = m_2 L_0 B_20`, `M_21 = m_2 L_1 B_21` with `B_ij = x_i C_ij - y_i S_ij`;
+/// velocity products `h_0 = -X_10 w_1^2 - X_20 w_2^2`, `h_1 = X_10 w_0^2 - X_21 w_2^2`,
+/// `h_2 = X_20 w_0^2 + X_21 w_1^2` with `X_10 = L_0 (m_1 A_10 + m_2 L_1 S_10)`,
+/// `X_20 = m_2 L_0 A_20`, `X_21 = m_2 L_1 A_21`, `A_ij = x_i S_ij + y_i C_ij`; gravity
+/// `G_0 = g (m_0 (x_0 c_0 - y_0 s_0) + (m_1 + m_2) L_0 c_0)`,
+/// `G_1 = g (m_1 (x_1 c_1 - y_1 s_1) + m_2 L_1 c_1)`, `G_2 = g m_2 (x_2 c_2 - y_2 s_2)`.
+#[derive(Debug, Clone, Copy)]
+struct Closed {
+    m_diag: [f64; 3],
+    /// `L_0 m_1`, `L_0 L_1 m_2`, `L_0 m_2`, `L_1 m_2`.
+    k10: f64,
+    k10l: f64,
+    k20: f64,
+    k21: f64,
+    /// `g m_0`, `g (m_1 + m_2) L_0`, `g m_1`, `g m_2 L_1`, `g m_2`.
+    g0: f64,
+    g0l: f64,
+    g1: f64,
+    g1l: f64,
+    g2: f64,
+}
+
+impl Closed {
+    fn new(b: &[Body; 3], g: f64) -> Self {
+        let r2 = |x: [f64; 2]| x[0] * x[0] + x[1] * x[1];
+        let (l0, l1) = (b[0].length, b[1].length);
+        let (m0, m1, m2) = (b[0].mass, b[1].mass, b[2].mass);
+        Self {
+            m_diag: [
+                b[0].inertia + m0 * r2(b[0].com) + (m1 + m2) * l0 * l0,
+                b[1].inertia + m1 * r2(b[1].com) + m2 * l1 * l1,
+                b[2].inertia + m2 * r2(b[2].com),
+            ],
+            k10: l0 * m1,
+            k10l: l0 * l1 * m2,
+            k20: l0 * m2,
+            k21: l1 * m2,
+            g0: g * m0,
+            g0l: g * (m1 + m2) * l0,
+            g1: g * m1,
+            g1l: g * m2 * l1,
+            g2: g * m2,
+        }
+    }
 }
 
 /// Positions of the pins and the tooth tip in the base frame, m.
@@ -121,7 +174,7 @@ impl RigidFront {
             let inertia = b.inertia + b.mass * d2(b.com) + mp * d2(p.payload_com_m);
             bodies[2] = Body { length: b.length, mass: m, com: c, inertia };
         }
-        Self { bodies, gravity: p.gravity_mps2 }
+        Self { bodies, gravity: p.gravity_mps2, closed: Closed::new(&bodies, p.gravity_mps2) }
     }
 
     /// Link lengths (boom, arm, bucket pin to tip), m.
@@ -182,9 +235,44 @@ impl RigidFront {
     }
 
     /// Mass matrix, velocity-product and gravity terms at absolute angles `phi` and rates
-    /// `phid`, given their sines and cosines `sc`.
+    /// `phid`, given their sines and cosines `sc`: Kane's sums in closed form (see
+    /// [`Closed`]; equal to [`Self::dynamics_kane`] to rounding).
     #[inline(always)]
     pub(crate) fn dynamics(&self, sc: &[(f64, f64); 3], phid: &[f64; 3]) -> Dynamics {
+        let k = &self.closed;
+        let [(s0, c0), (s1, c1), (s2, c2)] = *sc;
+        let [r0, r1, r2] = [self.bodies[0].com, self.bodies[1].com, self.bodies[2].com];
+        // Cosines and sines of the angles between the links.
+        let (c10, s10) = (c1 * c0 + s1 * s0, s1 * c0 - c1 * s0);
+        let (c20, s20) = (c2 * c0 + s2 * s0, s2 * c0 - c2 * s0);
+        let (c21, s21) = (c2 * c1 + s2 * s1, s2 * c1 - c2 * s1);
+        let b10 = r1[0] * c10 - r1[1] * s10;
+        let b20 = r2[0] * c20 - r2[1] * s20;
+        let b21 = r2[0] * c21 - r2[1] * s21;
+        let a10 = r1[0] * s10 + r1[1] * c10;
+        let a20 = r2[0] * s20 + r2[1] * c20;
+        let a21 = r2[0] * s21 + r2[1] * c21;
+        let m10 = k.k10 * b10 + k.k10l * c10;
+        let m20 = k.k20 * b20;
+        let m21 = k.k21 * b21;
+        let mass = Matrix3::new(k.m_diag[0], m10, m20, m10, k.m_diag[1], m21, m20, m21, k.m_diag[2]);
+        let x10 = k.k10 * a10 + k.k10l * s10;
+        let x20 = k.k20 * a20;
+        let x21 = k.k21 * a21;
+        let w2 = [phid[0] * phid[0], phid[1] * phid[1], phid[2] * phid[2]];
+        let velocity_product = Vector3::new(-x10 * w2[1] - x20 * w2[2], x10 * w2[0] - x21 * w2[2], x20 * w2[0] + x21 * w2[1]);
+        let gravity = Vector3::new(
+            k.g0 * (r0[0] * c0 - r0[1] * s0) + k.g0l * c0,
+            k.g1 * (r1[0] * c1 - r1[1] * s1) + k.g1l * c1,
+            k.g2 * (r2[0] * c2 - r2[1] * s2),
+        );
+        Dynamics { mass, velocity_product, gravity }
+    }
+
+    /// [`Self::dynamics`] as Kane's sums over the partial velocities (the reference the
+    /// closed form is checked against).
+    #[cfg(test)]
+    pub(crate) fn dynamics_kane(&self, sc: &[(f64, f64); 3], phid: &[f64; 3]) -> Dynamics {
         let a = self.partials(sc);
         // Centripetal acceleration of each centre: b_i = -sum_{j<i} L_j e_j w_j^2 - R_i c_i w_i^2.
         let mut b = [[0.0; 2]; 3];
@@ -283,5 +371,39 @@ impl RigidFront {
             origin[1] += self.bodies[i].length * s;
         }
         (ke, pe)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_form_dynamics_equal_kanes_sums() {
+        let mut p = MechanicsParams::default();
+        for payload in [0.0, 1500.0] {
+            p.payload_kg = payload;
+            let front = RigidFront::new(&p);
+            for k in 0..200 {
+                let t = k as f64;
+                let q = [(0.37 * t).sin() * 1.2, 0.3 + (0.71 * t).cos(), (1.13 * t).sin() * 1.5];
+                let qd = [(0.5 * t).cos() * 2.0, (0.9 * t).sin() * 3.0, (1.7 * t).cos() * 4.0];
+                let sc = absolute_angles(&q).map(|a| a.sin_cos());
+                let phid = absolute_rates(&qd);
+                let a = front.dynamics(&sc, &phid);
+                let b = front.dynamics_kane(&sc, &phid);
+                let close = |x: f64, y: f64, scale: f64| (x - y).abs() <= 1e-12 * scale;
+                let ms = b.mass.amax();
+                let hs = b.velocity_product.amax().max(1.0);
+                let gs = b.gravity.amax();
+                for i in 0..3 {
+                    for j in 0..3 {
+                        assert!(close(a.mass[(i, j)], b.mass[(i, j)], ms), "M[{i}{j}] {} vs {}", a.mass[(i, j)], b.mass[(i, j)]);
+                    }
+                    assert!(close(a.velocity_product[i], b.velocity_product[i], hs), "h[{i}] {} vs {}", a.velocity_product[i], b.velocity_product[i]);
+                    assert!(close(a.gravity[i], b.gravity[i], gs), "G[{i}] {} vs {}", a.gravity[i], b.gravity[i]);
+                }
+            }
+        }
     }
 }

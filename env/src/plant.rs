@@ -2,7 +2,8 @@
 //! loop with zero-order hold, divergence checks and sensing.
 
 use crate::error::{CommandError, ParamError, StepError};
-use crate::hydraulics::{bypass_area, metering_areas, series_area, Circuit};
+use crate::hydraulics::{series_area, Circuit, ValveShape};
+use crate::lanes::{div2, root4_div2, sin_cos_near, sqrt2};
 use crate::linkage::Linkage;
 use crate::mechanics::{absolute_rates, absolute_sin_cos, RigidFront};
 use crate::params::{PlantParams, SoilParams, LINK_NAMES, PUMP_OF_LINK};
@@ -169,8 +170,48 @@ pub struct Plant {
     linkage: Linkage,
     circuit: Circuit,
     areas: [[f64; 2]; 3],
+    prep: Prepared,
     substeps: u32,
     state: PlantState,
+}
+
+/// Constants of the derivative prepared from the parameters: reciprocals of its constant
+/// divisors, the soil frame.
+#[derive(Debug, Clone)]
+struct Prepared {
+    /// `1 / tau_eppr`, 1/s.
+    inv_eppr_tau: f64,
+    /// `w^2` of the main spool, 1/s^2.
+    spool_w2: f64,
+    /// `2 zeta w` of the main spool, 1/s.
+    spool_2zw: f64,
+    /// Valve geometry.
+    valves: [ValveShape; 3],
+    /// `1 / tau_pump`, 1/s.
+    inv_pump_tau: f64,
+    /// `1 / v_reg` of cylinder friction, s/m.
+    inv_friction_smoothing: f64,
+    /// `1 / v_stribeck` of each cylinder, s/m.
+    inv_stribeck: [f64; 3],
+    /// Sine and cosine of the soil incline (0, 1 without soil).
+    soil_frame: (f64, f64),
+}
+
+impl Prepared {
+    fn new(p: &PlantParams) -> Self {
+        let pil = &p.pilot;
+        let w = pil.spool_natural_frequency_radps;
+        Self {
+            inv_eppr_tau: 1.0 / pil.eppr_time_constant_s,
+            spool_w2: w * w,
+            spool_2zw: 2.0 * pil.spool_damping_ratio * w,
+            valves: p.hydraulics.valves.each_ref().map(ValveShape::new),
+            inv_pump_tau: 1.0 / p.hydraulics.pump_time_constant_s,
+            inv_friction_smoothing: 1.0 / p.actuators.friction_smoothing_mps,
+            inv_stribeck: p.actuators.cylinders().map(|c| 1.0 / c.stribeck_velocity_mps),
+            soil_frame: p.soil.map_or((0.0, 1.0), |s| s.incline_rad.sin_cos()),
+        }
+    }
 }
 
 impl Plant {
@@ -183,7 +224,8 @@ impl Plant {
         let linkage = Linkage::new(&params.actuators, lengths[0], lengths[1])?;
         let circuit = Circuit::new(&params.hydraulics);
         let areas = params.actuators.cylinders().map(|c| [c.head_area(), c.rod_area()]);
-        let mut plant = Self { params, front, linkage, circuit, areas, substeps: 1, state: PlantState::default() };
+        let prep = Prepared::new(&params);
+        let mut plant = Self { params, front, linkage, circuit, areas, prep, substeps: 1, state: PlantState::default() };
         plant.substeps = match plant.params.integrator.substeps {
             0 => plant.stable_substeps(),
             n => n,
@@ -306,6 +348,7 @@ impl Plant {
         let mut p = self.params.clone();
         p.soil = soil;
         p.validate()?;
+        self.prep = Prepared::new(&p);
         self.params = p;
         Ok(())
     }
@@ -396,17 +439,29 @@ impl Plant {
 
     /// Advances one control period with the command `u` (valve commands in [-1, 1], boom,
     /// arm, bucket) held constant. On error the state is unchanged.
+    ///
+    /// Classical RK4 with [`Self::substeps`] substeps. The sines and cosines of the joint
+    /// angles that the derivative needs are computed with the library `sin_cos` once per
+    /// control step and carried from there to each RK4 stage and substep by rotation
+    /// through the (small) angle increments ([`crate::lanes`]): within a few ulps of
+    /// `sin_cos` of the stage's angles, at a fraction of the cost.
     pub fn step(&mut self, u: &[f64; 3]) -> Result<(), StepError> {
         Self::check_command(u)?;
         let mut x = self.state.pack();
         let dt = self.control_period() / self.substeps as f64;
+        let half = 0.5 * dt;
         let floor = self.params.hydraulics.vapour_pressure_pa;
         let mut scratch = Outputs::default();
+        let mut sq = [x[ix::Q].sin_cos(), x[ix::Q + 1].sin_cos(), x[ix::Q + 2].sin_cos()];
         for _ in 0..self.substeps {
-            let k1 = self.derivative::<false>(&x, u, &mut scratch);
-            let k2 = self.derivative::<false>(&axpy(&x, 0.5 * dt, &k1), u, &mut scratch);
-            let k3 = self.derivative::<false>(&axpy(&x, 0.5 * dt, &k2), u, &mut scratch);
-            let k4 = self.derivative::<false>(&axpy(&x, dt, &k3), u, &mut scratch);
+            let k1 = self.derivative::<false>(&x, &sq, u, &mut scratch);
+            let x2 = axpy(&x, half, &k1);
+            let k2 = self.derivative::<false>(&x2, &near(&sq, &x, &x2), u, &mut scratch);
+            let x3 = axpy(&x, half, &k2);
+            let k3 = self.derivative::<false>(&x3, &near(&sq, &x, &x3), u, &mut scratch);
+            let x4 = axpy(&x, dt, &k3);
+            let k4 = self.derivative::<false>(&x4, &near(&sq, &x, &x4), u, &mut scratch);
+            let x0 = x;
             for i in 0..N_STATES {
                 x[i] += dt / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
             }
@@ -414,6 +469,7 @@ impl Plant {
             for p in &mut x[ix::PA..ix::EPS] {
                 *p = p.max(floor);
             }
+            sq = near(&sq, &x0, &x);
         }
         let t = self.state.time_s;
         self.check(&x, t)?;
@@ -450,7 +506,8 @@ impl Plant {
     /// sees), in the layout of [`PlantState::to_vector`].
     pub fn state_derivative(&self, s: &PlantState, u: &[f64; 3]) -> [f64; N_STATES] {
         let mut o = Outputs::default();
-        self.derivative::<false>(&s.pack(), u, &mut o)
+        let x = s.pack();
+        self.derivative::<false>(&x, &joint_sin_cos(&x), u, &mut o)
     }
 
     /// Derived quantities at the current state (as the derivative sees them) under
@@ -458,39 +515,36 @@ impl Plant {
     pub fn outputs(&self, u: &[f64; 3]) -> Outputs {
         let mut o = Outputs::default();
         let x = self.state.pack();
-        self.derivative::<true>(&x, u, &mut o);
+        self.derivative::<true>(&x, &joint_sin_cos(&x), u, &mut o);
         o
     }
 
-    /// Time derivative of the packed state, as a sequence of stages. With `DIAG` the
-    /// intermediate quantities are written to `out`.
+    /// Time derivative of the packed state, as a sequence of stages, given the sines and
+    /// cosines `sq` of the joint angles. With `DIAG` the intermediate quantities are
+    /// written to `out`.
+    ///
+    /// Square roots and divisions dominate the cost: the constant divisors are
+    /// reciprocals prepared in [`Prepared`], and independent roots and divisions are
+    /// paired ([`crate::lanes`], bit-identical to scalar operations). The laws are those
+    /// of [`crate::hydraulics`] (the `*_split` forms) and [`crate::linkage`].
     #[inline(always)]
-    fn derivative<const DIAG: bool>(&self, x: &[f64; N_STATES], u: &[f64; 3], out: &mut Outputs) -> [f64; N_STATES] {
+    fn derivative<const DIAG: bool>(&self, x: &[f64; N_STATES], sq: &[(f64, f64); 3], u: &[f64; 3], out: &mut Outputs) -> [f64; N_STATES] {
         let mut dx = [0.0; N_STATES];
-        let q = [x[ix::Q], x[ix::Q + 1], x[ix::Q + 2]];
         let qd = [x[ix::QD], x[ix::QD + 1], x[ix::QD + 2]];
+        let k = &self.prep;
 
         // Stage 1: pilot stage (EPPR pressure lag, spring-centred spool).
-        let pil = &self.params.pilot;
-        let w = pil.spool_natural_frequency_radps;
         for i in 0..3 {
             let p = x[ix::PILOT + i];
-            dx[ix::PILOT + i] = (u[i] - p) / pil.eppr_time_constant_s;
+            dx[ix::PILOT + i] = (u[i] - p) * k.inv_eppr_tau;
             let xs = x[ix::X + i];
             let vs = x[ix::V + i];
             dx[ix::X + i] = vs;
-            dx[ix::V + i] = w * w * (p - xs) - 2.0 * pil.spool_damping_ratio * w * vs;
+            dx[ix::V + i] = k.spool_w2 * (p - xs) - k.spool_2zw * vs;
         }
 
         // Stage 2: cylinder kinematics.
-        let sq = [q[0].sin_cos(), q[1].sin_cos(), q[2].sin_cos()];
-        let mut l = [0.0; 3];
-        let mut jac = [0.0; 3];
-        for i in 0..3 {
-            let (li, ji) = self.linkage.piston_geom_sc(i, sq[i]).unwrap_or((0.0, 1e-3));
-            l[i] = li;
-            jac[i] = ji;
-        }
+        let (l, jac) = self.linkage.piston_geom3(sq);
         let ld = [jac[0] * qd[0], jac[1] * qd[1], jac[2] * qd[2]];
 
         // Stage 3: hydraulic circuit (valves, chambers, pumps).
@@ -501,19 +555,39 @@ impl Plant {
 
         // Stage 4: friction and end stops, mapped to joint torques.
         let act = &self.params.actuators;
+        let cyls = act.cylinders();
         let mut tau = [0.0; 3];
-        for (i, cyl) in act.cylinders().iter().enumerate() {
+        let mut ff = [0.0; 3];
+        if self.params.switches.friction {
+            // Regularised Coulomb-Stribeck plus viscous friction,
+            // `(Fc + (Fs - Fc) / (1 + r^2)) z / sqrt(1 + z^2) + c v` with `z = v / v_reg`,
+            // `r = v / v_stribeck`, over one division.
+            let mut num = [0.0; 3];
+            let mut root = [0.0; 3];
+            let mut r2p1 = [0.0; 3];
+            for (i, cyl) in cyls.iter().enumerate() {
+                let v = ld[i];
+                let z = v * k.inv_friction_smoothing;
+                let r = v * k.inv_stribeck[i];
+                r2p1[i] = 1.0 + r * r;
+                num[i] = (cyl.coulomb_friction_n * r2p1[i] + (cyl.static_friction_n - cyl.coulomb_friction_n)) * z;
+                root[i] = 1.0 + z * z;
+            }
+            let [s0, s1] = sqrt2([root[0], root[1]]);
+            let s2 = root[2].sqrt();
+            let [f0, f1] = div2([num[0], num[1]], [r2p1[0] * s0, r2p1[1] * s1]);
+            let f2 = num[2] / (r2p1[2] * s2);
+            ff = [f0, f1, f2];
+            for (i, cyl) in cyls.iter().enumerate() {
+                ff[i] += cyl.viscous_friction_nspm * ld[i];
+            }
+        }
+        for (i, cyl) in cyls.iter().enumerate() {
             let mut f = force[i];
             if self.params.switches.friction {
-                let v = ld[i];
-                let z = v / act.friction_smoothing_mps;
-                let sgn = z / (1.0 + z * z).sqrt();
-                let r = v / cyl.stribeck_velocity_mps;
-                let ff = (cyl.coulomb_friction_n + (cyl.static_friction_n - cyl.coulomb_friction_n) / (1.0 + r * r)) * sgn
-                    + cyl.viscous_friction_nspm * v;
-                f -= ff;
+                f -= ff[i];
                 if DIAG {
-                    out.friction_force[i] = ff;
+                    out.friction_force[i] = ff[i];
                 }
             }
             if self.params.switches.end_stops {
@@ -537,7 +611,7 @@ impl Plant {
 
         // Stage 5: soil contact at the tooth tip.
         let phid = absolute_rates(&qd);
-        let sc = absolute_sin_cos(&sq);
+        let sc = absolute_sin_cos(sq);
         let mut q_ext = [0.0; 3];
         if let Some(soil) = &self.params.soil {
             let (tip, tj) = self.front.tip_jacobian(&sc);
@@ -545,7 +619,7 @@ impl Plant {
                 tj[0][0] * phid[0] + tj[1][0] * phid[1] + tj[2][0] * phid[2],
                 tj[0][1] * phid[0] + tj[1][1] * phid[1] + tj[2][1] * phid[2],
             ];
-            let (sa, ca) = soil.incline_rad.sin_cos();
+            let (sa, ca) = k.soil_frame;
             let n = [-sa, ca];
             let t = [ca, sa];
             let depth = -(n[0] * (tip[0] - soil.point_m[0]) + n[1] * (tip[1] - soil.point_m[1]));
@@ -591,12 +665,284 @@ impl Plant {
     fn hydraulics<const DIAG: bool>(&self, x: &[f64; N_STATES], l: &[f64; 3], ld: &[f64; 3], dx: &mut [f64; N_STATES], out: &mut Outputs) -> [f64; 3] {
         let h = &self.params.hydraulics;
         let c = &self.circuit;
+        let shapes = &self.prep.valves;
+        let p_pump = [x[ix::PP], x[ix::PP + 1]];
+        // Open-centre passages: each pump line's `sum 1 / A^2` (infinite once one closes).
+        let abp = [shapes[0].bypass_area(x[ix::X]), shapes[1].bypass_area(x[ix::X + 1]), shapes[2].bypass_area(x[ix::X + 2])];
+        let [i0, i1] = div2([1.0; 2], [abp[0] * abp[0], abp[1] * abp[1]]);
+        let inv_a2 = [i0, i1, 1.0 / (abp[2] * abp[2])];
+        let mut bypass_inv = [0.0f64; 2];
+        let mut supply = [0.0f64; 2];
+        let mut force = [0.0; 3];
+        for (i, cyl) in self.params.actuators.cylinders().iter().enumerate() {
+            let v = &shapes[i].v;
+            let pump = PUMP_OF_LINK[i];
+            bypass_inv[pump] += inv_a2[i];
+            let pp = p_pump[pump];
+            let pa = x[ix::PA + i];
+            let pb = x[ix::PB + i];
+            let xs = x[ix::X + i];
+            // Metering (`metering_areas`): meter-in notch in series with the parallel
+            // feed from the pump line, meter-out to tank; P->A and B->T when extending.
+            let f = shapes[i].opening(xs);
+            let extend = xs > 0.0;
+            let (p_in, p_out) = if extend { (pa, pb) } else { (pb, pa) };
+            let (n_in, d_in) = c.series_orifice_split(v.meter_in_area_m2 * f, v.parallel_feed_area_m2, pp - p_in);
+            let (n_out, d_out) = c.orifice_split(v.meter_out_area_m2 * f, p_out);
+            let [q_in, q_out] = root4_div2([n_in, n_out], [d_in, d_out]);
+            // Load-check valve: no back-flow from the cylinder into the pump line.
+            let q_in = q_in.max(0.0);
+            let (q_pa, q_pb, q_at, q_bt) = if extend { (q_in, 0.0, 0.0, q_out) } else { (0.0, q_in, q_out, 0.0) };
+            let leak = v.leakage_m3pspa;
+            let q_pa = q_pa + leak * (pp - pa);
+            let q_pb = q_pb + leak * (pp - pb);
+            let q_at = q_at + leak * pa;
+            let q_bt = q_bt + leak * pb;
+            let relief_a = Circuit::relief(&h.port_relief, pa) - Circuit::relief(&h.makeup, -pa);
+            let relief_b = Circuit::relief(&h.port_relief, pb) - Circuit::relief(&h.makeup, -pb);
+            let [aa, ab] = self.areas[i];
+            let stroke = cyl.stroke_m;
+            let lc = l[i].clamp(0.0, stroke);
+            let va = cyl.head_dead_volume_m3 + aa * lc;
+            let vb = cyl.rod_dead_volume_m3 + ab * (stroke - lc);
+            let (na, da) = c.pressure_rate_split(pa, va, q_pa - q_at - relief_a - aa * ld[i]);
+            let (nb, db) = c.pressure_rate_split(pb, vb, q_pb - q_bt - relief_b + ab * ld[i]);
+            [dx[ix::PA + i], dx[ix::PB + i]] = div2([na, nb], [da, db]);
+            supply[pump] += q_pa + q_pb;
+            force[i] = pa * aa - pb * ab;
+            if DIAG {
+                out.valve_supply_flow[i] = q_pa + q_pb;
+            }
+        }
+        // Centre bypass in series with the negative-control orifice (`Circuit::bypass`).
+        let inv_nc = c.negative_control_inv_area2();
+        let (n0, d0) = c.inverse_area_orifice_split(bypass_inv[0] + inv_nc, p_pump[0]);
+        let (n1, d1) = c.inverse_area_orifice_split(bypass_inv[1] + inv_nc, p_pump[1]);
+        let q_series = root4_div2([n0, n1], [d0, d1]);
+        let mut num = [0.0; 2];
+        let mut den = [0.0; 2];
+        for j in 0..2 {
+            let pp = p_pump[j];
+            let (q_bp, p_nc) = c.bypass_finish(q_series[j], bypass_inv[j], pp);
+            let eps = x[ix::EPS + j];
+            let q_pump = eps * h.pump_max_flow_m3ps;
+            let q_relief = Circuit::relief(&h.main_relief, pp);
+            (num[j], den[j]) = c.pressure_rate_split(pp, h.pump_line_volume_m3, q_pump - q_bp - supply[j] - q_relief);
+            dx[ix::EPS + j] = (c.pump_target(p_nc, pp) - eps) * self.prep.inv_pump_tau;
+            if DIAG {
+                out.pump_flow[j] = q_pump;
+                out.bypass_flow[j] = q_bp;
+                out.relief_flow[j] = q_relief;
+                out.negative_control_pressure[j] = p_nc;
+            }
+        }
+        [dx[ix::PP], dx[ix::PP + 1]] = div2(num, den);
+        force
+    }
+
+    /// Sensor readings at the current state: resolver-quantised angles (with optional
+    /// Gaussian noise drawn from `rng`), piston displacements computed from them through
+    /// the cylinder geometry, and pressures (with optional noise).
+    pub fn measure<R: Rng + ?Sized>(&self, rng: &mut R) -> Measurement {
+        let s = &self.params.sensors;
+        let res = 2.0 * std::f64::consts::PI / (1u64 << s.resolver_bits) as f64;
+        let mut q = self.state.mech.q;
+        if s.angle_noise_rad > 0.0 {
+            let n = Normal::new(0.0, s.angle_noise_rad).expect("validated sigma");
+            for v in &mut q {
+                *v += n.sample(rng);
+            }
+        }
+        let q = q.map(|v| (v / res).round() * res);
+        let piston = [0, 1, 2].map(|i| self.linkage.piston_geom(i, q[i]).map_or(f64::NAN, |g| g.0));
+        let mut m = Measurement { q, piston, p_head: self.state.hyd.p_head, p_rod: self.state.hyd.p_rod, p_pump: self.state.hyd.p_pump };
+        if s.pressure_noise_pa > 0.0 {
+            let n = Normal::new(0.0, s.pressure_noise_pa).expect("validated sigma");
+            for v in m.p_head.iter_mut().chain(m.p_rod.iter_mut()).chain(m.p_pump.iter_mut()) {
+                *v += n.sample(rng);
+            }
+        }
+        m
+    }
+
+    /// Resolver resolution, rad per count.
+    pub fn resolver_resolution(&self) -> f64 {
+        2.0 * std::f64::consts::PI / (1u64 << self.params.sensors.resolver_bits) as f64
+    }
+}
+
+/// Sines and cosines of the joint angles of state `to` from those (`sq`) of the nearby
+/// state `from` ([`sin_cos_near`]).
+#[inline(always)]
+fn near(sq: &[(f64, f64); 3], from: &[f64; N_STATES], to: &[f64; N_STATES]) -> [(f64, f64); 3] {
+    let q = ix::Q;
+    [sin_cos_near(sq[0], from[q], to[q]), sin_cos_near(sq[1], from[q + 1], to[q + 1]), sin_cos_near(sq[2], from[q + 2], to[q + 2])]
+}
+
+/// Sines and cosines of the joint angles of a packed state.
+fn joint_sin_cos(x: &[f64; N_STATES]) -> [(f64, f64); 3] {
+    [x[ix::Q].sin_cos(), x[ix::Q + 1].sin_cos(), x[ix::Q + 2].sin_cos()]
+}
+
+#[inline(always)]
+fn axpy(x: &[f64; N_STATES], h: f64, k: &[f64; N_STATES]) -> [f64; N_STATES] {
+    let mut y = *x;
+    for i in 0..N_STATES {
+        y[i] += h * k[i];
+    }
+    y
+}
+
+#[cfg(test)]
+mod tests {
+    //! The derivative against a plain transcription of the model from the reference
+    //! element laws ([`crate::hydraulics`] `orifice`, `metering_areas`, `bypass_area`,
+    //! `Circuit::bypass`, `pressure_rate`; `Linkage::piston_geom_sc`; Kane's sums).
+    use super::*;
+    use crate::hydraulics::{bypass_area, metering_areas};
+    use rand::SeedableRng;
+
+    fn derivative_reference(p: &Plant, x: &[f64; N_STATES], u: &[f64; 3], out: &mut Outputs) -> [f64; N_STATES] {
+        const DIAG: bool = true;
+        let this = p;
+        let mut dx = [0.0; N_STATES];
+        let q = [x[ix::Q], x[ix::Q + 1], x[ix::Q + 2]];
+        let qd = [x[ix::QD], x[ix::QD + 1], x[ix::QD + 2]];
+
+        // Stage 1: pilot stage (EPPR pressure lag, spring-centred spool).
+        let pil = &this.params.pilot;
+        let w = pil.spool_natural_frequency_radps;
+        for i in 0..3 {
+            let p = x[ix::PILOT + i];
+            dx[ix::PILOT + i] = (u[i] - p) / pil.eppr_time_constant_s;
+            let xs = x[ix::X + i];
+            let vs = x[ix::V + i];
+            dx[ix::X + i] = vs;
+            dx[ix::V + i] = w * w * (p - xs) - 2.0 * pil.spool_damping_ratio * w * vs;
+        }
+
+        // Stage 2: cylinder kinematics.
+        let sq = [q[0].sin_cos(), q[1].sin_cos(), q[2].sin_cos()];
+        let mut l = [0.0; 3];
+        let mut jac = [0.0; 3];
+        for i in 0..3 {
+            let (li, ji) = this.linkage.piston_geom_sc(i, sq[i]).unwrap_or((0.0, 1e-3));
+            l[i] = li;
+            jac[i] = ji;
+        }
+        let ld = [jac[0] * qd[0], jac[1] * qd[1], jac[2] * qd[2]];
+
+        // Stage 3: hydraulic circuit (valves, chambers, pumps).
+        let mut force = [0.0; 3];
+        if this.params.switches.hydraulics {
+            force = hydraulics_reference(this, x, &l, &ld, &mut dx, out);
+        }
+
+        // Stage 4: friction and end stops, mapped to joint torques.
+        let act = &this.params.actuators;
+        let mut tau = [0.0; 3];
+        for (i, cyl) in act.cylinders().iter().enumerate() {
+            let mut f = force[i];
+            if this.params.switches.friction {
+                let v = ld[i];
+                let z = v / act.friction_smoothing_mps;
+                let sgn = z / (1.0 + z * z).sqrt();
+                let r = v / cyl.stribeck_velocity_mps;
+                let ff = (cyl.coulomb_friction_n + (cyl.static_friction_n - cyl.coulomb_friction_n) / (1.0 + r * r)) * sgn
+                    + cyl.viscous_friction_nspm * v;
+                f -= ff;
+                if DIAG {
+                    out.friction_force[i] = ff;
+                }
+            }
+            if this.params.switches.end_stops {
+                let k = act.end_stop_stiffness_npm;
+                let c = act.end_stop_damping_nspm;
+                let stroke = cyl.stroke_m;
+                let fs = if l[i] < 0.0 {
+                    (-k * l[i] - c * ld[i]).max(0.0)
+                } else if l[i] > stroke {
+                    -(k * (l[i] - stroke) + c * ld[i]).max(0.0)
+                } else {
+                    0.0
+                };
+                f += fs;
+                if DIAG {
+                    out.end_stop_force[i] = fs;
+                }
+            }
+            tau[i] = jac[i] * f;
+        }
+
+        // Stage 5: soil contact at the tooth tip.
+        let phid = absolute_rates(&qd);
+        let sc = absolute_sin_cos(&sq);
+        let mut q_ext = [0.0; 3];
+        if let Some(soil) = &this.params.soil {
+            let (tip, tj) = this.front.tip_jacobian(&sc);
+            let tipd = [
+                tj[0][0] * phid[0] + tj[1][0] * phid[1] + tj[2][0] * phid[2],
+                tj[0][1] * phid[0] + tj[1][1] * phid[1] + tj[2][1] * phid[2],
+            ];
+            let (sa, ca) = soil.incline_rad.sin_cos();
+            let n = [-sa, ca];
+            let t = [ca, sa];
+            let depth = -(n[0] * (tip[0] - soil.point_m[0]) + n[1] * (tip[1] - soil.point_m[1]));
+            if depth > 0.0 {
+                let vn = n[0] * tipd[0] + n[1] * tipd[1];
+                let fn_ = (soil.stiffness_npm * depth - soil.damping_nspm * vn).max(0.0);
+                let vt = t[0] * tipd[0] + t[1] * tipd[1];
+                let z = vt / soil.friction_smoothing_mps;
+                let ft = -soil.friction_coefficient * fn_ * z / (1.0 + z * z).sqrt();
+                let f = [fn_ * n[0] + ft * t[0], fn_ * n[1] + ft * t[1]];
+                for j in 0..3 {
+                    q_ext[j] = f[0] * tj[j][0] + f[1] * tj[j][1];
+                }
+                if DIAG {
+                    out.contact_force = f;
+                    out.penetration = depth;
+                }
+            }
+            if DIAG {
+                out.tip = tip;
+            }
+        } else if DIAG {
+            out.tip = this.front.tip_jacobian(&sc).0;
+        }
+
+        // Stage 6: rigid-body accelerations.
+        let d = this.front.dynamics_kane(&sc, &phid);
+        let rhs = nalgebra::Vector3::new(
+            tau[0] + tau[1] + q_ext[0] - d.velocity_product[0] - d.gravity[0],
+            tau[2] - tau[1] + q_ext[1] - d.velocity_product[1] - d.gravity[1],
+            -tau[2] + q_ext[2] - d.velocity_product[2] - d.gravity[2],
+        );
+        let qdd = crate::mechanics::solve_spd3(&d.mass, &rhs).map_or([f64::NAN; 3], |a| [a[0], a[0] - a[1], a[1] - a[2]]);
+        for i in 0..3 {
+            dx[ix::Q + i] = qd[i];
+            dx[ix::QD + i] = qdd[i];
+        }
+        if DIAG {
+            out.piston = l;
+            out.piston_rate = ld;
+            out.cylinder_force = force;
+        }
+        dx
+    }
+
+    // Hydraulic stage: pressure derivatives written to `dx`; returns the net pressure
+    // force on each piston (extending positive), N.
+        fn hydraulics_reference(p: &Plant, x: &[f64; N_STATES], l: &[f64; 3], ld: &[f64; 3], dx: &mut [f64; N_STATES], out: &mut Outputs) -> [f64; 3] {
+        const DIAG: bool = true;
+        let this = p;
+        let h = &this.params.hydraulics;
+        let c = &this.circuit;
         let p_pump = [x[ix::PP], x[ix::PP + 1]];
         let mut supply = [0.0f64; 2];
         let mut bypass_inv = [0.0f64; 2];
         let mut bypass_closed = [false; 2];
         let mut force = [0.0; 3];
-        for (i, cyl) in self.params.actuators.cylinders().iter().enumerate() {
+        for (i, cyl) in this.params.actuators.cylinders().iter().enumerate() {
             let v = &h.valves[i];
             let pump = PUMP_OF_LINK[i];
             let pp = p_pump[pump];
@@ -612,7 +958,7 @@ impl Plant {
             let q_bt = c.orifice(a_bt, pb) + leak * pb;
             let relief_a = Circuit::relief(&h.port_relief, pa) - Circuit::relief(&h.makeup, -pa);
             let relief_b = Circuit::relief(&h.port_relief, pb) - Circuit::relief(&h.makeup, -pb);
-            let [aa, ab] = self.areas[i];
+            let [aa, ab] = this.areas[i];
             let stroke = cyl.stroke_m;
             let lc = l[i].clamp(0.0, stroke);
             let va = cyl.head_dead_volume_m3 + aa * lc;
@@ -650,42 +996,70 @@ impl Plant {
         force
     }
 
-    /// Sensor readings at the current state: resolver-quantised angles (with optional
-    /// Gaussian noise drawn from `rng`), piston displacements computed from them through
-    /// the cylinder geometry, and pressures (with optional noise).
-    pub fn measure<R: Rng + ?Sized>(&self, rng: &mut R) -> Measurement {
-        let s = &self.params.sensors;
-        let res = 2.0 * std::f64::consts::PI / (1u64 << s.resolver_bits) as f64;
-        let mut q = self.state.mech.q;
-        if s.angle_noise_rad > 0.0 {
-            let n = Normal::new(0.0, s.angle_noise_rad).expect("validated sigma");
-            for v in &mut q {
-                *v += n.sample(rng);
+    #[test]
+    fn derivative_matches_the_reference_transcription() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for soil in [None, Some(SoilParams::default()), Some(SoilParams { incline_rad: 0.3, point_m: [6.0, -1.0], ..SoilParams::hard() })] {
+            let mut plant = Plant::new(PlantParams { soil, ..Default::default() }).unwrap();
+            let mut worst = [0.0f64; N_STATES];
+            for k in 0..4000 {
+                // Random commands, stepped, with random perturbations of the states.
+                if k % 50 == 0 {
+                    let q = [0, 1, 2].map(|i| {
+                        let [lo, hi] = plant.linkage().joint_range(i);
+                        lo + (hi - lo) * rng.random_range(0.02..0.98)
+                    });
+                    plant.reset(q).unwrap();
+                }
+                let u = [0, 1, 2].map(|_| if rng.random_bool(0.2) { 0.0 } else { rng.random_range(-1.0..1.0) });
+                if plant.step(&u).is_err() {
+                    continue;
+                }
+                let mut x = plant.state().to_vector();
+                for (i, v) in x.iter_mut().enumerate() {
+                    let scale = if (ix::PA..ix::EPS).contains(&i) { 1e6 } else { 0.05 };
+                    if rng.random_bool(0.3) {
+                        *v += scale * rng.random_range(-1.0..1.0);
+                    }
+                }
+                let mut o_ref = Outputs::default();
+                let f_ref = derivative_reference(&plant, &x, &u, &mut o_ref);
+                let mut o = Outputs::default();
+                let f = plant.derivative::<true>(&x, &joint_sin_cos(&x), &u, &mut o);
+                for i in 0..N_STATES {
+                    // Relative, with a floor of the size of the terms a rate is the
+                    // difference of (pressure rates: `beta Q_pump / V` ~ 1e9 Pa/s).
+                    let floor = if (ix::PA..ix::EPS).contains(&i) { 1e9 } else { 1.0 };
+                    let err = (f[i] - f_ref[i]).abs() / f_ref[i].abs().max(floor);
+                    worst[i] = worst[i].max(err);
+                }
+                let rel = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-9);
+                for i in 0..3 {
+                    assert!(rel(o.piston[i], o_ref.piston[i]) && rel(o.piston_rate[i], o_ref.piston_rate[i]), "{o:?} vs {o_ref:?}");
+                    assert!(rel(o.friction_force[i], o_ref.friction_force[i]), "{o:?} vs {o_ref:?}");
+                    assert!(rel(o.valve_supply_flow[i], o_ref.valve_supply_flow[i]), "{o:?} vs {o_ref:?}");
+                }
+                for j in 0..2 {
+                    assert!(rel(o.bypass_flow[j], o_ref.bypass_flow[j]) && rel(o.negative_control_pressure[j], o_ref.negative_control_pressure[j]), "{o:?} vs {o_ref:?}");
+                }
+            }
+            eprintln!("worst relative derivative differences: {worst:?}");
+            for (i, w) in worst.iter().enumerate() {
+                assert!(*w < 1e-11, "state {i}: relative difference {w:e}");
             }
         }
-        let q = q.map(|v| (v / res).round() * res);
-        let piston = [0, 1, 2].map(|i| self.linkage.piston_geom(i, q[i]).map_or(f64::NAN, |g| g.0));
-        let mut m = Measurement { q, piston, p_head: self.state.hyd.p_head, p_rod: self.state.hyd.p_rod, p_pump: self.state.hyd.p_pump };
-        if s.pressure_noise_pa > 0.0 {
-            let n = Normal::new(0.0, s.pressure_noise_pa).expect("validated sigma");
-            for v in m.p_head.iter_mut().chain(m.p_rod.iter_mut()).chain(m.p_pump.iter_mut()) {
-                *v += n.sample(rng);
+    }
+
+    #[test]
+    fn step_is_deterministic() {
+        let run = || {
+            let mut plant = Plant::new(PlantParams::default()).unwrap();
+            for k in 0..300 {
+                let t = k as f64 * 0.01;
+                plant.step(&[(2.0 * t).sin(), (3.0 * t).cos(), 0.8]).unwrap();
             }
-        }
-        m
+            plant.state().to_vector().map(f64::to_bits)
+        };
+        assert_eq!(run(), run());
     }
-
-    /// Resolver resolution, rad per count.
-    pub fn resolver_resolution(&self) -> f64 {
-        2.0 * std::f64::consts::PI / (1u64 << self.params.sensors.resolver_bits) as f64
-    }
-}
-
-#[inline(always)]
-fn axpy(x: &[f64; N_STATES], h: f64, k: &[f64; N_STATES]) -> [f64; N_STATES] {
-    let mut y = *x;
-    for i in 0..N_STATES {
-        y[i] += h * k[i];
-    }
-    y
 }
