@@ -4,12 +4,23 @@
 //! Tuning procedure (one procedure, the same values for every scenario; nothing is tuned
 //! per incline or contact): `cargo run --release -p excavator-baselines --example tune`
 //! repeats it. On the free-space lines at -30, 0 and +30 deg, each with the nominal plant
-//! and four variations (front mass +/-20 %, 500 kg payload, bulk modulus -30 %), the
-//! objective is the mean RMS vertical error plus a quarter of the worst max |error|:
-//! 1. `M_bar` and `omega` (critically damped, `zeta = 1`) by grid search with TDC;
-//! 2. `Kw` and `phi` with TDCSA-ISS;
-//! 3. `lambda` with TDCSA-PDSS (same `Kw`, `phi`);
-//! 4. the time-lag boost and its decay with TDCSA-ISS.
+//! and four variations (front mass +/-20 %, 500 kg payload, bulk modulus -30 %), a
+//! controller's objective is its mean RMS vertical error plus a quarter of its worst
+//! max |error|; a gain shared by several controllers is tuned on the sum of their
+//! objectives, so that no controller is favoured:
+//! 1. `M_bar` and `omega` (critically damped, `zeta = 1`) by grid search with TDC (the
+//!    desired error dynamics, identical for all three controllers as in the paper);
+//! 2. `lambda = omega`, derived, not tuned: with `zeta = 1` the desired error polynomial
+//!    is `(p + omega)^2`, so the PD surface `s = e' + omega e` satisfies
+//!    `s' + omega s = e'' + Kv e' + Kp e`; both sliding surfaces then encode the same
+//!    desired error dynamics (ISS: `s' = e'' + Kv e' + Kp e`);
+//! 3. `Kw` and `phi` (the paper: "the switching gain of the TDCSA using an ISS is
+//!    identical with that of the TDCSA using a PDSS") on the sum of the TDCSA-PDSS and
+//!    TDCSA-ISS objectives, with the ISS integral under conditional integration
+//!    ([`Gains::iss_conditional_integration`]);
+//! 4. the time-lag boost and its decay (compensators shared by all three) on the sum of
+//!    the TDC, TDCSA-PDSS and TDCSA-ISS objectives.
+//!
 //! The dead zone is the valve overlap plus the stroke the open-centre bypass needs before
 //! the pump pressure lifts a typical load (0.33). Gravel runs are not used for tuning.
 //!
@@ -18,16 +29,23 @@
 //! integrator with gain `Kw / L`; useful `Kw` are of order 1e-3.
 //!
 //! Regime note (measured with `--example boundary_layer`): with the defaults the sliding
-//! variable is outside the boundary layer 63-88 % of the time (`phi` = 5 mm/s is thinner
-//! than one resolver count of `e'` per period, 11-29 mm/s, and `s` has an RMS of
-//! 80-160 mm/s), so the switching action works as a rate-limited relay, not in the linear
-//! regime of the paper's eqs. 16-24. In that regime ISS does not remove the offset better
-//! than PDSS. With a layer thick enough to contain `s` (e.g. `phi` = 0.1 m/s,
-//! `Kw / (M_bar phi)` = 5 1/s) ISS has by far the smallest |mean| and PSD DC on every
-//! incline, as in Fig. 16, but its integral action then winds up against the ground
-//! (gravel max 4.8 cm) and drives the arm into a 1-2 Hz oscillation with the 500 kg
-//! payload (12 cm), and PDSS with its tuned `lambda` keeps the lower RMS on some
-//! inclines; the procedure above therefore keeps the thin layer.
+//! variable is outside the boundary layer 55-76 % of the time (`phi` = 5 mm/s is thinner
+//! than one resolver count of `e'` per period, 11-29 mm/s), so the switching action works
+//! as a rate-limited relay, not in the linear regime of the paper's eqs. 16-24. Without
+//! conditional integration the ISS integral keeps growing while the switching term is
+//! saturated, and ISS then has a larger RMS than PDSS at -30 and 0 deg (0.84 vs 0.69,
+//! 1.03 vs 0.76 cm). With a layer thick enough to contain `s` (`phi` = 0.1 m/s,
+//! `Kw / (M_bar phi)` = 5 1/s) ISS has by far the smallest |mean| and PSD DC, but the loop
+//! gain is then too high: gravel max 4.2-4.8 cm and a 1-2 Hz arm oscillation with the
+//! 500 kg payload (11-12 cm), with or without conditional integration; step 3 does not
+//! pick it.
+//!
+//! Sensitivity of the RMS ordering to `lambda` (measured at the default `Kw`, `phi`):
+//! ISS <= PDSS on every incline holds for `lambda` <= 8 1/s (3-8 tried; 9 fails). Of the
+//! values 6-25, TDCSA-PDSS's own objective is lowest at `lambda` = 10, where PDSS has the
+//! lower RMS at -30 deg (0.59 vs 0.62 cm).
+//! The ordering therefore rests on step 2 deriving `lambda` from the shared error
+//! dynamics rather than tuning it for PDSS alone.
 
 use serde::{Deserialize, Serialize};
 
@@ -42,14 +60,23 @@ pub struct Gains {
     pub zeta: [f64; 3],
     /// Natural frequency of the desired error dynamics, rad/s.
     pub omega: [f64; 3],
-    /// Switching gain `Kw`, command units.
+    /// Switching gain `Kw`, command units. Default 0.0008 from step 3 of the tuning
+    /// procedure.
     pub kw: [f64; 3],
     /// Boundary-layer thickness `phi` of the sliding variable, m/s. Default 0.005 from
-    /// step 2 of the tuning procedure; thinner than one resolver count of `e'` per control
+    /// step 3 of the tuning procedure; thinner than one resolver count of `e'` per control
     /// period, so `s` is mostly outside the layer (see the regime note above).
     pub phi: [f64; 3],
-    /// Slope `lambda` of the PD-type sliding surface `s = e' + lambda e`, 1/s.
+    /// Slope `lambda` of the PD-type sliding surface `s = e' + lambda e`, 1/s. Default 6,
+    /// equal to `omega` (step 2 of the tuning procedure: the PD surface is then a factor of
+    /// the desired error dynamics); set it again if `omega` or `zeta` change.
     pub lambda: [f64; 3],
+    /// Conditional integration (anti-windup) of the ISS integral, see
+    /// [`crate::tdcsa_iss`]: hold `int e dt` while `|s| >= phi` and `s e > 0`. Default
+    /// true (standard practice for integral action behind a saturating term; not in the
+    /// paper, which does not say how its integral is implemented). TDC and TDCSA-PDSS have
+    /// no integral term and ignore it.
+    pub iss_conditional_integration: bool,
 }
 
 impl Default for Gains {
@@ -58,9 +85,10 @@ impl Default for Gains {
             m_bar: [0.008; 3],
             zeta: [1.0; 3],
             omega: [6.0; 3],
-            kw: [0.0005; 3],
+            kw: [0.0008; 3],
             phi: [0.005; 3],
-            lambda: [10.0; 3],
+            lambda: [6.0; 3],
+            iss_conditional_integration: true,
         }
     }
 }

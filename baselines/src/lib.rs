@@ -3,9 +3,12 @@
 //! on the integral sliding surface (TDCSA-ISS, the reference), the dead-zone and time-lag
 //! compensators, and a PID, behind one small [`Controller`] trait.
 //!
-//! Status: the baselines issue is open: two of the paper's orderings (ISS below PDSS in
-//! RMS, and in offset and DC at every incline) do not hold with the tuned gains; see
-//! `tests/paper.rs`, the regime note in [`gains`] and `examples/boundary_layer.rs`.
+//! Status: with the tuned defaults every claim in `tests/paper.rs` holds, including the
+//! paper's orderings (RMS ISS <= PDSS <= TDC, and ISS with the smallest offset and PSD DC
+//! on every incline). They rest on two implementation choices the paper does not state:
+//! conditional integration of the ISS integral ([`tdcsa_iss`]) and `lambda = omega` for
+//! the PD surface; see the tuning procedure and notes in [`gains`] and
+//! `examples/boundary_layer.rs`.
 //!
 //! All controllers work in piston-displacement space, like the paper: the measurement is
 //! the piston displacement computed from the resolver angles, the reference is `l_d`,

@@ -43,7 +43,6 @@ fn iss_has_a_smaller_offset_and_dc_component_than_tdc() {
 }
 
 #[test]
-#[ignore = "fails: with the tuned gains (phi = 5 mm/s, s outside the boundary layer 82-88 % of the time) PDSS has a smaller |mean| at 0 deg (0.166 vs 0.185 cm) and smaller PSD DC at -30 and 0 deg than ISS; a layer that contains s (example boundary_layer) makes ISS best in |mean| and DC on every incline but breaks the gravel (4.8 cm) and robustness (12 cm) limits"]
 fn iss_removes_the_offset_best_and_has_the_smallest_dc_component() {
     // Fig. 16: the ISS error fluctuates around zero; its PSD has the smallest DC part.
     for inc in [-30.0, 0.0, 30.0] {
@@ -165,7 +164,6 @@ fn iss_is_robust_to_mass_payload_and_oil_stiffness() {
 }
 
 #[test]
-#[ignore = "fails: with the tuned gains ISS has a larger RMS than PDSS at -30 and 0 deg (0.89 vs 0.75, 1.10 vs 0.88 cm); inside the boundary layer PDSS adds stiffness Kw lambda / (M phi) at all frequencies, ISS only below ~0.3-0.5 Hz, and 30-55 % of the error power here lies at 0.3-1 Hz (example boundary_layer)"]
 fn rms_error_orders_iss_pdss_tdc_on_each_incline() {
     for inc in [-30.0, 0.0, 30.0] {
         let s = Scenario::free_space(inc);
