@@ -43,7 +43,7 @@ bench: build
 
 # Client throughput against a server started for the run, next to Pendulum-v1.
 bench-python: build $(VENV)/.installed
-	./target/release/excavator serve --listen tcp/127.0.0.1:7449 --server-id bench & pid=$$!; sleep 1; \
+	./target/release/excavator serve --listen tcp/127.0.0.1:7449 --server-id bench 2>$(OUT)/bench-server.log & pid=$$!; sleep 1; \
 	$(VENV)/bin/python -m excavator_gym.bench --endpoint tcp/127.0.0.1:7449 --server-id bench; rc=$$?; kill $$pid; exit $$rc
 
 clean:

@@ -108,7 +108,12 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         let q = echo.declare_queryable("bench/echo").await.map_err(|e| e.to_string())?;
         tokio::spawn(async move {
             while let Ok(query) = q.recv_async().await {
-                let p = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                // `?n=BYTES` asks for a reply of that size (the size of a batch reply).
+                let n = query.parameters().get("n").and_then(|v| v.parse::<usize>().ok());
+                let p = match n {
+                    Some(n) => vec![0u8; n.min(excavator_protocol::MAX_MESSAGE_BYTES)],
+                    None => query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default(),
+                };
                 let _ = query.reply("bench/echo", p).await;
             }
         });
@@ -185,6 +190,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
                 }
             }
             let rounds = (20_000 / n).clamp(50, 2000);
+            let mut sizes = (0usize, 0usize);
             let t0 = Instant::now();
             // Episodes that end are reset inside the next batch (a vector env's autoreset),
             // so every round is one round trip.
@@ -196,7 +202,14 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
                     .zip(&done)
                     .map(|(id, &d)| if d { BatchOp::Reset { session: *id, seed: None, scenario_json: None } } else { BatchOp::Step { session: *id, action: vec![0.3 * (r as f64 * 0.05).sin(), 0.2, -0.1] } })
                     .collect();
-                let resp = client.request(RequestBody::Batch { ops }).await?;
+                let body = RequestBody::Batch { ops };
+                if r == 0 {
+                    sizes.0 = excavator_protocol::encode(&excavator_protocol::Request { version: 1, id: 0, body: body.clone() }).len();
+                }
+                let resp = client.request(body).await?;
+                if r == 0 {
+                    sizes.1 = excavator_protocol::encode(&resp).len();
+                }
                 match resp.body {
                     ResponseBody::Batch(v) if v.len() == n => {
                         steps += v.iter().filter(|r| matches!(r, excavator_protocol::BatchResult::Ok(_))).count();
@@ -212,7 +225,20 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
                 }
             }
             let secs = t0.elapsed().as_secs_f64();
-            batch_rows.push((n, rounds, steps as f64 / secs, secs / rounds as f64));
+            // A bare zenoh query moving the same bytes (request and reply sizes), for the
+            // share of the round trip that is transport.
+            let key = format!("bench/echo?n={}", sizes.1);
+            let payload = vec![0u8; sizes.0];
+            let mut same = Vec::new();
+            for _ in 0..rounds.min(200) {
+                let t = Instant::now();
+                let replies = cs.get(&key).payload(payload.clone()).await.map_err(|e| e.to_string())?;
+                let rep = replies.recv_async().await.map_err(|e| e.to_string())?;
+                rep.result().map_err(|_| "echo error".to_string())?;
+                same.push(t.elapsed().as_secs_f64());
+            }
+            let bare_same = median(&mut same);
+            batch_rows.push((n, rounds, steps as f64 / secs, secs / rounds as f64, bare_same, sizes.1));
             for id in ids {
                 client.request(RequestBody::Close { session: id }).await?;
             }
@@ -221,7 +247,10 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         let _ = tx.send(());
         server.await.map_err(|e| e.to_string())??;
         if json {
-            let rows: Vec<String> = batch_rows.iter().map(|(n, r, sps, rtt)| format!("{{\"sessions\":{n},\"requests\":{r},\"env_steps_per_second\":{sps},\"request_rtt_s\":{rtt}}}")).collect();
+            let rows: Vec<String> = batch_rows
+                .iter()
+                .map(|(n, r, sps, rtt, bare, bytes)| format!("{{\"sessions\":{n},\"requests\":{r},\"env_steps_per_second\":{sps},\"request_rtt_s\":{rtt},\"bare_rtt_same_bytes_s\":{bare},\"reply_bytes\":{bytes}}}"))
+                .collect();
             println!(
                 "{{\"bench\":\"serve\",\"bare_rtt_median_s\":{bare_med},\"step_rtt_median_s\":{step_med},\"ratio\":{},\"queries\":{},\"batches\":[{}]}}",
                 step_med / bare_med,
@@ -232,9 +261,9 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
             println!("serve benchmark (loopback, multicast off, {} queries each, medians)", step_rtts.len());
             println!("  bare zenoh query RTT   {:8.1} us", bare_med * 1e6);
             println!("  step RTT               {:8.1} us   ({:.2}x bare)", step_med * 1e6, step_med / bare_med);
-            println!("  sessions/request   requests   env steps/s   request RTT");
-            for (n, r, sps, rtt) in &batch_rows {
-                println!("  {n:16} {r:10} {sps:13.0}   {:8.1} us", rtt * 1e6);
+            println!("  sessions/request   requests   env steps/s   request RTT   bare RTT, same bytes   reply bytes");
+            for (n, r, sps, rtt, bare, bytes) in &batch_rows {
+                println!("  {n:16} {r:10} {sps:13.0}   {:8.1} us   {:17.1} us   {bytes:11}", rtt * 1e6, bare * 1e6);
             }
         }
         Ok(())

@@ -296,12 +296,24 @@ def decode_step(buf: bytes, rid: int) -> dict:
     return r
 
 
+_STEP_OP = np.dtype([("tag", "<u4"), ("session", "V16"), ("len", "<u8"), ("action", "<f8", (3,))])
+
+
 def encode_batch(rid: int, sessions: Sequence[bytes], actions: np.ndarray, resets: dict[int, tuple[int | None, str | None]] | None = None) -> bytes:
     """A ``Batch`` request: op ``k`` resets ``sessions[k]`` with ``resets[k] = (seed,
     scenario_json)`` if ``k`` is in ``resets``, else steps it with ``actions[k]``."""
     a = np.ascontiguousarray(actions, dtype="<f8")
     n = len(sessions)
-    parts = [_HDR.pack(wire.PROTOCOL_VERSION, rid, 7), _U64.pack(n)]
+    head = _HDR.pack(wire.PROTOCOL_VERSION, rid, 7) + _U64.pack(n)
+    if not resets and a.shape == (n, 3):
+        # All steps: fixed-size ops, written as one structured array.
+        rec = np.empty(n, dtype=_STEP_OP)
+        rec["tag"] = 0
+        rec["session"] = np.frombuffer(b"".join(sessions), dtype="V16")
+        rec["len"] = 3
+        rec["action"] = a
+        return head + rec.tobytes()
+    parts = [head]
     three = _U32.pack(0)
     for k in range(n):
         if resets and k in resets:

@@ -58,9 +58,13 @@ def test_spaces_come_from_the_servers_spec(server):
     assert u.action_space == gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
     assert spec.dt == pytest.approx(0.01)
     obs, _ = env.reset(seed=1)
-    for _ in range(50):
-        obs, *_ = env.step(env.action_space.sample())
+    env.action_space.seed(1)
+    for _ in range(300):
+        # Random full-scale residuals: episodes end early, and observations stay in bounds.
+        obs, _, term, trunc, _ = env.step(env.action_space.sample())
         assert obs.dtype == np.float32 and u.observation_space.contains(obs)
+        if term or trunc:
+            obs, _ = env.reset()
     env.close()
 
 

@@ -57,3 +57,65 @@ def test_random_bytes_never_raise_anything_but_wire_errors():
                 decode(b)
             except WireError:
                 pass
+
+
+def _step_reply(k, termination=""):
+    return {
+        "obs": [0.5 * k + i for i in range(37)], "reward": -0.1 * k, "terminated": bool(termination), "truncated": k == 2,
+        "time_s": 0.01 * k, "vertical_error_m": 0.001 * k, "termination": termination,
+        "joint_error_rad": [0.1, 0.2, 0.3], "command": [k / 10, 0.0, -0.5], "pins_m": [1, 2, 3, 4, 5, 6.0],
+    }
+
+
+def test_fast_batch_encoder_matches_the_schema_codec():
+    import numpy as np
+
+    from excavator_gym.client import encode_batch
+
+    sessions = [bytes([k] * 16) for k in range(5)]
+    actions = np.arange(15, dtype=float).reshape(5, 3) / 10
+    for resets in ({}, {1: (None, None), 3: (7, "gravel-0")}):
+        msg = decode_request(encode_batch(9, sessions, actions, resets))
+        assert msg["id"] == 9
+        for k, op in enumerate(msg["body"]["Batch"]["ops"]):
+            if k in resets:
+                assert op == {"Reset": {"session": list(sessions[k]), "seed": resets[k][0], "scenario_json": resets[k][1]}}
+            else:
+                assert op == {"Step": {"session": list(sessions[k]), "action": list(actions[k])}}
+
+
+def test_fast_batch_decoder_matches_the_schema_codec():
+    import numpy as np
+
+    from excavator_gym import errors
+    from excavator_gym.client import decode_batch, decode_step
+
+    uniform = [{"Ok": _step_reply(k)} for k in range(4)]
+    task = {"scenario": "free-0", "contact": False, "line_start_m": [1.0, 2.0], "line_end_m": [3.0, 4.0], "pins_m": [0.0] * 6, "duration_s": 9.0}
+    mixed = [{"Ok": _step_reply(0)}, {"Ok": _step_reply(1, "tip 1.2 m from its reference")}, {"Err": {"kind": "UnknownSession", "message": "gone"}}, {"Reset": {"obs": [0.25] * 37, "task": task}}]
+    for results in (uniform, mixed):
+        raw = encode_response({"version": 1, "id": 5, "body": {"Batch": results}})
+        r = decode_batch(raw, 5, len(results))
+        for k, res in enumerate(results):
+            (kind, v), = res.items()
+            if kind == "Ok":
+                assert r.kind[k] == 0
+                assert np.array_equal(r.obs[k], v["obs"]) and r.reward[k] == v["reward"] and r.truncated[k] == v["truncated"]
+                assert np.array_equal(r.command[k], v["command"]) and np.array_equal(r.pins_m[k], v["pins_m"])
+                assert r.termination.get(k, "") == v["termination"]
+            elif kind == "Err":
+                assert r.kind[k] == 1 and isinstance(r.errors[k], errors.UnknownSession) and r.errors[k].message == "gone"
+            else:
+                assert r.kind[k] == 2 and np.array_equal(r.resets[k][0], v["obs"]) and r.resets[k][1] == task
+        with pytest.raises(errors.ProtocolError):
+            decode_batch(raw + b"\x00", 5, len(results))
+        with pytest.raises(errors.ProtocolError):
+            decode_batch(raw, 6, len(results))
+        for cut in (1, 9, len(raw) // 2):
+            with pytest.raises(errors.ProtocolError):
+                decode_batch(raw[:-cut], 5, len(results))
+    raw = encode_response({"version": 1, "id": 3, "body": {"Step": _step_reply(2)}})
+    assert decode_step(raw, 3)["time_s"] == 0.02
+    err = encode_response({"version": 1, "id": 3, "body": {"Error": {"kind": "NonFiniteAction", "message": "nan"}}})
+    with pytest.raises(errors.NonFiniteAction, match="nan"):
+        decode_step(err, 3)

@@ -43,7 +43,7 @@ pub struct Sessions {
     server_id: String,
     limits: Limits,
     baseline: BaselineConfig,
-    sessions: HashMap<SessionId, Session>,
+    sessions: HashMap<SessionId, Box<Session>>,
     /// A lower bound on the oldest `last_used_s` of the table (sessions only get newer or
     /// leave), so `reclaim` scans only when something may have expired.
     oldest_use_s: f64,
@@ -297,8 +297,8 @@ impl Sessions {
         };
         match &body {
             ResponseBody::Error(e) => tracing::debug!(id = req.id, kind = ?e.kind, message = %e.message, "request failed"),
-            ResponseBody::Created { .. } => tracing::info!(live = self.sessions.len(), "session created"),
-            ResponseBody::Closed => tracing::info!(live = self.sessions.len(), "session closed"),
+            ResponseBody::Created { .. } => tracing::debug!(live = self.sessions.len(), "session created"),
+            ResponseBody::Closed => tracing::debug!(live = self.sessions.len(), "session closed"),
             _ => {}
         }
         Response { version: PROTOCOL_VERSION, id: req.id, body }
@@ -338,7 +338,7 @@ impl Sessions {
                         break;
                     }
                 }
-                self.sessions.insert(id, s);
+                self.sessions.insert(id, Box::new(s));
                 self.oldest_use_s = self.oldest_use_s.min(now_s);
                 ResponseBody::Created { session: id, obs, task }
             }
@@ -397,10 +397,10 @@ impl Sessions {
             return ResponseBody::Batch(results);
         }
         // Distinct sessions: take them out of the table and run them on all cores.
-        let mut work: Vec<(SessionId, Result<Op<'_>, ErrorReply>, Option<Session>)> = ops.into_iter().map(|(id, op)| (id, op, self.sessions.remove(&id))).collect();
+        let mut work: Vec<(SessionId, Result<Op<'_>, ErrorReply>, Option<Box<Session>>)> = ops.into_iter().map(|(id, op)| (id, op, self.sessions.remove(&id))).collect();
         let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
         let chunk = work.len().div_ceil(threads);
-        let run = move |w: &mut [(SessionId, Result<Op<'_>, ErrorReply>, Option<Session>)], r: &mut [Option<BatchResult>]| {
+        let run = move |w: &mut [(SessionId, Result<Op<'_>, ErrorReply>, Option<Box<Session>>)], r: &mut [Option<BatchResult>]| {
             for ((_, op, s), out) in w.iter_mut().zip(r.iter_mut()) {
                 *out = Some(match (op, s) {
                     (Err(e), _) => BatchResult::Err(e.clone()),
