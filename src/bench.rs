@@ -189,7 +189,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
                     other => return Err(format!("{other:?}")),
                 }
             }
-            let rounds = (20_000 / n).clamp(50, 2000);
+            let rounds = (60_000 / n).clamp(200, 3000);
             let mut sizes = (0usize, 0usize);
             let t0 = Instant::now();
             // Episodes that end are reset inside the next batch (a vector env's autoreset),

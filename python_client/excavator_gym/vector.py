@@ -90,6 +90,8 @@ class ExcavatorVectorEnv(VectorEnv):
         self._server_of = [i % len(self.servers) for i in range(self.num_envs)]
         self._groups = [[i for i in range(self.num_envs) if self._server_of[i] == s] for s in range(len(self.servers))]
         self._sessions: list[bytes | None] = [None] * self.num_envs
+        self._group_sessions: list[list[bytes]] = []
+        self._ready = False
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._obs = np.zeros((self.num_envs,) + self.single_observation_space.shape, dtype=np.float32)
         self._closed = False
@@ -98,16 +100,22 @@ class ExcavatorVectorEnv(VectorEnv):
 
     def _batch(self, resets: dict[int, tuple[int | None, str | None]], actions: np.ndarray | None) -> BatchReply:
         """Sends one Batch request per server (all in flight at once); the results are
-        gathered into one :class:`BatchReply` indexed by sub-environment."""
+        gathered into one :class:`BatchReply` indexed by sub-environment. With ``actions``
+        every sub-environment steps or resets; without, only those in ``resets`` reset."""
         pending = []
         for s, group in enumerate(self._groups):
+            if actions is None:
+                group = [i for i in group if i in resets]
+                sess = [self._sessions[i] for i in group]
+                acts = np.zeros((len(group), 3))
+            else:
+                sess = self._group_sessions[s]
+                acts = actions if len(self._groups) == 1 else actions[group]
             if not group:
                 continue
             server = self.servers[s]
             rid = self._conn.next_id()
-            sess = [self._sessions[i] for i in group]
-            acts = np.zeros((len(group), 3)) if actions is None else actions[group]
-            local = {k: resets[i] for k, i in enumerate(group) if i in resets}
+            local = {k: resets[i] for k, i in enumerate(group) if i in resets} if resets else None
             pending.append((server, rid, group, server.send(encode_batch(rid, sess, acts, local))))
         d = self._obs.shape[1]
         replies = [(group, decode_batch(server.receive(handle), rid, len(group), d)) for server, rid, group, handle in pending]
@@ -169,14 +177,17 @@ class ExcavatorVectorEnv(VectorEnv):
                     self._obs[i] = to_obs(r.resets[i][0], self.single_observation_space)
                 elif isinstance(r.errors.get(i), UnknownSession):
                     self._sessions[i] = None  # reclaimed, or the server restarted
+                    self._ready = False
                 else:
                     raise r.errors[i]
         self._create_missing(seeds, texts)
+        self._group_sessions = [[self._sessions[i] for i in g] for g in self._groups]
+        self._ready = True
         self._needs_reset[:] = False
         return self._obs.copy(), {}
 
     def step(self, actions):
-        if any(s is None for s in self._sessions):
+        if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, 3):
@@ -237,4 +248,5 @@ class ExcavatorVectorEnv(VectorEnv):
                 except Exception:
                     pass
         self._sessions = [None] * self.num_envs
+        self._ready = False
         self._conn.close()

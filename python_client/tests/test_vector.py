@@ -123,3 +123,38 @@ def test_spreads_sessions_over_two_servers():
     finally:
         a.stop()
         b.stop()
+
+
+def test_a_reset_recovers_after_a_server_restart(fresh_server):
+    import time
+
+    from excavator_gym import ServerUnavailable
+
+    venv = ExcavatorVectorEnv(3, endpoint=fresh_server.endpoint, server_id=fresh_server.server_id, mode="residual", timeout=1.0)
+    venv.reset(seed=0)
+    venv.step(np.zeros((3, 3), np.float32))
+    fresh_server.kill()
+    with pytest.raises(ServerUnavailable):
+        venv.step(np.zeros((3, 3), np.float32))
+    restarted = ServerProcess(port=fresh_server.port, server_id=fresh_server.server_id).start()
+    try:
+        deadline = time.monotonic() + 15
+        while True:
+            try:
+                obs, _ = venv.reset(seed=0)
+                break
+            except ServerUnavailable:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+        twin = ExcavatorVectorEnv(3, endpoint=restarted.endpoint, server_id=restarted.server_id, mode="residual")
+        assert np.array_equal(obs, twin.reset(seed=0)[0])
+        a = np.full((3, 3), 0.1, np.float32)
+        assert np.array_equal(venv.step(a)[0], twin.step(a)[0])
+        conn = Connection(restarted.endpoint)
+        assert len(conn.server(restarted.server_id).list_sessions()) == 6  # the old ones are gone
+        conn.close()
+        twin.close()
+        venv.close()
+    finally:
+        restarted.stop()

@@ -399,7 +399,9 @@ impl Sessions {
         // Distinct sessions: take them out of the table and run them on all cores.
         let mut work: Vec<(SessionId, Result<Op<'_>, ErrorReply>, Option<Box<Session>>)> = ops.into_iter().map(|(id, op)| (id, op, self.sessions.remove(&id))).collect();
         let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
-        let chunk = work.len().div_ceil(threads);
+        // Small chunks handed out from a shared iterator: a thread that is preempted (by
+        // zenoh's threads or a client on the same cores) does not hold up the others.
+        let chunk = (work.len() / (threads * 8)).max(4);
         let run = move |w: &mut [(SessionId, Result<Op<'_>, ErrorReply>, Option<Box<Session>>)], r: &mut [Option<BatchResult>]| {
             for ((_, op, s), out) in w.iter_mut().zip(r.iter_mut()) {
                 *out = Some(match (op, s) {
@@ -412,17 +414,20 @@ impl Sessions {
                 });
             }
         };
+        let chunks = std::sync::Mutex::new(work.chunks_mut(chunk).zip(results.chunks_mut(chunk)));
+        let worker = || loop {
+            let next = chunks.lock().unwrap_or_else(|p| p.into_inner()).next();
+            match next {
+                Some((w, r)) => run(w, r),
+                None => break,
+            }
+        };
         std::thread::scope(|scope| {
-            let mut chunks = work.chunks_mut(chunk).zip(results.chunks_mut(chunk));
-            let first = chunks.next();
-            for (w, r) in chunks {
-                scope.spawn(move || run(w, r));
+            for _ in 1..threads {
+                scope.spawn(worker);
             }
-            // The calling thread takes the first chunk itself: one thread fewer to start
-            // and to wait for.
-            if let Some((w, r)) = first {
-                run(w, r);
-            }
+            // The calling thread works too: one thread fewer to start and to wait for.
+            worker();
         });
         for (id, _, s) in work {
             if let Some(s) = s {
