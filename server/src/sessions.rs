@@ -214,7 +214,7 @@ impl Session {
                 Ok(r) => BatchResult::Ok(r),
                 Err(e) => BatchResult::Err(e),
             },
-            Op::Reset(seed, scenario) => match self.reset(*seed, scenario.clone()) {
+            Op::Reset(seed, scenario) => match self.reset(*seed, scenario.as_deref().cloned()) {
                 Ok((obs, task)) => BatchResult::Reset { obs, task },
                 Err(e) => BatchResult::Err(e),
             },
@@ -222,11 +222,17 @@ impl Session {
     }
 }
 
-/// A batch operation after parsing.
+/// A batch operation after parsing (the scenario boxed: a batch moves these around).
 enum Op<'a> {
     Step(&'a [f64]),
-    Reset(Option<u64>, Option<Scenario>),
+    Reset(Option<u64>, Option<Box<Scenario>>),
 }
+
+/// A parsed batch op for a session.
+type ParsedOp<'a> = (SessionId, Result<Op<'a>, ErrorReply>);
+
+/// A batch op with its session taken out of the table.
+type Work<'a> = (SessionId, Result<Op<'a>, ErrorReply>, Option<Box<Session>>);
 
 impl Sessions {
     /// An empty table. Session ids come from an OS-seeded CSPRNG.
@@ -278,15 +284,15 @@ impl Sessions {
                 RequestBody::Reset { session, seed, scenario_json } => self.on_reset(session, seed, scenario_json, now_s),
                 RequestBody::Step { session, action } => self.on_step(session, &action, now_s),
                 RequestBody::StepBatch { items } => {
-                    let ops: Vec<(SessionId, Result<Op<'_>, ErrorReply>)> = items.iter().map(|it| (it.session, Ok(Op::Step(&it.action)))).collect();
+                    let ops: Vec<ParsedOp<'_>> = items.iter().map(|it| (it.session, Ok(Op::Step(&it.action)))).collect();
                     self.on_batch(ops, now_s)
                 }
                 RequestBody::Batch { ops } => {
-                    let ops: Vec<(SessionId, Result<Op<'_>, ErrorReply>)> = ops
+                    let ops: Vec<ParsedOp<'_>> = ops
                         .iter()
                         .map(|op| match op {
                             BatchOp::Step { session, action } => (*session, Ok(Op::Step(action))),
-                            BatchOp::Reset { session, seed, scenario_json } => (*session, scenario_json.as_deref().map(parse_scenario).transpose().map(|sc| Op::Reset(*seed, sc))),
+                            BatchOp::Reset { session, seed, scenario_json } => (*session, scenario_json.as_deref().map(parse_scenario).transpose().map(|sc| Op::Reset(*seed, sc.map(Box::new)))),
                         })
                         .collect();
                     self.on_batch(ops, now_s)
@@ -373,7 +379,7 @@ impl Sessions {
 
     /// Steps and resets; each op succeeds or fails on its own. Batches of at least
     /// [`PARALLEL_BATCH`] distinct sessions run on all cores.
-    fn on_batch(&mut self, ops: Vec<(SessionId, Result<Op<'_>, ErrorReply>)>, now_s: f64) -> ResponseBody {
+    fn on_batch(&mut self, ops: Vec<ParsedOp<'_>>, now_s: f64) -> ResponseBody {
         if ops.len() > self.limits.max_batch {
             return err(ErrorKind::BatchTooLarge, format!("{} items, limit {}", ops.len(), self.limits.max_batch));
         }
@@ -397,12 +403,12 @@ impl Sessions {
             return ResponseBody::Batch(results);
         }
         // Distinct sessions: take them out of the table and run them on all cores.
-        let mut work: Vec<(SessionId, Result<Op<'_>, ErrorReply>, Option<Box<Session>>)> = ops.into_iter().map(|(id, op)| (id, op, self.sessions.remove(&id))).collect();
+        let mut work: Vec<Work<'_>> = ops.into_iter().map(|(id, op)| (id, op, self.sessions.remove(&id))).collect();
         let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
         // Small chunks handed out from a shared iterator: a thread that is preempted (by
         // zenoh's threads or a client on the same cores) does not hold up the others.
         let chunk = (work.len() / (threads * 8)).max(4);
-        let run = move |w: &mut [(SessionId, Result<Op<'_>, ErrorReply>, Option<Box<Session>>)], r: &mut [Option<BatchResult>]| {
+        let run = move |w: &mut [Work<'_>], r: &mut [Option<BatchResult>]| {
             for ((_, op, s), out) in w.iter_mut().zip(r.iter_mut()) {
                 *out = Some(match (op, s) {
                     (Err(e), _) => BatchResult::Err(e.clone()),

@@ -204,7 +204,7 @@ fn batch_ops_reset_and_step_like_single_requests() {
         let ids_a: Vec<SessionId> = (0..n).map(|k| create(&mut a, "free-0", ActionMode::Residual, k as u64).0).collect();
         let ids_b: Vec<SessionId> = (0..n).map(|k| create(&mut b, "free-0", ActionMode::Residual, k as u64).0).collect();
         for round in 0..20u64 {
-            let reset = |k: usize| (k as u64 + round) % 7 == 0;
+            let reset = |k: usize| (k as u64 + round).is_multiple_of(7);
             let action = |k: usize| vec![0.1 * ((k as f64) + round as f64).sin(), 0.0, -0.05];
             let ops: Vec<BatchOp> = ids_a
                 .iter()
