@@ -76,6 +76,21 @@ class ServerProcess:
             self.proc = None
 
 
+def reset_until_reconnected(env, seconds: float = 15.0, **kw):
+    """``env.reset(**kw)``, retried while the client has not yet reconnected to a restarted
+    server (``ServerUnavailable``); other errors propagate."""
+    from excavator_gym import ServerUnavailable
+
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            return env.reset(**kw)
+        except ServerUnavailable:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
 @pytest.fixture(scope="module")
 def server():
     s = ServerProcess().start()

@@ -17,7 +17,7 @@ from excavator_gym import ExcavatorEnv, ServerUnavailable
 from excavator_gym import errors as E
 from excavator_gym.client import Connection
 
-from conftest import ServerProcess, excavator_bin, free_port
+from conftest import ServerProcess, excavator_bin, free_port, reset_until_reconnected
 
 
 def make(server, **kw):
@@ -243,15 +243,7 @@ def test_server_restart_raises_clearly_then_a_reset_recovers(fresh_server):
         # session is unknown to the new process. Both are clear errors.
         with pytest.raises((ServerUnavailable, E.UnknownSession)):
             env.step(np.zeros(3, np.float32))
-        deadline = time.monotonic() + 15
-        while True:
-            try:
-                obs, _ = env.reset(seed=0)
-                break
-            except ServerUnavailable:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.1)
+        obs, _ = reset_until_reconnected(env, seed=0)
         twin = ExcavatorEnv(endpoint=restarted.endpoint, server_id=restarted.server_id, mode="direct")
         assert np.array_equal(obs, twin.reset(seed=0)[0])
         a = np.float32([0.3, 0.2, -0.1])

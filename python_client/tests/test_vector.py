@@ -12,7 +12,7 @@ from excavator_gym import ExcavatorEnv, ExcavatorVectorEnv
 from excavator_gym import errors as E
 from excavator_gym.client import Connection
 
-from conftest import ServerProcess
+from conftest import ServerProcess, reset_until_reconnected
 
 
 def test_make_vec_returns_the_batched_env(server):
@@ -126,8 +126,6 @@ def test_spreads_sessions_over_two_servers():
 
 
 def test_a_reset_recovers_after_a_server_restart(fresh_server):
-    import time
-
     from excavator_gym import ServerUnavailable
 
     venv = ExcavatorVectorEnv(3, endpoint=fresh_server.endpoint, server_id=fresh_server.server_id, mode="residual", timeout=1.0)
@@ -138,15 +136,7 @@ def test_a_reset_recovers_after_a_server_restart(fresh_server):
         venv.step(np.zeros((3, 3), np.float32))
     restarted = ServerProcess(port=fresh_server.port, server_id=fresh_server.server_id).start()
     try:
-        deadline = time.monotonic() + 15
-        while True:
-            try:
-                obs, _ = venv.reset(seed=0)
-                break
-            except ServerUnavailable:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.1)
+        obs, _ = reset_until_reconnected(venv, seed=0)
         twin = ExcavatorVectorEnv(3, endpoint=restarted.endpoint, server_id=restarted.server_id, mode="residual")
         assert np.array_equal(obs, twin.reset(seed=0)[0])
         a = np.full((3, 3), 0.1, np.float32)
