@@ -21,25 +21,6 @@
 use excavator_baselines::{eval, BaselineConfig};
 use excavator_env::task::Scenario;
 
-fn variants(base: &Scenario) -> Vec<Scenario> {
-    let mut v = Vec::new();
-    for f in [1.2, 0.8] {
-        let mut s = base.clone();
-        for l in [&mut s.plant.mechanics.boom, &mut s.plant.mechanics.arm, &mut s.plant.mechanics.bucket] {
-            l.mass_kg *= f;
-            l.inertia_kgm2 *= f;
-        }
-        v.push(s);
-    }
-    let mut s = base.clone();
-    s.payload_kg = 500.0;
-    v.push(s);
-    let mut s = base.clone();
-    s.plant.hydraulics.bulk_modulus_pa *= 0.7;
-    v.push(s);
-    v
-}
-
 fn main() {
     let mut no_ci = BaselineConfig::default();
     no_ci.gains.iss_conditional_integration = false;
@@ -82,7 +63,7 @@ fn main() {
                 if base.name.starts_with("gravel") {
                     gravel = gravel.max(eval::run_named("tdcsa-iss", &cfg, &base, 0, false).unwrap().metrics.max_abs_vertical_error_cm);
                 }
-                for s in variants(&base) {
+                for (_, s) in eval::robustness_variants(&base) {
                     robust = robust.max(eval::run_named("tdcsa-iss", &cfg, &s, 0, false).unwrap().metrics.max_abs_vertical_error_cm);
                 }
             }

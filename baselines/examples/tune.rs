@@ -24,20 +24,7 @@ fn variants() -> Vec<Scenario> {
     for inc in [-30.0, 0.0, 30.0] {
         let base = Scenario::free_space(inc);
         v.push(base.clone());
-        for f in [1.2, 0.8] {
-            let mut s = base.clone();
-            for l in [&mut s.plant.mechanics.boom, &mut s.plant.mechanics.arm, &mut s.plant.mechanics.bucket] {
-                l.mass_kg *= f;
-                l.inertia_kgm2 *= f;
-            }
-            v.push(s);
-        }
-        let mut s = base.clone();
-        s.payload_kg = 500.0;
-        v.push(s);
-        let mut s = base.clone();
-        s.plant.hydraulics.bulk_modulus_pa *= 0.7;
-        v.push(s);
+        v.extend(eval::robustness_variants(&base).into_iter().map(|(_, s)| s));
     }
     v
 }

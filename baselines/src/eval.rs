@@ -93,6 +93,28 @@ pub fn default_grid() -> Vec<(String, Scenario)> {
     v
 }
 
+/// The robustness variations of the baselines' acceptance, applied to `base`: front mass
+/// and inertia of every link +20 % and -20 %, a 500 kg payload, bulk modulus -30 %. The
+/// test, the tuning procedure and the boundary-layer study all use this one set.
+pub fn robustness_variants(base: &Scenario) -> Vec<(&'static str, Scenario)> {
+    let mut v = Vec::new();
+    for (name, f) in [("mass +20 %", 1.2), ("mass -20 %", 0.8)] {
+        let mut s = base.clone();
+        for l in [&mut s.plant.mechanics.boom, &mut s.plant.mechanics.arm, &mut s.plant.mechanics.bucket] {
+            l.mass_kg *= f;
+            l.inertia_kgm2 *= f;
+        }
+        v.push((name, s));
+    }
+    let mut s = base.clone();
+    s.payload_kg = 500.0;
+    v.push(("payload 500 kg", s));
+    let mut s = base.clone();
+    s.plant.hydraulics.bulk_modulus_pa *= 0.7;
+    v.push(("bulk modulus -30 %", s));
+    v
+}
+
 /// Runs a controller by name on a scenario.
 pub fn run_named(name: &str, cfg: &BaselineConfig, scenario: &Scenario, seed: u64, keep_series: bool) -> Result<RunResult, String> {
     let mut c = make(name, cfg, scenario.plant.integrator.control_period_s).map_err(|e| e.to_string())?;

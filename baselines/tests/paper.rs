@@ -1,6 +1,6 @@
 //! The baselines against the paper's claims (Lee & Chang 2002, section 4.3).
 
-use excavator_baselines::eval::{default_grid, run_named};
+use excavator_baselines::eval::{default_grid, robustness_variants, run_named};
 use excavator_baselines::transfer::{magnitude, Loop};
 use excavator_baselines::BaselineConfig;
 use excavator_env::task::Scenario;
@@ -146,16 +146,8 @@ fn transfer_functions_match_a_simulation_of_the_error_dynamics() {
 fn iss_is_robust_to_mass_payload_and_oil_stiffness() {
     // Front mass +/-20 %, a 500 kg payload, bulk modulus -30 %: within 6 cm on the ISS part
     // of the default grid.
-    let variants: Vec<(&str, Box<dyn Fn(&mut Scenario)>)> = vec![
-        ("mass +20 %", Box::new(|s: &mut Scenario| for l in [&mut s.plant.mechanics.boom, &mut s.plant.mechanics.arm, &mut s.plant.mechanics.bucket] { l.mass_kg *= 1.2; l.inertia_kgm2 *= 1.2; })),
-        ("mass -20 %", Box::new(|s: &mut Scenario| for l in [&mut s.plant.mechanics.boom, &mut s.plant.mechanics.arm, &mut s.plant.mechanics.bucket] { l.mass_kg *= 0.8; l.inertia_kgm2 *= 0.8; })),
-        ("payload 500 kg", Box::new(|s: &mut Scenario| s.payload_kg = 500.0)),
-        ("bulk modulus -30 %", Box::new(|s: &mut Scenario| s.plant.hydraulics.bulk_modulus_pa *= 0.7)),
-    ];
-    for (name, apply) in &variants {
-        for (c, s) in default_grid().into_iter().filter(|(c, _)| c == "tdcsa-iss") {
-            let mut s = s;
-            apply(&mut s);
+    for (c, base) in default_grid().into_iter().filter(|(c, _)| c == "tdcsa-iss") {
+        for (name, s) in robustness_variants(&base) {
             let r = run_named(&c, &cfg(), &s, 0, false).unwrap();
             eprintln!("{name:18} {:10}: max {:.2} cm", s.name, r.metrics.max_abs_vertical_error_cm);
             assert!(r.metrics.max_abs_vertical_error_cm <= 6.0, "{name} {}: {:.2} cm", s.name, r.metrics.max_abs_vertical_error_cm);
