@@ -140,7 +140,7 @@ impl Closed {
 }
 
 /// Positions of the pins and the tooth tip in the base frame, m.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Pins {
     /// Boom-arm pin.
     pub arm_pin: [f64; 2],

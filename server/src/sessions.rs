@@ -127,7 +127,7 @@ fn current_pins(e: &Episode) -> Vec<f64> {
     flat(e.plant().front().pins(&e.plant().state().mech.q))
 }
 
-fn step_reply(r: StepResult, command: [f64; 3], e: &Episode) -> StepReply {
+fn step_reply(r: StepResult, command: [f64; 3]) -> StepReply {
     StepReply {
         obs: r.obs.to_vec(),
         reward: r.reward,
@@ -138,7 +138,7 @@ fn step_reply(r: StepResult, command: [f64; 3], e: &Episode) -> StepReply {
         termination: r.info.termination.unwrap_or_default(),
         joint_error_rad: r.info.joint_error_rad.to_vec(),
         command: command.to_vec(),
-        pins_m: current_pins(e),
+        pins_m: flat(r.info.pins),
     }
 }
 
@@ -194,7 +194,7 @@ impl Session {
             }
         };
         let r = self.episode.step(&u).map_err(task_error)?;
-        Ok(step_reply(r, u, &self.episode))
+        Ok(step_reply(r, u))
     }
 
     fn reset(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<(Vec<f64>, TaskInfo), ErrorReply> {

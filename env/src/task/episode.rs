@@ -101,6 +101,8 @@ pub struct StepInfo {
     pub joint_error_rad: [f64; 3],
     /// True tip position, m.
     pub tip: [f64; 2],
+    /// True positions of the arm pin, the bucket pin and the tooth tip, m.
+    pub pins: crate::mechanics::Pins,
     /// Reference tip position, m.
     pub reference_tip: [f64; 2],
     /// Why the episode terminated, if it did.
@@ -224,7 +226,8 @@ impl Episode {
         }
         let r = *self.reference.at(self.k);
         let q = self.plant.state().mech.q;
-        let tip = self.plant.front().pins(&q).tip;
+        let pins = self.plant.front().pins(&q);
+        let tip = pins.tip;
         let vertical = self.reference.normal_offset(tip);
         let joint_err = [r.q[0] - q[0], r.q[1] - q[1], r.q[2] - q[2]];
         let w = &self.scenario.reward;
@@ -249,7 +252,7 @@ impl Episode {
             reward,
             terminated,
             truncated,
-            info: StepInfo { time_s: self.plant.state().time_s, vertical_error_m: vertical, joint_error_rad: joint_err, tip, reference_tip: r.tip, termination },
+            info: StepInfo { time_s: self.plant.state().time_s, vertical_error_m: vertical, joint_error_rad: joint_err, tip, pins, reference_tip: r.tip, termination },
         })
     }
 
