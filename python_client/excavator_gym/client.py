@@ -197,12 +197,18 @@ class Server:
     def request(self, body: Any) -> Any:
         """Sends one request body (JSON-shaped, see :mod:`excavator_gym.wire`) and returns
         the response body; error replies raise."""
-        rid = self.conn.next_id()
-        raw = self.receive(self.send(wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": body})))
-        return self._check(wire.decode_response(raw), rid)
+        return self.finish_request(self.start_request(body))
 
-    @staticmethod
-    def _check(resp: dict, rid: int) -> Any:
+    def start_request(self, body: Any) -> tuple[int, Any]:
+        """Sends a request without waiting: ``finish_request`` reads its reply, so several
+        can be in flight at once."""
+        rid = self.conn.next_id()
+        return rid, self.send(wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": body}))
+
+    def finish_request(self, pending: tuple[int, Any]) -> Any:
+        """The response body of a started request; error replies raise."""
+        rid, handle = pending
+        resp = wire.decode_response(self.receive(handle))
         body = resp["body"]
         if isinstance(body, dict) and "Error" in body:
             raise server_error(body["Error"]["kind"], body["Error"]["message"])
@@ -210,8 +216,13 @@ class Server:
             raise ProtocolError(f"reply id {resp['id']} does not answer request {rid}")
         return body
 
+    @staticmethod
+    def create_body(scenario: str, mode: str, seed: int) -> dict:
+        """The body of a `CreateSession` request."""
+        return {"CreateSession": {"scenario_json": scenario, "mode": mode, "seed": int(seed)}}
+
     def create(self, scenario: str, mode: str, seed: int) -> tuple[bytes, np.ndarray, dict]:
-        b = self.request({"CreateSession": {"scenario_json": scenario, "mode": mode, "seed": int(seed)}})["Created"]
+        b = self.request(self.create_body(scenario, mode, seed))["Created"]
         return bytes(b["session"]), np.asarray(b["obs"]), b["task"]
 
     def reset(self, session: bytes, seed: int | None, scenario: str | None) -> tuple[np.ndarray, dict]:
@@ -353,6 +364,12 @@ class BatchReply:
     errors: dict[int, ServerError]
     resets: dict[int, tuple[np.ndarray, dict]]
 
+    @classmethod
+    def empty(cls, n: int, obs_dim: int) -> "BatchReply":
+        """``n`` rows of zeros, to be filled."""
+        z = np.zeros
+        return cls(z(n, dtype=np.int8), z((n, obs_dim)), z(n), z(n, dtype=bool), z(n, dtype=bool), z(n), z(n), z((n, 3)), z((n, 3)), z((n, 6)), {}, {}, {})
+
 
 def _uniform_dtype(obs_dim: int) -> np.dtype:
     """The layout of a ``BatchResult::Ok`` with an empty termination string: fixed size,
@@ -395,10 +412,7 @@ def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 37) -> BatchReply:
                 np.zeros(n, dtype=np.int8), a["obs"], a["reward"], a["terminated"].astype(bool), a["truncated"].astype(bool),
                 a["time_s"], a["vertical_error_m"], a["joint_error_rad"], a["command"], a["pins_m"], {}, {}, {},
             )
-    out = BatchReply(
-        np.zeros(n, dtype=np.int8), np.zeros((n, obs_dim)), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
-        np.zeros(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 6)), {}, {}, {},
-    )
+    out = BatchReply.empty(n, obs_dim)
     try:
         for k in range(n):
             tag = _U32.unpack_from(buf, pos)[0]

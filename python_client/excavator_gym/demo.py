@@ -8,9 +8,7 @@ plots, stop the server.
 from __future__ import annotations
 
 import argparse
-import signal
-import socket
-import subprocess
+import os
 import sys
 import time
 from pathlib import Path
@@ -19,14 +17,9 @@ import numpy as np
 
 from . import compare, train_residual
 from .env import ExcavatorEnv
+from .local_server import LocalServer
 from .policy import load_policy
 from .render import write_png
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,20 +30,11 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    server_id = f"demo-{port}"
+    server = LocalServer(a.bin, server_id=f"demo-{os.getpid()}")
+    endpoint, server_id = server.endpoint, server.server_id
     print(f"== starting `excavator serve` on {endpoint} (server id {server_id})", file=sys.stderr)
-    proc = subprocess.Popen([a.bin, "serve", "--listen", endpoint, "--server-id", server_id], stderr=subprocess.DEVNULL)
+    server.start()
     try:
-        deadline = time.monotonic() + 20
-        while True:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise SystemExit("the server did not start")
-            time.sleep(0.05)
         conn = ["--endpoint", endpoint, "--server-id", server_id]
         policy_path = out / "residual_policy.npz"
         print(f"== training a linear residual policy (ARS, {a.iterations} iterations)", file=sys.stderr)
@@ -70,11 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         env.close()
         print(f"== wrote {policy_path}, {out / 'compare.svg'}, {out / 'compare.csv'}, {out / 'demo_frame.png'}", file=sys.stderr)
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        server.stop()
         print("== server stopped", file=sys.stderr)
     return 0
 

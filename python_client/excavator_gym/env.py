@@ -32,10 +32,10 @@ def action_space(server: Server) -> spaces.Box:
     return spaces.Box(lo, hi, dtype=np.float32)
 
 
-def to_obs(x: np.ndarray, space: spaces.Box) -> np.ndarray:
-    """float32 observations, clipped into the declared bounds (the server clips in float64;
-    rounding to float32 must not step outside)."""
-    return np.clip(np.asarray(x, dtype=np.float32), space.low, space.high)
+def to_obs(x: np.ndarray) -> np.ndarray:
+    """float32 observations. The server clips them into the spec's bounds in float64, and
+    rounding to float32 is monotonic, so they stay within the space's float32 bounds."""
+    return np.asarray(x, dtype=np.float32)
 
 
 def check_action(action: Any, n: int = 3) -> np.ndarray:
@@ -170,7 +170,7 @@ class ExcavatorEnv(gym.Env):
         self._task = task
         self._pins = np.asarray(task["pins_m"])
         self._trace = [tuple(self._pins[4:6])]
-        return to_obs(obs, self.observation_space), {"task": task, "seed": ep_seed}
+        return to_obs(obs), {"task": task, "seed": ep_seed}
 
     def step(self, action):
         if self._session is None:
@@ -188,7 +188,7 @@ class ExcavatorEnv(gym.Env):
         }
         if r["termination"]:
             info["termination"] = r["termination"]
-        return to_obs(r["obs"], self.observation_space), float(r["reward"]), bool(r["terminated"]), bool(r["truncated"]), info
+        return to_obs(r["obs"]), float(r["reward"]), bool(r["terminated"]), bool(r["truncated"]), info
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -10,7 +10,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import scenarios as sc
-from . import wire
 from .client import DEFAULT_TIMEOUT_S, BatchReply, Connection, Server, decode_batch, encode_batch
 from .env import _WIRE_MODE, MODES, action_space, observation_space, to_obs
 from .errors import ActionOutOfRange, InvalidAction, NonFiniteAction, UnknownSession
@@ -121,11 +120,7 @@ class ExcavatorVectorEnv(VectorEnv):
         replies = [(group, decode_batch(server.receive(handle), rid, len(group), d)) for server, rid, group, handle in pending]
         if len(replies) == 1 and len(replies[0][0]) == self.num_envs:
             return replies[0][1]
-        n = self.num_envs
-        out = BatchReply(
-            np.zeros(n, dtype=np.int8), np.zeros((n, d)), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
-            np.zeros(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 6)), {}, {}, {},
-        )
+        out = BatchReply.empty(self.num_envs, d)
         for group, r in replies:
             g = np.asarray(group)
             for name in ("kind", "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m"):
@@ -140,13 +135,11 @@ class ExcavatorVectorEnv(VectorEnv):
         for i in range(self.num_envs):
             if self._sessions[i] is None:
                 server = self.servers[self._server_of[i]]
-                rid = self._conn.next_id()
-                body = {"CreateSession": {"scenario_json": texts[i], "mode": _WIRE_MODE[self.mode], "seed": seeds[i]}}
-                pending.append((i, server, rid, server.send(wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": body}))))
-        for i, server, rid, handle in pending:
-            b = Server._check(wire.decode_response(server.receive(handle)), rid)["Created"]
+                pending.append((i, server, server.start_request(Server.create_body(texts[i], _WIRE_MODE[self.mode], seeds[i]))))
+        for i, server, started in pending:
+            b = server.finish_request(started)["Created"]
             self._sessions[i] = bytes(b["session"])
-            self._obs[i] = to_obs(b["obs"], self.single_observation_space)
+            self._obs[i] = to_obs(b["obs"])
 
     # -- VectorEnv API ------------------------------------------------------------------------
 
@@ -174,7 +167,7 @@ class ExcavatorVectorEnv(VectorEnv):
             r = self._batch(existing, None)
             for i in existing:
                 if i in r.resets:
-                    self._obs[i] = to_obs(r.resets[i][0], self.single_observation_space)
+                    self._obs[i] = to_obs(r.resets[i][0])
                 elif isinstance(r.errors.get(i), UnknownSession):
                     self._sessions[i] = None  # reclaimed, or the server restarted
                     self._ready = False
@@ -217,7 +210,7 @@ class ExcavatorVectorEnv(VectorEnv):
         truncated = r.truncated & stepped
         rewards = np.where(stepped, r.reward, 0.0)
         ok = r.kind != 1
-        self._obs[ok] = to_obs(obs[ok], self.single_observation_space)
+        self._obs[ok] = to_obs(obs[ok])
         self._needs_reset[ok] = (terminated | truncated)[ok]
         if r.errors:
             # The other sub-environments stepped or reset and stay consistent; the failed

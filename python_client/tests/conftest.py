@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import os
 import pathlib
-import signal
-import socket
 import subprocess
 import time
 import uuid
 
 import pytest
+
+from excavator_gym.local_server import LocalServer, free_port  # noqa: F401 (free_port: used by the tests)
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -28,52 +28,11 @@ def excavator_bin() -> pathlib.Path:
     return path
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class ServerProcess:
-    """``excavator serve`` on ``tcp/127.0.0.1:<port>`` with a unique server id."""
+class ServerProcess(LocalServer):
+    """The project's ``excavator serve`` (see :func:`excavator_bin`) with a ``pytest-`` id."""
 
     def __init__(self, port: int | None = None, server_id: str | None = None, extra: list[str] | None = None):
-        self.port = port or free_port()
-        self.server_id = server_id or f"pytest-{uuid.uuid4().hex[:8]}"
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        self.extra = extra or []
-        self.proc: subprocess.Popen | None = None
-
-    def start(self) -> "ServerProcess":
-        self.proc = subprocess.Popen(
-            [str(excavator_bin()), "serve", "--listen", self.endpoint, "--server-id", self.server_id, *self.extra],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        )
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"server exited: {self.proc.stderr.read().decode(errors='replace')}")
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", self.port)) == 0:
-                    return self
-            time.sleep(0.05)
-        raise RuntimeError(f"server did not listen on {self.endpoint}")
-
-    def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.proc = None
-
-    def kill(self) -> None:
-        if self.proc is not None:
-            self.proc.kill()
-            self.proc.wait()
-            self.proc = None
+        super().__init__(excavator_bin(), port, server_id or f"pytest-{uuid.uuid4().hex[:8]}", extra)
 
 
 def reset_until_reconnected(env, seconds: float = 15.0, **kw):
