@@ -17,12 +17,14 @@ from typing import Any, Union
 Scenario = Union[str, dict]
 
 # Parameter variations drawn from each episode's seed: the range a residual policy is
-# trained on. Wide on purpose, so that a learned residual meets the load and oil
-# conditions of the held-out scenarios inside its training range (the baselines'
-# robustness ranges are front mass +/-20 %, payload 0-500 kg and bulk modulus -30 %;
-# payload here goes to twice that, oil to +/-40 %).
+# trained on. Wide enough that a learned residual meets the load and oil conditions of the
+# held-out scenarios inside its training range (the baselines' robustness ranges are front
+# mass +/-20 %, payload 0-500 kg and bulk modulus -30 %): payload to 600 kg, oil +/-35 %.
+# Not wider: with payloads to 1000 kg and oil to +/-40 % TDCSA-ISS itself terminated 2 of
+# 48 training episodes and its RMS error reached 6.8 cm, so a few extreme draws, which
+# carry no learning signal, dominated the training objective.
 TRAIN_RANDOMIZATION = {
-    "front_mass_rel": 0.2, "bulk_modulus_rel": 0.4, "payload_kg": [0.0, 1000.0],
+    "front_mass_rel": 0.2, "bulk_modulus_rel": 0.35, "payload_kg": [0.0, 600.0],
     "valve_gain_rel": 0.1, "friction_rel": 0.2,
 }
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from . import scenarios as sc
 from .cli import add_connection_args, connection_kwargs
-from .policy import LinearPolicy
+from .policy import LinearPolicy, raw_features
 from .rollout import run_episodes
 from .vector import ExcavatorVectorEnv
 
@@ -79,6 +79,19 @@ def _save(policy: LinearPolicy, out: Path) -> None:
     os.replace(tmp, out)
 
 
+def _score(rms: np.ndarray, terminated: np.ndarray, base_rms: np.ndarray | None, base_terminated: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean per-episode cost: the policy's RMS vertical error divided by the baseline's on
+    the same scenario and seed (``base_rms``; every scenario and seed counts equally, however
+    large its own error), or the RMS in cm when ``base_rms`` is None. A terminated episode
+    adds 10. Episodes on which the baseline terminated (``base_terminated``: a parameter
+    draw TDCSA-ISS cannot track, so no ratio to improve) are left out of the ratio's mean."""
+    cost = (rms / np.maximum(base_rms, 1e-3) if base_rms is not None else rms) + 10.0 * terminated
+    keep = np.ones(cost.shape, dtype=bool) if base_terminated is None or base_rms is None else ~np.asarray(base_terminated, dtype=bool)
+    if not keep.any():
+        keep[:] = True
+    return cost, keep
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m excavator_gym.train_residual", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_connection_args(p)
@@ -89,7 +102,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--top", type=int, default=4, help="best directions used in the update")
     p.add_argument("--step-size", type=float, default=0.005, help="ARS step size alpha (0.02 made no progress on the issue-10 plant: every update worsened the 0.45 cm baseline on free-0)")
     p.add_argument("--noise", type=float, default=0.01, help="perturbation scale nu (0.03 before issue 10)")
+    p.add_argument("--rollout-seeds", type=int, default=1, help="fresh episode seeds per training scenario and direction in each iteration")
     p.add_argument("--eval-seeds", type=int, default=2, help="fixed seeds per training scenario on which the best policy is chosen")
+    p.add_argument("--objective", choices=("ratio", "cm"), default="ratio", help="ratio: mean over episodes of the policy's RMS over the baseline's on the same scenario and seed (the baseline runs on each iteration's seeds too); cm: mean RMS in cm (dominated by the hardest parameter draws)")
+    p.add_argument("--phase-basis", type=int, default=0, help="Gaussian bumps of the stroke's progress (and a bias) added to the linear policy's inputs; 0: none")
+    p.add_argument("--channels", default="0,1,2", help="residual elements the policy drives (0 normal offset, 1 tangent offset, 2 attack angle); the others stay zero")
+    p.add_argument("--inputs", default="all", help="observations the policy reads: 'all' or comma-separated names of the spec's observation fields (q_boom, qd_arm, vertical_error, ...); the weights of the others stay zero (fewer weights: a better gradient estimate per iteration)")
     p.add_argument("--scenarios", default="default", help="'default' (excavator_gym.scenarios.TRAIN_SCENARIOS) or a JSON file")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
@@ -97,25 +115,53 @@ def main(argv: list[str] | None = None) -> int:
         p.error("give --iterations, --budget-s or both")
 
     train = sc.TRAIN_SCENARIOS if a.scenarios == "default" else [s for s, _ in sc.load_file(a.scenarios)]
-    S, K, E = len(train), a.directions, a.eval_seeds
+    S, K, E, M = len(train), a.directions, a.eval_seeds, a.rollout_seeds
+    ratio = a.objective == "ratio"
+    channels = sorted({int(c) for c in a.channels.split(",") if c.strip()})
+    if not channels or any(c not in (0, 1, 2) for c in channels):
+        p.error("--channels: a comma-separated subset of 0, 1, 2")
+    chan_mask = np.isin(np.arange(3), channels).astype(float)[None, :, None]  # (1, 3, 1)
     top = min(a.top, K)
     rng = np.random.default_rng(a.seed)
-    # Sub-environments: [direction k][sign +/-][scenario s], then the current policy on
+    # Sub-environments: [direction k][sign +/-][scenario s][seed m]; then (ratio objective)
+    # the baseline on each scenario and seed of the iteration; then the current policy on
     # each scenario and fixed seed.
-    layout = [(k, sign, s) for k in range(K) for sign in (0, 1) for s in range(S)]
+    layout = [(k, sign, s, m) for k in range(K) for sign in (0, 1) for s in range(S) for m in range(M)]
     n_pert = len(layout)
+    cells = [(s, m) for s in range(S) for m in range(M)]
+    n_base = len(cells) if ratio else 0
     evals = [(s, e) for s in range(S) for e in range(E)]
     eval_seeds = [1_000_003 * (a.seed + 1) + 7919 * s + e for s, e in evals]
-    venv = ExcavatorVectorEnv(n_pert + len(evals), mode="residual", scenario=[train[s] for _, _, s in layout] + [train[s] for s, _ in evals], **connection_kwargs(a))
+    scen = [train[s] for _, _, s, _ in layout] + [train[s] for s, _ in cells][:n_base] + [train[s] for s, _ in evals]
+    venv = ExcavatorVectorEnv(len(scen), mode="residual", scenario=scen, **connection_kwargs(a))
     obs_dim = venv.single_observation_space.shape[0]
-    W = np.zeros((3, obs_dim))
-    stats = RunningStats(obs_dim)
-    dirs_idx = np.array([k for k, _, _ in layout])
-    sign_of = np.array([(+1.0 if sg == 0 else -1.0) for _, sg, _ in layout])
+    names = [f.name for f in venv.servers[0].spec.observation]
+    if a.inputs == "all":
+        inputs = list(range(obs_dim))
+    else:
+        want = [x.strip() for x in a.inputs.split(",") if x.strip()]
+        unknown = [x for x in want if names is None or x not in names]
+        if unknown:
+            venv.close()
+            p.error(f"--inputs: unknown observation names {unknown} (the spec has {names})")
+        inputs = sorted(names.index(x) for x in want)
+    raw_dim = obs_dim + max(a.phase_basis, 0)
+    feat_dim = raw_dim + (1 if a.phase_basis > 0 else 0)
+    W = np.zeros((3, feat_dim))
+    in_mask = np.ones(feat_dim)
+    in_mask[:obs_dim] = np.isin(np.arange(obs_dim), inputs)
+    stats = RunningStats(raw_dim)
+    dirs_idx = np.array([k for k, _, _, _ in layout])
+    sign_of = np.array([(+1.0 if sg == 0 else -1.0) for _, sg, _, _ in layout])
+    cell_of = np.array([s * M + m for _, _, s, m in layout])
     history: list[dict] = []
     out = Path(a.out)
     t0 = time.perf_counter()
-    meta = {"algorithm": "ARS V2-t (numpy)", "directions": K, "top": top, "step_size": a.step_size, "noise": a.noise, "train_scenarios": train, "eval_seeds": eval_seeds, "seed": a.seed}
+    meta = {"algorithm": "ARS V2-t (numpy)", "objective": a.objective, "directions": K, "top": top, "step_size": a.step_size, "noise": a.noise,
+            "rollout_seeds": M, "phase_basis": a.phase_basis, "channels": channels, "inputs": [names[i] for i in inputs] if names else inputs, "train_scenarios": train, "eval_seeds": eval_seeds, "seed": a.seed}
+
+    def policy(W_, mean, std):
+        return LinearPolicy(W_, mean, std, meta, phase_basis=a.phase_basis)
 
     def on_term(signum, frame):
         raise KeyboardInterrupt
@@ -123,19 +169,26 @@ def main(argv: list[str] | None = None) -> int:
     old_term = signal.signal(signal.SIGTERM, on_term) if hasattr(signal, "SIGTERM") else None
     best = None
     stop = "iterations"
+    n_ev = len(evals)
     try:
         # The baseline (the zero policy) on the fixed evaluation seeds; its states start the
         # normalisation.
         def zero(o):
-            stats.push(o)
+            stats.push(raw_features(o, a.phase_basis))
             return np.zeros((venv.num_envs, 3))
 
-        eps = run_episodes(venv, zero, [0] * n_pert + eval_seeds)
-        base_rms = float(np.mean([eps[n_pert + j].metrics()["rms_vertical_error_cm"] for j in range(len(evals))]))
-        print(f"baseline TDCSA-ISS: mean RMS vertical error {base_rms:.4f} cm on {S} training scenarios x {E} fixed seeds", file=sys.stderr)
-        best = (base_rms, W.copy(), stats.mean.copy(), stats.std.copy(), 0)
-        meta.update(baseline_rms_cm=base_rms, policy_rms_cm=base_rms, iterations=0, history=history)
-        _save(LinearPolicy(W, stats.mean, stats.std, meta), out)
+        eps = run_episodes(venv, zero, [0] * (n_pert + n_base) + eval_seeds)
+        ev0 = eps[n_pert + n_base:]
+        base_eval_rms = np.array([e.metrics()["rms_vertical_error_cm"] for e in ev0])
+        base_eval_term = np.array([e.terminated for e in ev0])
+        base_rms = float(base_eval_rms.mean())
+        c0, eval_keep = _score(base_eval_rms, base_eval_term, base_eval_rms if ratio else None, base_eval_term)
+        base_score = float(c0[eval_keep].mean())
+        unit = "x baseline" if ratio else "cm"
+        print(f"baseline TDCSA-ISS: mean RMS vertical error {base_rms:.4f} cm on {S} training scenarios x {E} fixed seeds ({int(base_eval_term.sum())} terminated{', left out of the ratio' if ratio and base_eval_term.any() else ''}); objective {a.objective}", file=sys.stderr)
+        best = (base_score, W.copy(), stats.mean.copy(), stats.std.copy(), 0, base_rms)
+        meta.update(baseline_rms_cm=base_rms, policy_rms_cm=base_rms, baseline_score=base_score, policy_score=base_score, iterations=0, history=history)
+        _save(policy(W, stats.mean, stats.std), out)
         it = 0
         while True:
             if a.iterations is not None and it >= a.iterations:
@@ -145,37 +198,42 @@ def main(argv: list[str] | None = None) -> int:
                 stop = "budget"
                 break
             it += 1
-            delta = rng.standard_normal((K, 3, obs_dim))
+            delta = rng.standard_normal((K, 3, feat_dim)) * chan_mask * in_mask
             mean, std = stats.mean.copy(), stats.std.copy()
-            Ws = np.concatenate([W[None] + a.noise * sign_of[:, None, None] * delta[dirs_idx], np.repeat(W[None], len(evals), axis=0)])
-            seeds = [int(x) for x in rng.integers(0, 2**62, size=S)]
-            ep_seeds = [seeds[s] for _, _, s in layout] + eval_seeds
+            Ws = np.concatenate([W[None] + a.noise * sign_of[:, None, None] * delta[dirs_idx], np.zeros((n_base, 3, feat_dim)), np.repeat(W[None], n_ev, axis=0)])
+            seeds = [int(x) for x in rng.integers(0, 2**62, size=S * M)]
+            ep_seeds = [seeds[s * M + m] for _, _, s, m in layout] + seeds[:n_base] + eval_seeds
+            feats = LinearPolicy(W, mean, std, phase_basis=a.phase_basis)
             seen = []
 
             def act(o):
                 seen.append(o[:n_pert])
-                x = (o - mean) / std
-                return np.clip(np.einsum("nij,nj->ni", Ws, x), -1.0, 1.0)
+                return np.clip(np.einsum("nij,nj->ni", Ws, feats.features(o)), -1.0, 1.0)
 
             eps = run_episodes(venv, act, ep_seeds)
             for o in seen:
-                stats.push(o)
+                stats.push(raw_features(o, a.phase_basis))
             rms = np.array([e.metrics()["rms_vertical_error_cm"] for e in eps])
-            # A terminated rollout counts as its RMS plus a 10 cm penalty.
-            term = np.array([e.terminated for e in eps])
-            score = rms + 10.0 * term
-            r = -score[:n_pert].reshape(K, 2, S).mean(axis=2)  # (K, 2): +, -
-            cur = float(score[n_pert:].mean())
+            term = np.array([e.terminated for e in eps], dtype=float)
+            base_iter = rms[n_pert:n_pert + n_base][cell_of] if ratio else None
+            base_term_iter = term[n_pert:n_pert + n_base][cell_of] if ratio else None
+            cost, keep = _score(rms[:n_pert], term[:n_pert], base_iter, base_term_iter)
+            keep = keep.reshape(K, 2, S * M)
+            r = -(cost.reshape(K, 2, S * M) * keep).sum(axis=2) / keep.sum(axis=2)  # (K, 2): +, -
+            ev_rms = rms[n_pert + n_base:]
+            c_ev, _ = _score(ev_rms, term[n_pert + n_base:], base_eval_rms if ratio else None)
+            cur = float(c_ev[eval_keep].mean())
+            cur_cm = float(ev_rms.mean())
             improved = cur < best[0]
             if improved:
-                best = (cur, W.copy(), mean, std, it)
-                meta.update(policy_rms_cm=cur, iterations=it, best_iteration=it, elapsed_s=time.perf_counter() - t0)
-                _save(LinearPolicy(W, mean, std, meta), out)
+                best = (cur, W.copy(), mean, std, it, cur_cm)
+                meta.update(policy_rms_cm=cur_cm, policy_score=cur, iterations=it, best_iteration=it, elapsed_s=time.perf_counter() - t0)
+                _save(policy(W, mean, std), out)
             order = np.argsort(-np.maximum(r[:, 0], r[:, 1]))[:top]
             sigma = r[order].std() + 1e-12
             W = W + (a.step_size / (top * sigma)) * np.einsum("k,kij->ij", r[order, 0] - r[order, 1], delta[order])
-            history.append({"iteration": it, "rms_cm": cur, "best_direction_rms_cm": float(-r.max()), "elapsed_s": time.perf_counter() - t0})
-            print(f"iteration {it:4d}: policy RMS {cur:.4f} cm on fixed seeds (baseline {base_rms:.4f}, best {best[0]:.4f}){' *saved' if improved else ''}, best direction {-r.max():.4f} cm, {time.perf_counter() - t0:6.1f} s", file=sys.stderr)
+            history.append({"iteration": it, "score": cur, "rms_cm": cur_cm, "best_direction_score": float(-r.max()), "elapsed_s": time.perf_counter() - t0})
+            print(f"iteration {it:4d}: policy {cur:.4f} {unit} ({cur_cm:.4f} cm) on fixed seeds (baseline {base_score:.4f}, best {best[0]:.4f}){' *saved' if improved else ''}, best direction {-r.max():.4f}, {time.perf_counter() - t0:6.1f} s", file=sys.stderr)
     except KeyboardInterrupt:
         stop = "interrupted"
         print("interrupted: the best policy so far is saved", file=sys.stderr)
@@ -185,10 +243,10 @@ def main(argv: list[str] | None = None) -> int:
         venv.close()
     if best is None:
         return 130
-    best_rms, W_best, mean_best, std_best, best_it = best
-    meta.update(policy_rms_cm=best_rms, best_iteration=best_it, iterations=len(history), elapsed_s=time.perf_counter() - t0, stopped_by=stop)
-    _save(LinearPolicy(W_best, mean_best, std_best, meta), out)
-    print(json.dumps({"out": str(out), "baseline_rms_cm": meta["baseline_rms_cm"], "policy_rms_cm": best_rms, "best_iteration": best_it, "iterations": len(history), "stopped_by": stop}))
+    best_score, W_best, mean_best, std_best, best_it, best_cm = best
+    meta.update(policy_rms_cm=best_cm, policy_score=best_score, best_iteration=best_it, iterations=len(history), elapsed_s=time.perf_counter() - t0, stopped_by=stop)
+    _save(policy(W_best, mean_best, std_best), out)
+    print(json.dumps({"out": str(out), "baseline_rms_cm": meta["baseline_rms_cm"], "policy_rms_cm": best_cm, "baseline_score": meta["baseline_score"], "policy_score": best_score, "best_iteration": best_it, "iterations": len(history), "stopped_by": stop}))
     return 0
 
 

@@ -49,6 +49,46 @@ def test_policy_files_round_trip(tmp_path):
     assert np.all(np.abs(q(obs * 1e6)) <= 1.0)
 
 
+def test_phase_basis_policy_round_trips_and_is_a_feed_forward_of_progress(tmp_path):
+    rng = np.random.default_rng(1)
+    nb = 8
+    W = np.zeros((3, 37 + nb + 1))
+    W[0, 37 + 3] = 0.7  # one bump's weight, on the normal offset only
+    p = LinearPolicy(W, np.zeros(37 + nb), np.ones(37 + nb), {"note": "ff"}, phase_basis=nb)
+    p.save(tmp_path / "p.npz")
+    q = load_policy(str(tmp_path / "p.npz"))
+    assert q.phase_basis == nb
+    obs = rng.normal(size=(5, 37)).astype(np.float32)
+    obs[:, 35] = np.linspace(0, 1, 5)
+    assert np.array_equal(p(obs), q(obs))
+    # The bump centred at 3/7 of the stroke: largest there, the same for any other input.
+    prog = np.linspace(0.0, 1.0, 701)
+    o = np.zeros((701, 37), dtype=np.float32)
+    o[:, 35] = prog
+    a = q(o)
+    assert abs(prog[np.argmax(a[:, 0])] - 3 / 7) < 2e-3 and np.isclose(a[:, 0].max(), 0.7, atol=1e-6)
+    assert np.all(a[:, 1:] == 0.0)
+    o2 = o.copy()
+    o2[:, :35] = rng.normal(size=(701, 35))
+    assert np.array_equal(a, q(o2))
+    # A policy file written before phase bases existed loads as before.
+    np.savez(tmp_path / "old.npz", W=np.ones((3, 37)), mean=np.zeros(37), std=np.ones(37), meta=np.array("{}"))
+    assert load_policy(str(tmp_path / "old.npz")).phase_basis == 0
+    with pytest.raises(ValueError, match="phase basis"):
+        LinearPolicy(np.zeros((3, 37)), np.zeros(37 + nb), np.ones(37 + nb), phase_basis=nb)
+
+
+def test_ratio_objective_counts_every_episode_equally_and_skips_baseline_failures():
+    rms = np.array([1.0, 10.0, 0.5, 3.0])
+    base = np.array([2.0, 20.0, 0.5, 30.0])
+    term = np.array([0.0, 0.0, 1.0, 0.0])
+    base_term = np.array([False, False, False, True])
+    cost, keep = train_residual._score(rms, term, base, base_term)
+    assert np.allclose(cost, [0.5, 0.5, 11.0, 0.1]) and keep.tolist() == [True, True, True, False]
+    cost_cm, keep_cm = train_residual._score(rms, term, None, base_term)
+    assert np.allclose(cost_cm, [1.0, 10.0, 10.5, 3.0]) and keep_cm.all()
+
+
 def test_train_residual_beats_the_baseline_on_its_training_scenario(server, tmp_path):
     scen = tmp_path / "train.json"
     scen.write_text(json.dumps(["free-0"]))
