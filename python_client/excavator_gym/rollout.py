@@ -39,6 +39,19 @@ class Episode:
         }
 
 
+def episode_cost(rms: np.ndarray, terminated: np.ndarray, base_rms: np.ndarray | None, base_terminated: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean per-episode cost: the policy's RMS vertical error divided by the baseline's on
+    the same scenario and seed (``base_rms``; every scenario and seed counts equally, however
+    large its own error), or the RMS in cm when ``base_rms`` is None. A terminated episode
+    adds 10. Episodes on which the baseline terminated (``base_terminated``: a parameter
+    draw TDCSA-ISS cannot track, so no ratio to improve) are left out of the ratio's mean."""
+    cost = (rms / np.maximum(base_rms, 1e-3) if base_rms is not None else rms) + 10.0 * terminated
+    keep = np.ones(cost.shape, dtype=bool) if base_terminated is None or base_rms is None else ~np.asarray(base_terminated, dtype=bool)
+    if not keep.any():
+        keep[:] = True
+    return cost, keep
+
+
 def run_episodes(venv: ExcavatorVectorEnv, act: Callable[[np.ndarray], np.ndarray], seeds: Sequence[int], progress: Callable[[int], None] | None = None) -> list[Episode]:
     """Resets ``venv`` with ``seeds`` (one per sub-environment) and steps it until every
     sub-environment has finished its episode; ``act`` maps the ``(N, 37)`` observations to

@@ -6,16 +6,27 @@ Augmented random search (ARS V2-t, Mania, Guy & Recht 2018) with numpy only: eac
 iteration draws ``--directions`` random perturbations of the weights, runs every training
 scenario with ``W + nu * delta`` and ``W - nu * delta`` in one ``ExcavatorVectorEnv`` (all
 rollouts are sub-environments of one batched request per step), and moves ``W`` along
-the best directions. Observations are normalised by running statistics (ARS V2). The
-objective is the negative RMS vertical error (cm) averaged over the training scenarios,
-with common random numbers: every rollout of an iteration uses the same episode seeds,
-which also draw the scenarios' parameter variations (``scenarios.TRAIN_RANDOMIZATION``:
-payload 0-1000 kg, bulk modulus +/-40 %, front mass +/-20 %, valve gains +/-10 %, friction
-+/-20 %).
+the best ``--top`` directions. The policy (:class:`~excavator_gym.policy.LinearPolicy`)
+is linear in the observations and, with ``--phase-basis N``, in N Gaussian bumps of the
+stroke's progress and a bias, all normalised by running statistics (ARS V2): the bumps
+let a linear policy learn a feed-forward correction by phase of the stroke (most of
+TDCSA-ISS's error comes at the start of the stroke and at its stop, and feedback of the
+measured error through the reference makes it worse; see the README).
+
+The objective (``--objective ratio``, the default) is the mean over the iteration's
+episodes of the policy's RMS vertical error divided by TDCSA-ISS's on the same scenario
+and seed (the baseline runs on each iteration's seeds in the same batch), so every
+scenario and parameter draw counts equally; in cm (``--objective cm``) the few hardest
+draws (heavy payload with soft oil, up to ten times the typical error) decided every
+update. A terminated episode costs 10 more; draws on which the baseline itself terminates
+are left out. Common random numbers: every rollout of an iteration uses the same episode
+seeds, which also draw the scenarios' parameter variations
+(``scenarios.TRAIN_RANDOMIZATION``: payload 0-600 kg, bulk modulus +/-35 %, front mass
++/-20 %, valve gains +/-10 %, friction +/-20 %).
 
 Model selection is fair: in the same batch as the perturbations, the current policy runs
 every training scenario on ``--eval-seeds`` FIXED seeds, and so did the baseline (the zero
-policy) at the start; the best policy is the one with the lowest mean RMS on those fixed
+policy) at the start; the best policy is the one with the lowest objective on those fixed
 seeds. Every improvement is written to ``--out`` at once (a checkpoint ``compare`` loads
 directly), and an interrupt (Ctrl-C, SIGTERM) or the end of ``--budget-s`` stops the run
 with the best policy saved. The run stops at whichever of ``--iterations`` and
@@ -37,7 +48,7 @@ import numpy as np
 from . import scenarios as sc
 from .cli import add_connection_args, connection_kwargs
 from .policy import LinearPolicy, raw_features
-from .rollout import run_episodes
+from .rollout import episode_cost, run_episodes
 from .vector import ExcavatorVectorEnv
 
 
@@ -79,33 +90,20 @@ def _save(policy: LinearPolicy, out: Path) -> None:
     os.replace(tmp, out)
 
 
-def _score(rms: np.ndarray, terminated: np.ndarray, base_rms: np.ndarray | None, base_terminated: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Mean per-episode cost: the policy's RMS vertical error divided by the baseline's on
-    the same scenario and seed (``base_rms``; every scenario and seed counts equally, however
-    large its own error), or the RMS in cm when ``base_rms`` is None. A terminated episode
-    adds 10. Episodes on which the baseline terminated (``base_terminated``: a parameter
-    draw TDCSA-ISS cannot track, so no ratio to improve) are left out of the ratio's mean."""
-    cost = (rms / np.maximum(base_rms, 1e-3) if base_rms is not None else rms) + 10.0 * terminated
-    keep = np.ones(cost.shape, dtype=bool) if base_terminated is None or base_rms is None else ~np.asarray(base_terminated, dtype=bool)
-    if not keep.any():
-        keep[:] = True
-    return cost, keep
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m excavator_gym.train_residual", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_connection_args(p)
     p.add_argument("--out", default="out/residual_policy.npz", help="policy file to write (loaded by compare); rewritten on every improvement")
     p.add_argument("--iterations", type=int, default=None, help="most ARS iterations")
     p.add_argument("--budget-s", type=float, default=None, help="wall-clock budget, s (the run stops after the iteration that passes it)")
-    p.add_argument("--directions", type=int, default=8, help="random directions per iteration")
-    p.add_argument("--top", type=int, default=4, help="best directions used in the update")
-    p.add_argument("--step-size", type=float, default=0.005, help="ARS step size alpha (0.02 made no progress on the issue-10 plant: every update worsened the 0.45 cm baseline on free-0)")
+    p.add_argument("--directions", type=int, default=16, help="random directions per iteration")
+    p.add_argument("--top", type=int, default=16, help="best directions used in the update (16 of 16: with the ratio objective every direction's difference is informative)")
+    p.add_argument("--step-size", type=float, default=0.01, help="ARS step size alpha (0.02 with the 8 best of 16 directions drove policies into terminations within 20 iterations)")
     p.add_argument("--noise", type=float, default=0.01, help="perturbation scale nu (0.03 before issue 10)")
     p.add_argument("--rollout-seeds", type=int, default=1, help="fresh episode seeds per training scenario and direction in each iteration")
-    p.add_argument("--eval-seeds", type=int, default=2, help="fixed seeds per training scenario on which the best policy is chosen")
+    p.add_argument("--eval-seeds", type=int, default=3, help="fixed seeds per training scenario on which the best policy is chosen")
     p.add_argument("--objective", choices=("ratio", "cm"), default="ratio", help="ratio: mean over episodes of the policy's RMS over the baseline's on the same scenario and seed (the baseline runs on each iteration's seeds too); cm: mean RMS in cm (dominated by the hardest parameter draws)")
-    p.add_argument("--phase-basis", type=int, default=0, help="Gaussian bumps of the stroke's progress (and a bias) added to the linear policy's inputs; 0: none")
+    p.add_argument("--phase-basis", type=int, default=20, help="Gaussian bumps of the stroke's progress (and a bias) added to the linear policy's inputs; 0: none")
     p.add_argument("--channels", default="0,1,2", help="residual elements the policy drives (0 normal offset, 1 tangent offset, 2 attack angle); the others stay zero")
     p.add_argument("--inputs", default="all", help="observations the policy reads: 'all' or comma-separated names of the spec's observation fields (q_boom, qd_arm, vertical_error, ...); the weights of the others stay zero (fewer weights: a better gradient estimate per iteration)")
     p.add_argument("--scenarios", default="default", help="'default' (excavator_gym.scenarios.TRAIN_SCENARIOS) or a JSON file")
@@ -182,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         base_eval_rms = np.array([e.metrics()["rms_vertical_error_cm"] for e in ev0])
         base_eval_term = np.array([e.terminated for e in ev0])
         base_rms = float(base_eval_rms.mean())
-        c0, eval_keep = _score(base_eval_rms, base_eval_term, base_eval_rms if ratio else None, base_eval_term)
+        c0, eval_keep = episode_cost(base_eval_rms, base_eval_term, base_eval_rms if ratio else None, base_eval_term)
         base_score = float(c0[eval_keep].mean())
         unit = "x baseline" if ratio else "cm"
         print(f"baseline TDCSA-ISS: mean RMS vertical error {base_rms:.4f} cm on {S} training scenarios x {E} fixed seeds ({int(base_eval_term.sum())} terminated{', left out of the ratio' if ratio and base_eval_term.any() else ''}); objective {a.objective}", file=sys.stderr)
@@ -217,11 +215,11 @@ def main(argv: list[str] | None = None) -> int:
             term = np.array([e.terminated for e in eps], dtype=float)
             base_iter = rms[n_pert:n_pert + n_base][cell_of] if ratio else None
             base_term_iter = term[n_pert:n_pert + n_base][cell_of] if ratio else None
-            cost, keep = _score(rms[:n_pert], term[:n_pert], base_iter, base_term_iter)
+            cost, keep = episode_cost(rms[:n_pert], term[:n_pert], base_iter, base_term_iter)
             keep = keep.reshape(K, 2, S * M)
             r = -(cost.reshape(K, 2, S * M) * keep).sum(axis=2) / keep.sum(axis=2)  # (K, 2): +, -
             ev_rms = rms[n_pert + n_base:]
-            c_ev, _ = _score(ev_rms, term[n_pert + n_base:], base_eval_rms if ratio else None)
+            c_ev, _ = episode_cost(ev_rms, term[n_pert + n_base:], base_eval_rms if ratio else None)
             cur = float(c_ev[eval_keep].mean())
             cur_cm = float(ev_rms.mean())
             improved = cur < best[0]

@@ -17,8 +17,9 @@ hyperparameters, except (the recipe):
 
 Every ``--eval-every`` steps the deterministic policy runs every training scenario on
 fixed seeds (``--eval-seeds``), next to the baseline on the same seeds; each improvement
-of the mean RMS vertical error is saved to ``--out`` at once (``compare --policy`` loads
-it). The run stops at ``--budget-s`` or ``--steps``; Ctrl-C or SIGTERM stops it with the
+of the score (as in ``train_residual``: the mean over those episodes of the policy's RMS
+vertical error over the baseline's, episodes on which the baseline terminated left out) is
+saved to ``--out`` at once (``compare --policy`` loads it). The run stops at ``--budget-s`` or ``--steps``; Ctrl-C or SIGTERM stops it with the
 best policy saved.
 """
 
@@ -36,7 +37,7 @@ import numpy as np
 
 from . import scenarios as sc
 from .cli import add_connection_args, connection_kwargs
-from .rollout import run_episodes
+from .rollout import episode_cost, run_episodes
 from .vector import ExcavatorVectorEnv
 
 
@@ -72,12 +73,24 @@ def main(argv: list[str] | None = None) -> int:
     eval_seeds = [1_000_003 * (a.seed + 1) + 7919 * s + e for s, e in evals]
     eval_env = ExcavatorVectorEnv(len(evals), mode="residual", scenario=[train[s] for s, _ in evals], **conn)
 
-    def evaluate(policy) -> float:
+    def rollout(policy):
         eps = run_episodes(eval_env, policy, eval_seeds)
-        return float(np.mean([e.metrics()["rms_vertical_error_cm"] + 10.0 * e.terminated for e in eps]))
+        return np.array([e.metrics()["rms_vertical_error_cm"] for e in eps]), np.array([e.terminated for e in eps], dtype=float)
 
-    base = evaluate(lambda o: np.zeros((len(o), 3)))
-    print(f"baseline TDCSA-ISS: mean RMS {base:.4f} cm on the training scenarios x {a.eval_seeds} fixed seeds", file=sys.stderr)
+    # Selection as in train_residual: the mean over the fixed episodes of the policy's RMS
+    # over the baseline's on the same episode (draws on which the baseline terminated left
+    # out), so that a few hard parameter draws do not decide which model is kept.
+    base_rms, base_term = rollout(lambda o: np.zeros((len(o), 3)))
+    _, keep = episode_cost(base_rms, base_term, base_rms, base_term)
+    base_cm = float(base_rms.mean())
+
+    def evaluate(policy) -> float:
+        rms, term = rollout(policy)
+        cost, _ = episode_cost(rms, term, base_rms, base_term)
+        return float(cost[keep].mean())
+
+    base = 1.0
+    print(f"baseline TDCSA-ISS: mean RMS {base_cm:.4f} cm on the training scenarios x {a.eval_seeds} fixed seeds ({int(base_term.sum())} terminated, left out); score = policy RMS / baseline RMS per episode", file=sys.stderr)
     if a.algo == "ppo":
         model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, policy_kwargs={"log_std_init": -1.0}, seed=a.seed, device="cpu", verbose=0)
     else:
@@ -86,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     state = {"best": base, "next_eval": a.eval_every, "saved": False, "history": []}
 
     def save_meta():
-        Path(str(out) + ".json").write_text(json.dumps({"algorithm": a.algo, "baseline_rms_cm": base, "policy_rms_cm": state["best"], "history": state["history"]}))
+        Path(str(out) + ".json").write_text(json.dumps({"algorithm": a.algo, "baseline_rms_cm": base_cm, "policy_score": state["best"], "history": state["history"]}))
 
     class Budget(BaseCallback):
         def _on_step(self) -> bool:
@@ -94,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
                 state["next_eval"] += a.eval_every
                 rms = evaluate(lambda o: self.model.predict(np.asarray(o, np.float32), deterministic=True)[0])
                 improved = rms < state["best"]
-                state["history"].append({"steps": self.num_timesteps, "rms_cm": rms, "elapsed_s": time.perf_counter() - t0})
+                state["history"].append({"steps": self.num_timesteps, "score": rms, "elapsed_s": time.perf_counter() - t0})
                 if improved:
                     state["best"] = rms
                     tmp = out.with_name(out.stem + ".tmp.zip")
@@ -103,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                     state["saved"] = True
                     save_meta()
                 ep = [e["r"] for e in self.model.ep_info_buffer] if self.model.ep_info_buffer else [float("nan")]
-                print(f"{self.num_timesteps:>10,} steps, {time.perf_counter() - t0:6.0f} s: policy RMS {rms:.4f} cm on fixed seeds (baseline {base:.4f}, best {state['best']:.4f}){' *saved' if improved else ''}; mean episode return {np.mean(ep):.1f}", file=sys.stderr)
+                print(f"{self.num_timesteps:>10,} steps, {time.perf_counter() - t0:6.0f} s: policy {rms:.4f} x baseline RMS on fixed seeds (best {state['best']:.4f}){' *saved' if improved else ''}; mean episode return {np.mean(ep):.1f}", file=sys.stderr)
             return time.perf_counter() - t0 < a.budget_s
 
     def on_term(signum, frame):
@@ -124,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         # so the run leaves a policy to compare.
         model.save(str(out))
     save_meta()
-    print(json.dumps({"out": str(out), "baseline_rms_cm": base, "policy_rms_cm": state["best"], "improved": state["saved"], "steps": int(model.num_timesteps), "stopped_by": stop, "elapsed_s": time.perf_counter() - t0}))
+    print(json.dumps({"out": str(out), "baseline_rms_cm": base_cm, "policy_score": state["best"], "improved": state["saved"], "steps": int(model.num_timesteps), "stopped_by": stop, "elapsed_s": time.perf_counter() - t0}))
     return 0
 
 

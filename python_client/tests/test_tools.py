@@ -83,9 +83,9 @@ def test_ratio_objective_counts_every_episode_equally_and_skips_baseline_failure
     base = np.array([2.0, 20.0, 0.5, 30.0])
     term = np.array([0.0, 0.0, 1.0, 0.0])
     base_term = np.array([False, False, False, True])
-    cost, keep = train_residual._score(rms, term, base, base_term)
+    cost, keep = train_residual.episode_cost(rms, term, base, base_term)
     assert np.allclose(cost, [0.5, 0.5, 11.0, 0.1]) and keep.tolist() == [True, True, True, False]
-    cost_cm, keep_cm = train_residual._score(rms, term, None, base_term)
+    cost_cm, keep_cm = train_residual.episode_cost(rms, term, None, base_term)
     assert np.allclose(cost_cm, [1.0, 10.0, 10.5, 3.0]) and keep_cm.all()
 
 
@@ -104,6 +104,29 @@ def test_train_residual_beats_the_baseline_on_its_training_scenario(server, tmp_
     rows = cmp.compare(pol, [("free-0", False)], [0], endpoint=server.endpoint, server_id=[server.server_id])
     base, learned = rows
     assert learned["rms_vertical_error_cm"] < base["rms_vertical_error_cm"], (base, learned)
+
+
+def test_train_residual_channels_and_inputs_restrict_the_weights(server, tmp_path):
+    scen = tmp_path / "train.json"
+    scen.write_text(json.dumps(["free-0"]))
+    out = tmp_path / "pol.npz"
+    conn = ["--endpoint", server.endpoint, "--server-id", server.server_id, "--scenarios", str(scen)]
+    rc = train_residual.main(conn + ["--iterations", "4", "--directions", "4", "--phase-basis", "5", "--channels", "0",
+                                     "--inputs", "q_boom,vertical_error", "--eval-seeds", "1", "--out", str(out)])
+    assert rc == 0
+    last = LinearPolicy.load(out)
+    assert last.W.shape == (3, 37 + 5 + 1) and last.phase_basis == 5
+    assert last.meta["channels"] == [0] and last.meta["inputs"] == ["q_boom", "vertical_error"]
+    assert np.all(last.W[1:] == 0.0)
+    free = np.zeros(37 + 5 + 1, dtype=bool)
+    free[[0, 36]] = True
+    free[37:] = True
+    assert np.all(last.W[0, ~free] == 0.0)
+    # Deterministic (fixed seeds, no randomisation): an improvement was found, so the saved
+    # weights are not the zero start.
+    assert last.meta["best_iteration"] >= 1 and np.any(last.W[0, free] != 0.0)
+    with pytest.raises(SystemExit):
+        train_residual.main(conn + ["--iterations", "1", "--inputs", "no_such_observation", "--out", str(out)])
 
 
 def test_compare_cli_json_and_plot(server, tmp_path):
