@@ -39,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
         policy_path = out / "residual_policy.npz"
         print(f"== training a linear residual policy (ARS, {a.iterations} iterations)", file=sys.stderr)
         t0 = time.perf_counter()
-        train_residual.main(conn + ["--iterations", str(a.iterations), "--out", str(policy_path)])
+        # 8 directions (the recipe's 16 would double the demo's time).
+        train_residual.main(conn + ["--iterations", str(a.iterations), "--directions", "8", "--top", "8", "--out", str(policy_path)])
         print(f"== trained in {time.perf_counter() - t0:.0f} s; comparing with TDCSA-ISS (same seeds; * = held out)", file=sys.stderr)
         compare.main(conn + ["--policy", str(policy_path), "--plot", str(out / "compare.svg"), "--csv", str(out / "compare.csv")])
         # One frame of the policy at the end of a held-out gravel episode.

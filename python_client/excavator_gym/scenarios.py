@@ -59,6 +59,25 @@ COMPARE_SCENARIOS: list[tuple[Scenario, bool]] = [
 ]
 
 
+# For developing a recipe without looking at the held-out set: the paper's training grid,
+# then inclines, a payload and an oil stiffness that neither the training set nor
+# COMPARE_SCENARIOS contains (``compare --scenarios validation``). train_residual's
+# settings were chosen on these; the held-out rows of COMPARE_SCENARIOS were measured only
+# with the final recipe.
+VALIDATION_SCENARIOS: list[tuple[Scenario, bool]] = [
+    ("free-m30", False),
+    ("free-0", False),
+    ("free-p30", False),
+    ("gravel-0", False),
+    (_named("v-free-m25", "free-0", line={"incline_deg": -25.0}), True),
+    (_named("v-free-p5", "free-0", line={"incline_deg": 5.0}), True),
+    (_named("v-gravel-m10", "gravel-0", line={"incline_deg": -10.0}), True),
+    (_named("v-gravel-p25", "gravel-0", line={"incline_deg": 25.0}), True),
+    (_named("v-gravel-m5-400kg", "gravel-0", line={"incline_deg": -5.0}, payload_kg=400.0), True),
+    (_named("v-free-p10-bulk-m25", "free-0", line={"incline_deg": 10.0}, plant={"hydraulics": {"bulk_modulus_pa": 0.9e9}}), True),
+]
+
+
 def to_json(s: Scenario | None) -> str:
     """The ``scenario_json`` string of the protocol."""
     if s is None:

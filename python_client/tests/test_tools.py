@@ -146,3 +146,14 @@ def test_compare_cli_json_and_plot(server, tmp_path):
 def _write(path, obj):
     path.write_text(json.dumps(obj))
     return path
+
+
+def test_validation_scenarios_share_nothing_with_the_held_out_set():
+    from excavator_gym import scenarios as sc
+
+    held = [s for s, h in sc.COMPARE_SCENARIOS if h]
+    val = [s for s, h in sc.VALIDATION_SCENARIOS if h]
+    assert val and not any(v == h for v in val for h in held)
+    assert not {sc.name_of(v) for v in val} & {sc.name_of(h) for h in held}
+    # The validation rows that are not held out are the paper's training grid, as in compare.
+    assert [s for s, h in sc.VALIDATION_SCENARIOS if not h] == [s for s, h in sc.COMPARE_SCENARIOS if not h]
