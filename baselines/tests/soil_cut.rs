@@ -97,6 +97,63 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
     assert!((0.25..0.6).contains(&carried), "{carried} m^3");
 }
 
+/// Mean tangential cutting force of a TDCSA-ISS episode over its steady part (2-6 s), N.
+fn mean_cutting_force(s: &Scenario) -> f64 {
+    let (mut ep, _) = Episode::new(s.clone(), 0).unwrap();
+    let mut c = make("tdcsa-iss", &BaselineConfig::default(), 0.01).unwrap();
+    c.reset();
+    let (mut n, mut sum) = (0, 0.0);
+    loop {
+        let r = *ep.current_reference();
+        let input = ControlInput {
+            t: ep.steps() as f64 * 0.01,
+            l: ep.measurement().piston,
+            l_d: r.l,
+            ld_d: r.ld,
+            ldd_d: r.ldd,
+        };
+        let out = c.update(&input);
+        let res = ep.step(&out.u).unwrap();
+        assert!(!res.terminated, "{}: terminated", s.name);
+        if (2.0..6.0).contains(&res.info.time_s) {
+            sum += ep.plant().outputs(&out.u).cutting_force[0].abs();
+            n += 1;
+        }
+        if res.truncated {
+            break;
+        }
+    }
+    sum / n as f64
+}
+
+#[test]
+fn arm_effort_rises_with_the_tangential_cutting_force() {
+    // The open-centre circuit is load sensitive: a larger resisting force at the tip raises
+    // the arm's load pressure, so more of the pump's flow leaves through the centre bypass
+    // and TDCSA-ISS must open the arm spool further for the same speed. The surcharge `q`
+    // (the law's `q d N_q` term) is used here only as a knob on the force: it prints how
+    // large a tangential resistance a +10 % arm effort takes (the README's profile).
+    let free = arm_effort(&Scenario::free_space(0.0));
+    let mut last = free;
+    for q in [0.0, 5e3, 1e4, 2e4] {
+        let mut s = cut(0.0, 0.1);
+        if let Contact::Scraping { soil, .. } = &mut s.contact {
+            soil.surcharge_pa = q;
+        }
+        let (force, effort) = (mean_cutting_force(&s), arm_effort(&s));
+        eprintln!(
+            "10 cm cut, surcharge {:5.0} Pa: mean tangential cutting force {force:6.0} N, arm effort {effort:.4} ({:+.1} % over free space)",
+            q,
+            100.0 * (effort / free - 1.0)
+        );
+        assert!(
+            effort > last,
+            "surcharge {q}: effort {effort} not above {last}"
+        );
+        last = effort;
+    }
+}
+
 #[test]
 fn effort_on_the_papers_surface_lines() {
     for inc in [-30.0, 0.0, 30.0] {
