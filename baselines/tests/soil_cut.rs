@@ -7,7 +7,7 @@
 //! vs scraping on the paper's three surface lines.
 
 use excavator_baselines::eval::run_named;
-use excavator_baselines::{make, BaselineConfig, ControlInput};
+use excavator_baselines::{make, BaselineConfig, ClosedLoop, Residual};
 use excavator_env::task::{Contact, Episode, Scenario};
 
 fn cut(incline_deg: f64, depth_m: f64) -> Scenario {
@@ -44,29 +44,19 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
     // tangential cutting force is the law's `w gamma d^2 N_gamma sin(beta + delta)` at the
     // measured depth and rake angle, and the cut soil ends up in the bucket.
     let s = cut(0.0, 0.1);
-    let (mut ep, _) = Episode::new(s.clone(), 0).unwrap();
-    let mut c = make("tdcsa-iss", &BaselineConfig::default(), 0.01).unwrap();
-    c.reset();
-    let soil = ep.plant().params().soil.unwrap();
+    let soil = match &s.contact {
+        Contact::Scraping { soil, .. } => soil.clone(),
+        Contact::FreeSpace => unreachable!(),
+    };
     let table = excavator_env::soil::CuttingTable::new(
         soil.friction_angle_rad,
         soil.friction_coefficient.atan(),
     );
-    let (mut n, mut sum_meas, mut sum_law) = (0, 0.0, 0.0);
-    loop {
-        let r = *ep.current_reference();
-        let input = ControlInput {
-            t: ep.steps() as f64 * 0.01,
-            l: ep.measurement().piston,
-            l_d: r.l,
-            ld_d: r.ld,
-            ldd_d: r.ldd,
-        };
-        let out = c.update(&input);
-        let res = ep.step(&out.u).unwrap();
-        let t = res.info.time_s;
-        if (2.0..6.0).contains(&t) {
-            let o = ep.plant().outputs(&out.u);
+    let (mut n, mut sum_meas, mut sum_law, mut carried) = (0, 0.0, 0.0, 0.0);
+    each_step(&s, |ep, u| {
+        carried = ep.plant().state().soil.carried_m3;
+        if (2.0..6.0).contains(&(ep.steps() as f64 * 0.01)) {
+            let o = ep.plant().outputs(&u);
             let (h, _) = table.force(
                 o.rake_angle,
                 o.penetration,
@@ -82,12 +72,8 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
             sum_law += h * sgn.abs();
             n += 1;
         }
-        if res.terminated || res.truncated {
-            break;
-        }
-    }
+    });
     let (meas, law) = (sum_meas / n as f64, sum_law / n as f64);
-    let carried = ep.plant().state().soil.carried_m3;
     eprintln!("2-6 s: mean tangential cutting force {meas:.0} N (law at the measured depth and rake {law:.0} N); soil in the bucket at the end {carried:.3} m^3");
     assert!(
         meas > 100.0 && (meas / law - 1.0).abs() < 1e-9,
@@ -97,32 +83,30 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
     assert!((0.25..0.6).contains(&carried), "{carried} m^3");
 }
 
-/// Mean tangential cutting force of a TDCSA-ISS episode over its steady part (2-6 s), N.
-fn mean_cutting_force(s: &Scenario) -> f64 {
-    let (mut ep, _) = Episode::new(s.clone(), 0).unwrap();
-    let mut c = make("tdcsa-iss", &BaselineConfig::default(), 0.01).unwrap();
-    c.reset();
-    let (mut n, mut sum) = (0, 0.0);
+/// Runs one TDCSA-ISS episode of `s` (seed 0, no residual) to its end, calling `each`
+/// after every step with the episode and the applied valve command.
+fn each_step(s: &Scenario, mut each: impl FnMut(&Episode, [f64; 3])) {
+    let iss = make("tdcsa-iss", &BaselineConfig::default(), 0.01).unwrap();
+    let (mut lp, _) = ClosedLoop::new(s.clone(), 0, Some(iss), Residual::default()).unwrap();
     loop {
-        let r = *ep.current_reference();
-        let input = ControlInput {
-            t: ep.steps() as f64 * 0.01,
-            l: ep.measurement().piston,
-            l_d: r.l,
-            ld_d: r.ld,
-            ldd_d: r.ldd,
-        };
-        let out = c.update(&input);
-        let res = ep.step(&out.u).unwrap();
-        assert!(!res.terminated, "{}: terminated", s.name);
-        if (2.0..6.0).contains(&res.info.time_s) {
-            sum += ep.plant().outputs(&out.u).cutting_force[0].abs();
-            n += 1;
-        }
-        if res.truncated {
+        let st = lp.step(&[0.0; 3]).unwrap();
+        assert!(!st.result.terminated, "{}: terminated", s.name);
+        each(lp.episode(), st.command);
+        if st.result.truncated {
             break;
         }
     }
+}
+
+/// Mean tangential cutting force of a TDCSA-ISS episode over its steady part (2-6 s), N.
+fn mean_cutting_force(s: &Scenario) -> f64 {
+    let (mut n, mut sum) = (0, 0.0);
+    each_step(s, |ep, u| {
+        if (2.0..6.0).contains(&(ep.steps() as f64 * 0.01)) {
+            sum += ep.plant().outputs(&u).cutting_force[0].abs();
+            n += 1;
+        }
+    });
     sum / n as f64
 }
 
