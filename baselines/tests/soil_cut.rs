@@ -45,7 +45,7 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
     // measured depth and rake angle, and the cut soil ends up in the bucket.
     let s = cut(0.0, 0.1);
     let soil = match &s.contact {
-        Contact::Scraping { soil, .. } => soil.clone(),
+        Contact::Scraping { soil, .. } => *soil,
         Contact::FreeSpace => unreachable!(),
     };
     let table = excavator_env::soil::CuttingTable::new(
