@@ -6,6 +6,10 @@ use excavator_protocol::*;
 use excavator_server::{run, Client, Limits, NetConfig, ServeConfig};
 use std::time::Duration;
 
+#[path = "../server/tests/common/hostile.rs"]
+mod hostile;
+use hostile::hostile_scenarios;
+
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -84,6 +88,26 @@ impl Running {
         let _ = self.stop.take().unwrap().send(());
         self.task.await.unwrap().unwrap();
     }
+}
+
+/// Sends a create (direct mode, default scenario) until the server's queryable answers
+/// (it is declared asynchronously, and through a router the route comes later); whether
+/// the first answer was `Created`.
+async fn created_when_ready(c: &mut Client, seed: u64) -> bool {
+    for _ in 0..100 {
+        if let Ok(r) = c
+            .request(RequestBody::CreateSession {
+                scenario_json: String::new(),
+                mode: ActionMode::Direct,
+                seed,
+            })
+            .await
+        {
+            return matches!(r.body, ResponseBody::Created { .. });
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    false
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -443,22 +467,10 @@ async fn a_client_reaches_the_server_through_a_router() {
     let mut c = Client::connect(&net, "via", Duration::from_secs(5))
         .await
         .unwrap();
-    let mut ok = false;
-    for _ in 0..100 {
-        if let Ok(r) = c
-            .request(RequestBody::CreateSession {
-                scenario_json: String::new(),
-                mode: ActionMode::Direct,
-                seed: 1,
-            })
-            .await
-        {
-            ok = matches!(r.body, ResponseBody::Created { .. });
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    assert!(ok, "session created through the router");
+    assert!(
+        created_when_ready(&mut c, 1).await,
+        "session created through the router"
+    );
     c.close().await.unwrap();
     srv.stop().await;
 }
@@ -751,30 +763,7 @@ async fn hostile_requests_get_typed_errors_and_a_good_client_keeps_stepping() {
             all
         })
     };
-    let name_4mb = format!(r#"{{"name": "{}"}}"#, "x".repeat(4 << 20));
-    let cases: Vec<(&str, String, ErrorKind)> = vec![
-        (
-            "1 ns control period",
-            r#"{"plant": {"integrator": {"control_period_s": 1e-9}}}"#.into(),
-            ErrorKind::InvalidScenario,
-        ),
-        (
-            "10,000 s control period",
-            r#"{"plant": {"integrator": {"control_period_s": 1e4}}}"#.into(),
-            ErrorKind::InvalidScenario,
-        ),
-        (
-            "bulk modulus 1e15",
-            r#"{"plant": {"hydraulics": {"bulk_modulus_pa": 1e15}}}"#.into(),
-            ErrorKind::LimitExceeded,
-        ),
-        ("4 MB name", name_4mb, ErrorKind::LimitExceeded),
-        (
-            "hour-long line",
-            r#"{"line": {"duration_s": 3600, "ramp_s": 10}}"#.into(),
-            ErrorKind::LimitExceeded,
-        ),
-    ];
+    let cases = hostile_scenarios();
     for (what, json, want) in cases {
         let t = std::time::Instant::now();
         let r = bad
@@ -1042,22 +1031,10 @@ async fn the_secure_recipe_refuses_strangers_and_impostors() {
         let mut c = Client::connect(&trainer, id, Duration::from_secs(2))
             .await
             .unwrap();
-        let mut ok = false;
-        for _ in 0..100 {
-            if let Ok(r) = c
-                .request(RequestBody::CreateSession {
-                    scenario_json: String::new(),
-                    mode: ActionMode::Direct,
-                    seed: 0,
-                })
-                .await
-            {
-                ok = matches!(r.body, ResponseBody::Created { .. });
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-        assert!(ok, "the trainer gets a session on {id}");
+        assert!(
+            created_when_ready(&mut c, 0).await,
+            "the trainer gets a session on {id}"
+        );
         c.close().await.unwrap();
     }
     // Without credentials (TLS but no user/password): no session.

@@ -10,6 +10,11 @@ use rand::{Rng, SeedableRng};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+mod common {
+    pub mod hostile;
+}
+use common::hostile::hostile_scenarios;
+
 fn req(id: u64, body: RequestBody) -> Request {
     Request {
         version: PROTOCOL_VERSION,
@@ -55,42 +60,7 @@ fn error(r: &Response) -> &ErrorReply {
 fn hostile_scenarios_get_typed_errors_on_arrival() {
     let s = server(Limits::default());
     let good = create(&s, "free-0", 0);
-    let name_4mb = format!(r#"{{"name": "{}"}}"#, "x".repeat(4 << 20));
-    let name_200 = format!(r#"{{"name": "{}"}}"#, "x".repeat(200));
-    let cases: Vec<(&str, String, ErrorKind)> = vec![
-        (
-            "1 ns control period",
-            r#"{"plant": {"integrator": {"control_period_s": 1e-9}}}"#.into(),
-            ErrorKind::InvalidScenario,
-        ),
-        (
-            "10,000 s control period",
-            r#"{"plant": {"integrator": {"control_period_s": 1e4}}}"#.into(),
-            ErrorKind::InvalidScenario,
-        ),
-        (
-            "bulk modulus 1e15",
-            r#"{"plant": {"hydraulics": {"bulk_modulus_pa": 1e15}}}"#.into(),
-            ErrorKind::LimitExceeded,
-        ),
-        ("4 MB name", name_4mb, ErrorKind::LimitExceeded),
-        ("200-byte name", name_200, ErrorKind::LimitExceeded),
-        (
-            "hour-long line",
-            r#"{"line": {"duration_s": 3600, "ramp_s": 10}}"#.into(),
-            ErrorKind::LimitExceeded,
-        ),
-        (
-            "31 s episode",
-            r#"{"line": {"duration_s": 29}, "settle_s": 2}"#.into(),
-            ErrorKind::LimitExceeded,
-        ),
-        (
-            "100,000 explicit substeps",
-            r#"{"plant": {"integrator": {"substeps": 100000}}}"#.into(),
-            ErrorKind::LimitExceeded,
-        ),
-    ];
+    let cases = hostile_scenarios();
     for (what, json, want) in cases {
         let t = Instant::now();
         let r = s.handle(
