@@ -43,6 +43,28 @@ fn create(s: &Sessions, scenario: &str, mode: ActionMode, seed: u64) -> (Session
     }
 }
 
+/// One step of session `id` at its current sequence number (request id `k`, time `now`);
+/// panics unless the reply is a step.
+fn step(s: &Sessions, id: &SessionId, action: &[f64], k: u64, now: f64) -> StepReply {
+    match s
+        .handle(
+            req(
+                k,
+                RequestBody::Step {
+                    session: *id,
+                    seq: seq(s, id),
+                    action: action.to_vec(),
+                },
+            ),
+            now,
+        )
+        .body
+    {
+        ResponseBody::Step(r) => r,
+        other => panic!("{other:?}"),
+    }
+}
+
 fn kind(r: &Response) -> ErrorKind {
     match &r.body {
         ResponseBody::Error(e) => e.kind,
@@ -58,23 +80,7 @@ fn a_session_steps_bit_identically_to_the_episode_in_process() {
     assert_eq!(obs0, local0.to_vec());
     for k in 0..300 {
         let u = [0.6 * (k as f64 * 0.013).sin(), 0.5, -0.4];
-        let r = match s
-            .handle(
-                req(
-                    k,
-                    RequestBody::Step {
-                        session: id,
-                        seq: seq(&s, &id),
-                        action: u.to_vec(),
-                    },
-                ),
-                0.1,
-            )
-            .body
-        {
-            ResponseBody::Step(r) => r,
-            other => panic!("{other:?}"),
-        };
+        let r = step(&s, &id, &u, k, 0.1);
         let l = ep.step(&u).unwrap();
         assert_eq!(r.obs, l.obs.to_vec());
         assert_eq!(r.reward.to_bits(), l.reward.to_bits());
@@ -91,23 +97,7 @@ fn zero_residual_equals_the_tdcsa_iss_baseline() {
     let (id, _) = create(&s, "free-0", ActionMode::Residual, 0);
     let mut errors = Vec::new();
     loop {
-        let r = match s
-            .handle(
-                req(
-                    0,
-                    RequestBody::Step {
-                        session: id,
-                        seq: seq(&s, &id),
-                        action: vec![0.0; 3],
-                    },
-                ),
-                0.0,
-            )
-            .body
-        {
-            ResponseBody::Step(r) => r,
-            other => panic!("{other:?}"),
-        };
+        let r = step(&s, &id, &[0.0; 3], 0, 0.0);
         errors.push(r.vertical_error_m);
         if r.terminated || r.truncated {
             break;
@@ -132,42 +122,10 @@ fn zero_residual_equals_the_tdcsa_iss_baseline() {
     );
     // A non-zero residual changes the trajectory.
     let (id2, _) = create(&s, "free-0", ActionMode::Residual, 0);
-    let r = match s
-        .handle(
-            req(
-                0,
-                RequestBody::Step {
-                    session: id2,
-                    seq: seq(&s, &id2),
-                    action: vec![1.0, 1.0, 1.0],
-                },
-            ),
-            0.0,
-        )
-        .body
-    {
-        ResponseBody::Step(r) => r,
-        other => panic!("{other:?}"),
-    };
+    let r = step(&s, &id2, &[1.0, 1.0, 1.0], 0, 0.0);
     let s3 = server(Limits::default());
     let (id3, _) = create(&s3, "free-0", ActionMode::Residual, 0);
-    let r0 = match s3
-        .handle(
-            req(
-                0,
-                RequestBody::Step {
-                    session: id3,
-                    seq: seq(&s3, &id3),
-                    action: vec![0.0; 3],
-                },
-            ),
-            0.0,
-        )
-        .body
-    {
-        ResponseBody::Step(r) => r,
-        other => panic!("{other:?}"),
-    };
+    let r0 = step(&s3, &id3, &[0.0; 3], 0, 0.0);
     assert_ne!(r.obs, r0.obs);
 }
 
