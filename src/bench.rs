@@ -177,23 +177,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         // Interleave blocks so that both see the same machine state.
         for _ in 0..10 {
             bare_rtts.extend(bare(queries / 10).await?);
-            for k in 0..queries / 10 {
-                let t0 = Instant::now();
-                let r = client.request(RequestBody::Step { session, seq, action: vec![0.3 * ((k as f64) * 0.1).sin(), 0.2, -0.1] }).await?;
-                step_rtts.push(t0.elapsed().as_secs_f64());
-                let ended = match r.body {
-                    ResponseBody::Step(s) => {
-                        seq += 1;
-                        s.terminated || s.truncated
-                    }
-                    _ => true,
-                };
-                if ended {
-                    if let ResponseBody::Reset(_) = client.request(RequestBody::Reset { session, seq, seed: None, scenario_json: None }).await?.body {
-                        seq += 1;
-                    }
-                }
-            }
+            step_rtts.extend(timed_steps(&mut client, session, &mut seq, queries / 10).await?);
         }
         let median = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
@@ -310,24 +294,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
             })
         };
         tokio::time::sleep(Duration::from_millis(300)).await;
-        let mut loaded = Vec::with_capacity(queries);
-        for k in 0..queries {
-            let t0 = Instant::now();
-            let r = client.request(RequestBody::Step { session, seq, action: vec![0.3 * ((k as f64) * 0.1).sin(), 0.2, -0.1] }).await?;
-            loaded.push(t0.elapsed().as_secs_f64());
-            let ended = match r.body {
-                ResponseBody::Step(s) => {
-                    seq += 1;
-                    s.terminated || s.truncated
-                }
-                _ => true,
-            };
-            if ended {
-                if let ResponseBody::Reset(_) = client.request(RequestBody::Reset { session, seq, seed: None, scenario_json: None }).await?.body {
-                    seq += 1;
-                }
-            }
-        }
+        let mut loaded = timed_steps(&mut client, session, &mut seq, queries).await?;
         stop.store(true, std::sync::atomic::Ordering::SeqCst);
         let batches = load.await.map_err(|e| e.to_string())??;
         let loaded_p99 = p99(&mut loaded);
@@ -359,4 +326,47 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         }
         Ok(())
     })
+}
+
+/// `n` single-session step requests one after another (a reset when the episode ends), each
+/// timed from send to reply, s; `seq` is the session's sequence number, kept up to date.
+async fn timed_steps(
+    client: &mut excavator_server::Client,
+    session: excavator_protocol::SessionId,
+    seq: &mut u64,
+    n: usize,
+) -> Result<Vec<f64>, String> {
+    use excavator_protocol::{RequestBody, ResponseBody};
+    let mut rtts = Vec::with_capacity(n);
+    for k in 0..n {
+        let t0 = Instant::now();
+        let action = vec![0.3 * ((k as f64) * 0.1).sin(), 0.2, -0.1];
+        let r = client
+            .request(RequestBody::Step {
+                session,
+                seq: *seq,
+                action,
+            })
+            .await?;
+        rtts.push(t0.elapsed().as_secs_f64());
+        let ended = match r.body {
+            ResponseBody::Step(s) => {
+                *seq += 1;
+                s.terminated || s.truncated
+            }
+            _ => true,
+        };
+        if ended {
+            let reset = RequestBody::Reset {
+                session,
+                seq: *seq,
+                seed: None,
+                scenario_json: None,
+            };
+            if let ResponseBody::Reset(_) = client.request(reset).await?.body {
+                *seq += 1;
+            }
+        }
+    }
+    Ok(rtts)
 }
