@@ -23,6 +23,7 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
     }
     plant.reset(posture).map_err(|e| e.to_string())?;
     let start = Instant::now();
+    let taken = plant.substeps_taken();
     let mut resets = 0;
     for k in 0..steps {
         let t = (k % per_episode) as f64 * dt;
@@ -41,11 +42,14 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
     let secs = start.elapsed().as_secs_f64();
     let sps = steps as f64 / secs;
     let realtime = sps * dt;
+    // The most substeps a control period needs (the stiffest state) and the mean taken:
+    // each substep is chosen from the state (`Plant::substeps`).
     let sub = plant.substeps();
     let substep_ms = dt / sub as f64 * 1e3;
+    let mean = (plant.substeps_taken() - taken) as f64 / steps as f64;
     if json {
         println!(
-            "{{\"bench\":\"plant\",\"steps\":{steps},\"seconds\":{secs},\"steps_per_second\":{sps},\"real_time_factor\":{realtime},\"substeps\":{sub},\"substep_ms\":{substep_ms},\"resets\":{resets}}}"
+            "{{\"bench\":\"plant\",\"steps\":{steps},\"seconds\":{secs},\"steps_per_second\":{sps},\"real_time_factor\":{realtime},\"substeps\":{sub},\"substep_ms\":{substep_ms},\"mean_substeps\":{mean},\"resets\":{resets}}}"
         );
     } else {
         println!("plant benchmark (one thread, RK4)");
@@ -53,7 +57,7 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
         println!("  wall time            {secs:.3} s");
         println!("  control steps / s    {sps:.0}");
         println!("  real-time factor     {realtime:.0}x");
-        println!("  substeps per step    {sub} ({substep_ms:.3} ms)");
+        println!("  substeps per step    {mean:.2} on average, at most {sub} ({substep_ms:.3} ms)");
     }
     Ok(())
 }

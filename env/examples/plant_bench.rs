@@ -7,7 +7,7 @@
 use excavator_env::{Plant, PlantParams};
 use std::time::Instant;
 
-fn bench(seconds: f64) -> f64 {
+fn bench(seconds: f64) -> (f64, f64) {
     let mut plant = Plant::new(PlantParams::default()).unwrap();
     let dt = plant.control_period();
     let steps = (seconds / dt).round().max(1.0) as u64;
@@ -18,6 +18,7 @@ fn bench(seconds: f64) -> f64 {
     }
     plant.reset(posture).unwrap();
     let start = Instant::now();
+    let taken0 = plant.substeps_taken();
     for k in 0..steps {
         let t = (k % per_episode) as f64 * dt;
         if k % per_episode == 0 && k > 0 {
@@ -31,7 +32,8 @@ fn bench(seconds: f64) -> f64 {
         ];
         plant.step(&u).unwrap();
     }
-    steps as f64 / start.elapsed().as_secs_f64()
+    let sps = steps as f64 / start.elapsed().as_secs_f64();
+    (sps, (plant.substeps_taken() - taken0) as f64 / steps as f64)
 }
 
 fn run(substeps: u32, soil: bool) -> Vec<[f64; 3]> {
@@ -64,8 +66,8 @@ fn main() {
         .unwrap_or(60.0);
     let n = Plant::new(PlantParams::default()).unwrap().substeps();
     if seconds > 0.0 {
-        let sps = bench(seconds);
-        println!("control steps / s {sps:.0}  (substeps {n})");
+        let (sps, mean) = bench(seconds);
+        println!("control steps / s {sps:.0}  (substeps {n}, mean {mean:.2} per step)");
     }
     if std::env::args().nth(2).as_deref() == Some("dump") {
         for q in run(n, false) {

@@ -156,6 +156,20 @@ impl Circuit {
         pa2 / (pa2 * self.inv_beta + self.air_term)
     }
 
+    /// The largest slope `d beta / dp` of the effective bulk modulus over the gauge
+    /// pressures `[lo, hi]`, 1: `2 x p_atm p_abs / (p_abs^2 / beta_oil + x p_atm)^2`,
+    /// largest at `p_abs = sqrt(x p_atm beta_oil / 3)` (the pressure rate's own
+    /// sensitivity at a given net flow `q` is `(d beta / dp) q / V`).
+    #[inline(always)]
+    pub fn bulk_modulus_slope_max(&self, lo: f64, hi: f64) -> f64 {
+        let peak = (self.air_term * self.p.bulk_modulus_pa / 3.0).sqrt();
+        let pa = peak
+            .clamp(lo + P_ATM, (hi + P_ATM).max(lo + P_ATM))
+            .max(1.0);
+        let den = pa * pa * self.inv_beta + self.air_term;
+        2.0 * self.air_term * pa / (den * den)
+    }
+
     /// Pressure rate of a volume `v` (m^3) at gauge pressure `p` with net inflow `q`
     /// (m^3/s): `beta(p) q / v`, Pa/s (one division).
     #[inline(always)]

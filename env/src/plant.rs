@@ -4,7 +4,7 @@
 use crate::error::{CommandError, ParamError, StepError};
 use crate::friction::{self, CylinderFriction, Mode};
 use crate::hydraulics::{series_area, Circuit, Paths, ValveShape};
-use crate::lanes::{div2, root4_div2, sin_cos_near};
+use crate::lanes::{div2, root4_div2, sin_cos_near, sqrt2};
 use crate::linkage::Linkage;
 use crate::mechanics::{absolute_rates, absolute_sin_cos, RigidFront};
 use crate::params::{PlantParams, SoilParams, ARM, BOOM, LINK_NAMES, PUMP_OF_LINK};
@@ -247,6 +247,10 @@ const SOIL_DAMPING_ONSET_M: f64 = 1e-3;
 /// events in the same substep are applied at its end.
 const MAX_EVENTS: usize = 6;
 
+/// The substep keeps `|lambda dt|` of the stiffest mode at most this, inside RK4's
+/// stability interval on the negative real axis (2.785).
+const RK4_STEP_BOUND: f64 = 2.5;
+
 /// Upper bound on joint rates accepted as physical, rad/s.
 const MAX_JOINT_RATE: f64 = 60.0;
 /// How far a joint may pass its stroke range (into the end stop) before the state is
@@ -262,8 +266,60 @@ pub struct Plant {
     circuit: Circuit,
     areas: [[f64; 2]; 3],
     prep: Prepared,
+    rule: SubstepRule,
     substeps: u32,
+    substeps_taken: u64,
     state: PlantState,
+}
+
+/// Constants of the state-dependent substep rule ([`Plant::stiffness_at`]).
+#[derive(Debug, Clone, Copy)]
+struct SubstepRule {
+    /// Bulk modulus of the oil (the stiffest, at high pressure), Pa.
+    beta: f64,
+    /// Laminar-band conductance of an orifice per unit area, `Cd sqrt(2 / rho) /
+    /// sqrt(p_lam)`, m^3/(s Pa m^2).
+    c_g: f64,
+    /// `beta / V_line`, Pa/m^3.
+    d_line: f64,
+    /// The stiffest of the modes outside the pressure network (seal friction, oil
+    /// column, spool), 1/s.
+    floor: f64,
+    /// The end-stop mode, 1/s (counted where a piston can reach its stop).
+    stop: f64,
+    /// The bound over all states, 1/s ([`Plant::stable_substeps`]).
+    worst: f64,
+    /// The longest substep the rule can choose, s: the horizon over which the spool,
+    /// piston and pressure travel are bounded.
+    h_max: f64,
+}
+
+/// What the states within one substep can reach, for the substep rule
+/// ([`Plant::envelope_bound`]).
+#[derive(Debug, Clone, Copy)]
+struct Envelope {
+    /// Largest metering opening of each spool ([`ValveShape::opening`]).
+    opening: [f64; 3],
+    /// Directions each spool can meter in, `[retract, extend]`.
+    dirs: [[bool; 2]; 3],
+    /// Smallest spool displacement |x| of each (the widest bypass).
+    bypass_x: [f64; 3],
+    /// Smallest extending displacement `max(x, 0)` of boom and arm (the widest bypass of
+    /// their confluence sections, which shift on boom up and arm in only).
+    conf_bypass_x: [f64; 2],
+    /// `beta / V` at the smallest volume of each link's head and rod chamber, Pa/m^3.
+    d: [[f64; 2]; 3],
+    /// Port reliefs that can be open (head, rod).
+    relief: [[bool; 2]; 3],
+    /// Make-up checks that can be open (head, rod).
+    makeup: [[bool; 2]; 3],
+    /// Main reliefs that can be open.
+    main_relief: [bool; 2],
+    /// Whether a piston can reach an end stop.
+    stop: bool,
+    /// Bound on each node's own term `(d ln(beta) / dp) dp/dt` (the air in the oil
+    /// softening with pressure) over the substep, 1/s: pump 1, pump 2, heads, rods.
+    air: [f64; 8],
 }
 
 /// Constants of the derivative prepared from the parameters: reciprocals of its constant
@@ -416,9 +472,20 @@ impl Plant {
             circuit,
             areas,
             prep,
+            rule: SubstepRule {
+                beta: 0.0,
+                c_g: 0.0,
+                d_line: 0.0,
+                floor: 0.0,
+                stop: 0.0,
+                worst: 0.0,
+                h_max: 0.0,
+            },
             substeps: 1,
+            substeps_taken: 0,
             state: PlantState::default(),
         };
+        plant.init_substep_rule();
         plant.substeps = match plant.params.integrator.substeps {
             0 => plant.stable_substeps(),
             n => n,
@@ -563,9 +630,39 @@ impl Plant {
         &self.linkage
     }
 
-    /// Substeps per control period in use.
+    /// Substeps per control period: with `integrator.substeps = 0` (the default) the
+    /// number the worst case over all states needs ([`Self::stable_substeps`]), the
+    /// substep the plant takes where the state is that stiff; each substep is then chosen
+    /// from the state ([`Self::stiffness_at`]), so a control period takes between one and
+    /// (rarely, when the stiffness rises within it) `2 substeps + 1` substeps, usually
+    /// fewer than `substeps`. Otherwise the fixed number set there.
     pub fn substeps(&self) -> u32 {
         self.substeps
+    }
+
+    /// Substeps taken since the plant was built (all control steps), for benchmarks.
+    pub fn substeps_taken(&self) -> u64 {
+        self.substeps_taken
+    }
+
+    /// The number of equal substeps the plant would split a control period into from the
+    /// state `s` under command `u` (the first substep's length is the control period over
+    /// it): [`Self::substeps`] if they are fixed.
+    pub fn substeps_at(&self, s: &PlantState, u: &[f64; 3]) -> u32 {
+        if self.params.integrator.substeps != 0 {
+            return self.substeps;
+        }
+        let x = s.pack();
+        let sq = joint_sin_cos(&x);
+        let mut o = Outputs::default();
+        let k1 = self.derivative::<false>(&x, &sq, u, &s.friction, &mut o).0;
+        Self::substeps_for(self.control_period(), self.stiffness_at(&x, &sq, &k1, u))
+    }
+
+    /// Equal substeps for the time `rem` at stiffness `lam` (1/s).
+    #[inline(always)]
+    fn substeps_for(rem: f64, lam: f64) -> u32 {
+        ((rem * lam / RK4_STEP_BOUND).ceil() as u32).max(1)
     }
 
     /// Control period, s.
@@ -587,48 +684,106 @@ impl Plant {
     /// sets the substep. Pressure modes are `beta g (1/V1 + 1/V2)` with `g` the largest
     /// conductance connected to the volume (orifice in its laminar band, relief gain);
     /// mechanical modes use the smallest effective piston mass over the joint ranges.
+    /// The first three (the metering, confluence and regeneration paths) are the worst
+    /// case over all states of what [`Self::stiffness_at`] follows with the state: every
+    /// spool fully open, every chamber at its dead volume.
     pub fn stiffness_report(&self) -> Vec<(&'static str, f64)> {
+        let dead = self
+            .params
+            .actuators
+            .cylinders()
+            .map(|c| [c.head_dead_volume_m3, c.rod_dead_volume_m3]);
+        let [lam_in, lam_regen, lam_out] = self.path_modes([1.0; 3], dead, None);
+        let mut report = vec![
+            ("chamber+line through open meter-in orifice(s)", lam_in),
+            (
+                "head and rod chambers through the regeneration passage",
+                lam_regen,
+            ),
+            ("chamber through open meter-out orifice", lam_out),
+        ];
+        report.extend(self.fixed_modes());
+        report.push((
+            "pressure network, all paths together (Gershgorin bound over all states)",
+            self.rule.worst,
+        ));
+        report
+    }
+
+    /// The metering-path modes (meter-in with the confluence, regeneration, meter-out) of
+    /// the three links, 1/s, at spool openings `f` ([`ValveShape::opening`], the same for
+    /// a link's confluence section) and chamber volumes `vol` (head, rod), m^3; `dirs` the
+    /// directions each spool can meter in (`[retract, extend]`), `None` both.
+    /// A confluence's two meter-in paths (conductances `g1`, `g2`) from the two pump
+    /// lines into one head chamber give `beta (max(g1, g2) / V_line + (g1 + g2) / V)`,
+    /// the symmetric mode `beta g (1/V_line + 2/V)` for equal paths.
+    #[inline(always)]
+    fn path_modes(
+        &self,
+        f: [f64; 3],
+        vol: [[f64; 2]; 3],
+        dirs: Option<[[bool; 2]; 3]>,
+    ) -> [f64; 3] {
+        let h = &self.params.hydraulics;
+        let bg = h.bulk_modulus_pa * self.circuit.max_conductance(1.0);
+        let inv_vline = 1.0 / h.pump_line_volume_m3;
+        let paths = &self.prep.paths;
+        let series = |a: f64, b: f64| a * b / (a * a + b * b).sqrt();
+        let mut lam = [0.0f64; 3];
+        for i in 0..3 {
+            if f[i] <= 0.0 {
+                continue;
+            }
+            let v = &h.valves[i];
+            let [vh, vr] = vol[i];
+            let dirs = dirs.map_or([true; 2], |d| d[i]);
+            for (d, &on) in dirs.iter().enumerate() {
+                if !on {
+                    continue;
+                }
+                let extend = d == 1;
+                let (v_in, v_out) = if extend { (vh, vr) } else { (vr, vh) };
+                let g_in = series(v.meter_in_area_m2 * f[i], paths.meter_in[i][d]);
+                let conf = paths.production && extend && (i == BOOM || i == ARM);
+                let g_c = if conf {
+                    let k = if i == BOOM { 0 } else { 1 };
+                    let a = paths.confluence_shapes[k].v.meter_in_area_m2;
+                    series(a * f[i], paths.confluence[k])
+                } else {
+                    0.0
+                };
+                lam[0] = lam[0].max(bg * (g_in.max(g_c) * inv_vline + (g_in + g_c) / v_in));
+                let g_out = series(v.meter_out_area_m2 * f[i], paths.meter_out[i][d]);
+                lam[2] = lam[2].max(bg * g_out / v_out);
+                let regen = (i == BOOM && !extend) || (i == ARM && extend);
+                if paths.production && regen {
+                    let (a_rg, k) = if i == BOOM {
+                        (h.regeneration.boom_area_m2, 0)
+                    } else {
+                        (h.regeneration.arm_area_m2, 1)
+                    };
+                    let g = series(a_rg * f[i], paths.regeneration[k]);
+                    lam[1] = lam[1].max(bg * g * (1.0 / vh + 1.0 / vr));
+                }
+            }
+        }
+        lam
+    }
+
+    /// The modes of [`Self::stiffness_report`] that the substep rule takes at their
+    /// worst case whatever the state, 1/s, with names.
+    fn fixed_modes(&self) -> Vec<(&'static str, f64)> {
         let h = &self.params.hydraulics;
         let c = &self.circuit;
         let beta = h.bulk_modulus_pa;
         let vline = h.pump_line_volume_m3;
-        let mut lam_in: f64 = 0.0;
-        let mut lam_out: f64 = 0.0;
         let mut lam_relief: f64 = 0.0;
         let mut lam_bypass: f64 = 0.0;
-        let mut lam_regen: f64 = 0.0;
-        let paths = &self.prep.paths;
-        let series = |a: f64, b: f64| a * b / (a * a + b * b).sqrt();
         for (i, cyl) in self.params.actuators.cylinders().iter().enumerate() {
             let v = &h.valves[i];
-            let vol = [cyl.rod_dead_volume_m3, cyl.head_dead_volume_m3];
-            for (dir, &v_chamber) in vol.iter().enumerate() {
-                // Meter-in path (notch, feed, line) between a pump line and the chamber at
-                // its smallest volume; with a confluence, two such paths from the two pump
-                // lines into one chamber: `beta g (1/V_line + 2/V)` (the symmetric mode).
-                let g = c.max_conductance(series(v.meter_in_area_m2, paths.meter_in[i][dir]));
-                let confluent = paths.production && dir == 1 && (i == BOOM || i == ARM);
-                let n_in = if confluent { 2.0 } else { 1.0 };
-                lam_in = lam_in.max(beta * g * (1.0 / vline + n_in / v_chamber));
-                let g_out =
-                    c.max_conductance(series(v.meter_out_area_m2, paths.meter_out[i][1 - dir]));
-                lam_out = lam_out.max(beta * g_out / v_chamber);
-            }
             let vmin = cyl.head_dead_volume_m3.min(cyl.rod_dead_volume_m3);
             lam_relief = lam_relief.max(beta * h.port_relief.gain_m3pspa / vmin);
             lam_bypass = lam_bypass.max(beta * c.max_conductance(v.bypass_area_m2) / vline);
-            if paths.production && (i == BOOM || i == ARM) {
-                let a_rg = if i == BOOM {
-                    h.regeneration.boom_area_m2
-                } else {
-                    h.regeneration.arm_area_m2
-                };
-                let g = c.max_conductance(series(
-                    a_rg,
-                    paths.regeneration[if i == BOOM { 0 } else { 1 }],
-                ));
-                lam_regen = lam_regen.max(beta * g * (1.0 / vol[0] + 1.0 / vol[1]));
-            }
         }
         lam_relief = lam_relief.max(beta * h.main_relief.gain_m3pspa / vline);
         // Smallest effective piston mass over a grid of postures.
@@ -670,12 +825,6 @@ impl Plant {
         }
         let p = &self.params.pilot;
         vec![
-            ("chamber+line through open meter-in orifice(s)", lam_in),
-            (
-                "head and rod chambers through the regeneration passage",
-                lam_regen,
-            ),
-            ("chamber through open meter-out orifice", lam_out),
             ("pump line through open centre bypass", lam_bypass),
             ("relief valves", lam_relief),
             ("cylinder seal viscous friction", lam_fric),
@@ -685,16 +834,316 @@ impl Plant {
         ]
     }
 
-    /// Substeps per control period chosen from the stiffest mode: the RK4 stability
-    /// interval on the negative real axis is |lambda dt| <= 2.785; the substep keeps
-    /// |lambda dt| <= 2.5.
+    /// Sets the constants of the state-dependent substep rule.
+    fn init_substep_rule(&mut self) {
+        let h = &self.params.hydraulics;
+        let fixed = self.fixed_modes();
+        let mode = |name: &str| fixed.iter().find(|(n, _)| *n == name).map_or(0.0, |m| m.1);
+        let floor = mode("cylinder seal viscous friction")
+            .max(mode("hydraulic spring (oil column)"))
+            .max(mode("main spool"));
+        let stop = mode("end stops");
+        let beta = h.bulk_modulus_pa;
+        let mut rule = SubstepRule {
+            beta,
+            c_g: self.circuit.max_conductance(1.0),
+            d_line: beta / h.pump_line_volume_m3,
+            floor,
+            stop,
+            worst: 0.0,
+            h_max: 0.0,
+        };
+        self.rule = rule;
+        // Over all states: each spool in one direction with its stroke in cells, the
+        // opening at a cell's outer edge and the bypass at its inner edge (the one grows,
+        // the other shrinks with |x|), every chamber at its dead volume, every relief and
+        // make-up open.
+        let dead = self
+            .params
+            .actuators
+            .cylinders()
+            .map(|c| [beta / c.head_dead_volume_m3, beta / c.rod_dead_volume_m3]);
+        let edges = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
+        let cells = edges.len() - 1;
+        let mut worst: f64 = 0.0;
+        for combo in 0..(2 * cells).pow(3) {
+            let pick = |i: usize| (combo / (2 * cells).pow(i as u32)) % (2 * cells);
+            let mut e = Envelope {
+                opening: [0.0; 3],
+                dirs: [[false; 2]; 3],
+                bypass_x: [0.0; 3],
+                conf_bypass_x: [0.0; 2],
+                d: dead,
+                relief: [[true; 2]; 3],
+                makeup: [[true; 2]; 3],
+                main_relief: [true; 2],
+                stop: true,
+                air: [0.0; 8],
+            };
+            for i in 0..3 {
+                let (cell, dir) = (pick(i) % cells, pick(i) / cells);
+                e.opening[i] = self.prep.valves[i].opening(edges[cell + 1]);
+                e.bypass_x[i] = edges[cell];
+                e.dirs[i][dir] = true;
+                if i < 2 {
+                    e.conf_bypass_x[i] = if dir == 1 { edges[cell] } else { 0.0 };
+                }
+            }
+            worst = worst.max(self.envelope_bound(&e));
+        }
+        rule.worst = worst;
+        // The longest substep any state can get: at the least stiffness of the pressure
+        // network (every spool at neutral, chambers at their largest volumes, no relief);
+        // bounded below by the fixed modes.
+        let largest = self.params.actuators.cylinders().map(|c| {
+            let [aa, ab] = [c.head_area(), c.rod_area()];
+            [
+                beta / (c.head_dead_volume_m3 + aa * c.stroke_m),
+                beta / (c.rod_dead_volume_m3 + ab * c.stroke_m),
+            ]
+        });
+        let calm = Envelope {
+            opening: [0.0; 3],
+            dirs: [[false; 2]; 3],
+            bypass_x: [1.0; 3],
+            conf_bypass_x: [1.0; 2],
+            d: largest,
+            relief: [[false; 2]; 3],
+            makeup: [[false; 2]; 3],
+            main_relief: [false; 2],
+            stop: false,
+            air: [0.0; 8],
+        };
+        rule.h_max = (RK4_STEP_BOUND / self.envelope_bound(&calm)).min(self.control_period());
+        self.rule = rule;
+    }
+
+    /// An upper bound on the stiffest mode at the state `x` and over the next substep
+    /// (joint sines and cosines `sq`, derivative `k1` there), 1/s: [`Self::envelope_bound`]
+    /// of what the spools, pistons and pressures can reach within the longest substep
+    /// (`h_max`): spool travel `|v| h + |a| h^2` from the present rate and acceleration,
+    /// piston travel likewise, a relief or make-up counted as open within
+    /// `2 h |dp/dt| + 10 bar` of its cracking pressure.
+    #[inline(always)]
+    fn stiffness_at(
+        &self,
+        x: &[f64; N_STATES],
+        sq: &[(f64, f64); 3],
+        k1: &[f64; N_STATES],
+        u: &[f64; 3],
+    ) -> f64 {
+        let r = &self.rule;
+        let hp = &self.params.hydraulics;
+        let h = r.h_max;
+        let (l, jac) = self.linkage.piston_geom3(sq);
+        let near = |p: f64, rate: f64, crack: f64| p + 2.0 * h * rate.abs() + 1e6 > crack;
+        let mut e = Envelope {
+            opening: [0.0; 3],
+            dirs: [[false; 2]; 3],
+            bypass_x: [0.0; 3],
+            conf_bypass_x: [0.0; 2],
+            d: [[0.0; 2]; 3],
+            relief: [[false; 2]; 3],
+            makeup: [[false; 2]; 3],
+            main_relief: [0, 1]
+                .map(|j| near(x[ix::PP + j], k1[ix::PP + j], hp.main_relief.cracking_pa)),
+            stop: false,
+            air: [0.0; 8],
+        };
+        let mut vol = [0.0; 6];
+        // The air term `(d beta / dp) q / V` with the largest slope over the pressures the
+        // node can reach in the substep and twice its present `q / V = (dp/dt) / beta`.
+        let c = &self.circuit;
+        let air = |i: usize| {
+            let rate = k1[i].abs();
+            let qv = 2.0 * rate / c.bulk_modulus(x[i]);
+            let reach = 2.0 * h * rate;
+            c.bulk_modulus_slope_max(x[i] - reach, x[i] + reach) * qv
+        };
+        e.air = [
+            air(ix::PP),
+            air(ix::PP + 1),
+            air(ix::PA),
+            air(ix::PA + 1),
+            air(ix::PA + 2),
+            air(ix::PB),
+            air(ix::PB + 1),
+            air(ix::PB + 2),
+        ];
+        for (i, cyl) in self.params.actuators.cylinders().iter().enumerate() {
+            let xs = x[ix::X + i];
+            // The spool's acceleration changes at most by `w^2 (|dp/dt| + |v|)` per
+            // second (the pilot pressure's rate at most `|u - p| / tau`).
+            let (v, a) = (x[ix::V + i], k1[ix::V + i]);
+            let jerk = self.prep.spool_w2
+                * ((u[i] - x[ix::PILOT + i]).abs() * self.prep.inv_eppr_tau + v.abs());
+            let reach = v.abs() * h + (a.abs() + jerk * h) * h * h;
+            e.opening[i] = self.prep.valves[i].opening(xs.abs() + reach);
+            e.dirs[i] = [xs - reach < 0.0, xs + reach > 0.0];
+            e.bypass_x[i] = (xs.abs() - reach).max(0.0);
+            if i < 2 {
+                e.conf_bypass_x[i] = (xs - reach).max(0.0);
+            }
+            let dl = jac[i].abs() * (x[ix::QD + i].abs() * h + k1[ix::QD + i].abs() * h * h);
+            let [aa, ab] = self.areas[i];
+            let stroke = cyl.stroke_m;
+            e.stop |= l[i] - dl <= 0.0 || l[i] + dl >= stroke;
+            let lc = l[i].clamp(0.0, stroke);
+            vol[i] = cyl.head_dead_volume_m3 + aa * (lc - dl).max(0.0);
+            vol[i + 3] = cyl.rod_dead_volume_m3 + ab * (stroke - lc - dl).max(0.0);
+            for (k, ix_p) in [ix::PA + i, ix::PB + i].into_iter().enumerate() {
+                let (p, rate) = (x[ix_p], k1[ix_p]);
+                e.relief[i][k] = near(p, rate, hp.port_relief.cracking_pa);
+                e.makeup[i][k] = near(-p, rate, hp.makeup.cracking_pa);
+            }
+        }
+        let [d0, d1] = div2([r.beta; 2], [vol[0], vol[3]]);
+        let [d2, d3] = div2([r.beta; 2], [vol[1], vol[4]]);
+        let [d4, d5] = div2([r.beta; 2], [vol[2], vol[5]]);
+        e.d = [[d0, d1], [d2, d3], [d4, d5]];
+        self.envelope_bound(&e)
+    }
+
+    /// Gershgorin's bound on the stiffest mode of the pressure network linearised over
+    /// the envelope `e` of states, with each orifice at its largest (laminar-band)
+    /// conductance `g` and each open relief at its gain, 1/s; at least the fixed modes.
+    ///
+    /// The network's pressure rates are `dp/dt = D (q_valves(p))` with `D = diag(beta /
+    /// V)` and `-dq/dp = L` a weighted Laplacian of the conductances (plus those to tank
+    /// on its diagonal), symmetric and positive semi-definite; `D L` is similar to
+    /// `D^(1/2) L D^(1/2)`, whose eigenvalues Gershgorin's theorem bounds by the largest
+    /// row sum `d_i sum_j g_ij + sum_j g_ij sqrt(d_i d_j)`. The nodes are the two pump
+    /// lines and the six chambers; the edges the meter-in, confluence and regeneration
+    /// paths and the land leakage between them, and to tank the meter-out paths, the
+    /// open-centre chains (their bypass lands in series), the reliefs and make-up checks
+    /// and the leakage. Every term grows with the openings, the reciprocal volumes and
+    /// the set of open reliefs, so the bound of an envelope bounds every state in it.
+    #[inline(always)]
+    fn envelope_bound(&self, e: &Envelope) -> f64 {
+        let r = &self.rule;
+        let hp = &self.params.hydraulics;
+        let paths = &self.prep.paths;
+        let shapes = &self.prep.valves;
+        // Nodes: pump 1, pump 2, head of boom, arm, bucket, rod of boom, arm, bucket.
+        let mut d = [r.d_line; 8];
+        for i in 0..3 {
+            d[2 + i] = e.d[i][0];
+            d[5 + i] = e.d[i][1];
+        }
+        let sd = {
+            let [a, b] = sqrt2([d[2], d[3]]);
+            let [c, dd] = sqrt2([d[4], d[5]]);
+            let [f, g] = sqrt2([d[6], d[7]]);
+            [r.d_line.sqrt(), r.d_line.sqrt(), a, b, c, dd, f, g]
+        };
+        let mut sum = [0.0f64; 8];
+        let mut cross = [0.0f64; 8];
+        let mut edge = |a: usize, b: usize, g: f64| {
+            sum[a] += g;
+            sum[b] += g;
+            let w = g * sd[a] * sd[b];
+            cross[a] += w;
+            cross[b] += w;
+        };
+        let series = |a: f64, b: f64| a * b / (a * a + b * b).sqrt();
+        let c_g = r.c_g;
+        let mut ground = [0.0f64; 8];
+        let mut inv_bp = [0.0f64; 2];
+        let mut bypass = |j: usize, a: f64| {
+            inv_bp[j] += if a > 0.0 {
+                1.0 / (a * a)
+            } else {
+                f64::INFINITY
+            };
+        };
+        for i in 0..3 {
+            let v = &shapes[i].v;
+            let pump = PUMP_OF_LINK[i];
+            let (head, rod) = (2 + i, 5 + i);
+            bypass(pump, shapes[i].bypass_area(e.bypass_x[i]));
+            let leak = v.leakage_m3pspa;
+            edge(pump, head, leak);
+            edge(pump, rod, leak);
+            ground[head] += leak;
+            ground[rod] += leak;
+            for k in 0..2 {
+                let node = [head, rod][k];
+                if e.relief[i][k] {
+                    ground[node] += hp.port_relief.gain_m3pspa;
+                }
+                if e.makeup[i][k] {
+                    ground[node] += hp.makeup.gain_m3pspa;
+                }
+            }
+            let f = e.opening[i];
+            if f <= 0.0 {
+                continue;
+            }
+            for (dir, &on) in e.dirs[i].iter().enumerate() {
+                if !on {
+                    continue;
+                }
+                let extend = dir == 1;
+                let (filled, emptied) = if extend { (head, rod) } else { (rod, head) };
+                edge(
+                    pump,
+                    filled,
+                    c_g * series(v.meter_in_area_m2 * f, paths.meter_in[i][dir]),
+                );
+                ground[emptied] += c_g * series(v.meter_out_area_m2 * f, paths.meter_out[i][dir]);
+                if paths.production && extend && (i == BOOM || i == ARM) {
+                    // Boom 2 from pump 2, arm 2 from pump 1, into the head.
+                    let k = if i == BOOM { 0 } else { 1 };
+                    let a = paths.confluence_shapes[k].v.meter_in_area_m2;
+                    edge(1 - pump, head, c_g * series(a * f, paths.confluence[k]));
+                }
+                let regen = (i == BOOM && !extend) || (i == ARM && extend);
+                if paths.production && regen {
+                    let (a_rg, k) = if i == BOOM {
+                        (hp.regeneration.boom_area_m2, 0)
+                    } else {
+                        (hp.regeneration.arm_area_m2, 1)
+                    };
+                    edge(head, rod, c_g * series(a_rg * f, paths.regeneration[k]));
+                }
+            }
+        }
+        if paths.production {
+            // The confluence sections' bypass lands: arm 2 on pump 1, boom 2 on pump 2.
+            let [b2, a2] = paths.confluence_shapes;
+            bypass(0, a2.bypass_area(e.conf_bypass_x[1]));
+            bypass(1, b2.bypass_area(e.conf_bypass_x[0]));
+        }
+        for j in 0..2 {
+            if inv_bp[j].is_finite() {
+                ground[j] += c_g / inv_bp[j].sqrt();
+            }
+            if e.main_relief[j] {
+                ground[j] += hp.main_relief.gain_m3pspa;
+            }
+        }
+        let mut lam = r.floor;
+        if e.stop {
+            lam = lam.max(r.stop);
+        }
+        for k in 0..8 {
+            lam = lam.max(d[k] * (sum[k] + ground[k]) + cross[k] + e.air[k]);
+        }
+        lam
+    }
+
+    /// Substeps per control period chosen from the stiffest mode over all states: the RK4
+    /// stability interval on the negative real axis is |lambda dt| <= 2.785; the substep
+    /// keeps |lambda dt| <= 2.5 ([`RK4_STEP_BOUND`]). With `integrator.substeps = 0` the
+    /// plant takes this many at most per control period in the worst case; each substep is
+    /// chosen from the state ([`Self::stiffness_at`]).
     pub fn stable_substeps(&self) -> u32 {
         let lam = self
             .stiffness_report()
             .iter()
             .map(|(_, l)| *l)
             .fold(0.0, f64::max);
-        ((self.control_period() * lam / 2.5).ceil() as u32).max(1)
+        ((self.control_period() * lam / RK4_STEP_BOUND).ceil() as u32).max(1)
     }
 
     /// Checks a command.
@@ -737,8 +1186,27 @@ impl Plant {
         ];
         let (k1, holding) = self.derivative_cold(&x, &sq, u, &modes, &mut scratch);
         let mut sub = Substep { x, sq, k1, holding };
-        for _ in 0..self.substeps {
-            self.substep(&mut sub, u, &mut modes, dt, &mut scratch);
+        if self.params.integrator.substeps == 0 {
+            // Each substep from the state: the remaining time split into equal substeps
+            // at the stiffness there, the first of them taken.
+            let mut rem = self.control_period();
+            loop {
+                let lam = self.stiffness_at(&sub.x, &sub.sq, &sub.k1, u);
+                let n = Self::substeps_for(rem, lam);
+                self.substeps_taken += 1;
+                if n == 1 {
+                    self.substep(&mut sub, u, &mut modes, rem, &mut scratch);
+                    break;
+                }
+                let h = rem / n as f64;
+                self.substep(&mut sub, u, &mut modes, h, &mut scratch);
+                rem -= h;
+            }
+        } else {
+            for _ in 0..self.substeps {
+                self.substep(&mut sub, u, &mut modes, dt, &mut scratch);
+            }
+            self.substeps_taken += self.substeps as u64;
         }
         let mut x = sub.x;
         // Decaying states never reach the subnormal range ([`FLUSH_BELOW`]).

@@ -47,8 +47,8 @@ pub struct AdmissionLimits {
     pub max_episode_s: f64,
     /// Most plant substeps per control period, whether the plant chose them from its
     /// stiffest mode (`Plant::stable_substeps`) or the scenario set
-    /// `plant.integrator.substeps`. Default 200 (the default plant takes 19): bounds the
-    /// cost of a step at about 10x the default's. It is what bounds stiffness (bulk
+    /// `plant.integrator.substeps`. Default 200 (the default plant's ceiling is 43; it takes
+    /// ~7 on average): bounds the cost of a step at about 5x the default's ceiling. It is what bounds stiffness (bulk
     /// modulus, soil and end-stop stiffness, ...) without naming each parameter.
     pub max_substeps: u32,
 }
