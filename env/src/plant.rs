@@ -267,6 +267,8 @@ pub struct Plant {
     areas: [[f64; 2]; 3],
     prep: Prepared,
     rule: SubstepRule,
+    /// Smallest effective piston masses over the joint ranges, kg.
+    m_eff: [f64; 3],
     substeps: u32,
     substeps_taken: u64,
     state: PlantState,
@@ -465,6 +467,7 @@ impl Plant {
             .cylinders()
             .map(|c| [c.head_area(), c.rod_area()]);
         let prep = Prepared::new(&params);
+        let m_eff = smallest_piston_masses(&front, &linkage);
         let mut plant = Self {
             params,
             front,
@@ -481,6 +484,7 @@ impl Plant {
                 worst: 0.0,
                 h_max: 0.0,
             },
+            m_eff,
             substeps: 1,
             substeps_taken: 0,
             state: PlantState::default(),
@@ -786,26 +790,7 @@ impl Plant {
             lam_bypass = lam_bypass.max(beta * c.max_conductance(v.bypass_area_m2) / vline);
         }
         lam_relief = lam_relief.max(beta * h.main_relief.gain_m3pspa / vline);
-        // Smallest effective piston mass over a grid of postures.
-        let mut m_eff = [f64::INFINITY; 3];
-        let r = [0, 1, 2].map(|i| self.linkage.joint_range(i));
-        let n = 6;
-        for a in 0..=n {
-            for b in 0..=n {
-                for k in 0..=n {
-                    let f =
-                        |i: usize, t: usize| r[i][0] + (r[i][1] - r[i][0]) * t as f64 / n as f64;
-                    let q = [f(0, a), f(1, b), f(2, k)];
-                    let Some(minv) = self.front.joint_mass_matrix(&q).try_inverse() else {
-                        continue;
-                    };
-                    for i in 0..3 {
-                        let (_, j) = self.linkage.piston_geom(i, q[i]).unwrap_or((0.0, 1.0));
-                        m_eff[i] = m_eff[i].min(1.0 / (j * j * minv[(i, i)]));
-                    }
-                }
-            }
-        }
+        let m_eff = self.m_eff;
         let act = &self.params.actuators;
         let mut lam_fric: f64 = 0.0;
         let mut lam_stop: f64 = 0.0;
@@ -863,7 +848,7 @@ impl Plant {
             .actuators
             .cylinders()
             .map(|c| [beta / c.head_dead_volume_m3, beta / c.rod_dead_volume_m3]);
-        let edges = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
+        let edges = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
         let cells = edges.len() - 1;
         let mut worst: f64 = 0.0;
         for combo in 0..(2 * cells).pow(3) {
@@ -2125,6 +2110,30 @@ fn near(sq: &[(f64, f64); 3], from: &[f64; N_STATES], to: &[f64; N_STATES]) -> [
         sin_cos_near(sq[1], from[q + 1], to[q + 1]),
         sin_cos_near(sq[2], from[q + 2], to[q + 2]),
     ]
+}
+
+/// The smallest effective piston mass of each cylinder over a grid of postures, kg (for
+/// the mechanical modes of [`Plant::stiffness_report`]).
+fn smallest_piston_masses(front: &RigidFront, linkage: &Linkage) -> [f64; 3] {
+    let mut m_eff = [f64::INFINITY; 3];
+    let r = [0, 1, 2].map(|i| linkage.joint_range(i));
+    let n = 6;
+    for a in 0..=n {
+        for b in 0..=n {
+            for k in 0..=n {
+                let f = |i: usize, t: usize| r[i][0] + (r[i][1] - r[i][0]) * t as f64 / n as f64;
+                let q = [f(0, a), f(1, b), f(2, k)];
+                let Some(minv) = front.joint_mass_matrix(&q).try_inverse() else {
+                    continue;
+                };
+                for i in 0..3 {
+                    let (_, j) = linkage.piston_geom(i, q[i]).unwrap_or((0.0, 1.0));
+                    m_eff[i] = m_eff[i].min(1.0 / (j * j * minv[(i, i)]));
+                }
+            }
+        }
+    }
+    m_eff
 }
 
 /// Sines and cosines of the joint angles of a packed state.
