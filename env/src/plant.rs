@@ -635,11 +635,14 @@ impl Plant {
     }
 
     /// Substeps per control period: with `integrator.substeps = 0` (the default) the
-    /// number the worst case over all states needs ([`Self::stable_substeps`]), the
-    /// substep the plant takes where the state is that stiff; each substep is then chosen
-    /// from the state ([`Self::stiffness_at`]), so a control period takes between one and
-    /// (rarely, when the stiffness rises within it) `2 substeps + 1` substeps, usually
-    /// fewer than `substeps`. Otherwise the fixed number set there.
+    /// ceiling, the number the stiffest state needs ([`Self::stable_substeps`]); each
+    /// substep is then chosen from the state ([`Self::stiffness_at`]), usually far fewer
+    /// per control period (the default plant: 2 at rest, ~7 in motion, 43 at the ceiling).
+    /// Each substep but the last of a control period is at least half the ceiling's, so a
+    /// control period takes at most `2 substeps + 1` while the state's bound stays under
+    /// the ceiling's; only the bulk modulus' air term, which the ceiling leaves out (it
+    /// grows with the net flow into a chamber at a few bar), can take it beyond.
+    /// Otherwise the fixed number set by `integrator.substeps`.
     pub fn substeps(&self) -> u32 {
         self.substeps
     }
@@ -688,16 +691,17 @@ impl Plant {
     /// sets the substep. Pressure modes are `beta g (1/V1 + 1/V2)` with `g` the largest
     /// conductance connected to the volume (orifice in its laminar band, relief gain);
     /// mechanical modes use the smallest effective piston mass over the joint ranges.
-    /// The first three (the metering, confluence and regeneration paths) are the worst
-    /// case over all states of what [`Self::stiffness_at`] follows with the state: every
-    /// spool fully open, every chamber at its dead volume.
+    /// The first three are the single metering, confluence and regeneration paths at
+    /// their worst case (every spool fully open, every chamber at its dead volume: the
+    /// rule of the fixed 24 substeps before the substep was chosen from the state); the
+    /// last is the bound of [`Self::stiffness_at`] over all states, all paths together.
     pub fn stiffness_report(&self) -> Vec<(&'static str, f64)> {
         let dead = self
             .params
             .actuators
             .cylinders()
             .map(|c| [c.head_dead_volume_m3, c.rod_dead_volume_m3]);
-        let [lam_in, lam_regen, lam_out] = self.path_modes([1.0; 3], dead, None);
+        let [lam_in, lam_regen, lam_out] = self.path_modes(dead);
         let mut report = vec![
             ("chamber+line through open meter-in orifice(s)", lam_in),
             (
@@ -714,20 +718,13 @@ impl Plant {
         report
     }
 
-    /// The metering-path modes (meter-in with the confluence, regeneration, meter-out) of
-    /// the three links, 1/s, at spool openings `f` ([`ValveShape::opening`], the same for
-    /// a link's confluence section) and chamber volumes `vol` (head, rod), m^3; `dirs` the
-    /// directions each spool can meter in (`[retract, extend]`), `None` both.
-    /// A confluence's two meter-in paths (conductances `g1`, `g2`) from the two pump
-    /// lines into one head chamber give `beta (max(g1, g2) / V_line + (g1 + g2) / V)`,
+    /// The single-path modes (meter-in with the confluence, regeneration, meter-out) of
+    /// the three links with every spool fully open, at chamber volumes `vol` (head, rod),
+    /// m^3, 1/s. A confluence's two meter-in paths (conductances `g1`, `g2`) from the two
+    /// pump lines into one head chamber give `beta (max(g1, g2) / V_line + (g1 + g2) / V)`,
     /// the symmetric mode `beta g (1/V_line + 2/V)` for equal paths.
-    #[inline(always)]
-    fn path_modes(
-        &self,
-        f: [f64; 3],
-        vol: [[f64; 2]; 3],
-        dirs: Option<[[bool; 2]; 3]>,
-    ) -> [f64; 3] {
+    fn path_modes(&self, vol: [[f64; 2]; 3]) -> [f64; 3] {
+        let f = [1.0; 3];
         let h = &self.params.hydraulics;
         let bg = h.bulk_modulus_pa * self.circuit.max_conductance(1.0);
         let inv_vline = 1.0 / h.pump_line_volume_m3;
@@ -735,16 +732,9 @@ impl Plant {
         let series = |a: f64, b: f64| a * b / (a * a + b * b).sqrt();
         let mut lam = [0.0f64; 3];
         for i in 0..3 {
-            if f[i] <= 0.0 {
-                continue;
-            }
             let v = &h.valves[i];
             let [vh, vr] = vol[i];
-            let dirs = dirs.map_or([true; 2], |d| d[i]);
-            for (d, &on) in dirs.iter().enumerate() {
-                if !on {
-                    continue;
-                }
+            for d in 0..2 {
                 let extend = d == 1;
                 let (v_in, v_out) = if extend { (vh, vr) } else { (vr, vh) };
                 let g_in = series(v.meter_in_area_m2 * f[i], paths.meter_in[i][d]);
