@@ -150,3 +150,57 @@ fn effort_on_the_papers_surface_lines() {
         assert!(free.is_finite() && surface.is_finite());
     }
 }
+
+#[test]
+fn the_substep_rule_resolves_the_soil_contact() {
+    // The plant chooses each substep from the state, the soil contact's modes included
+    // (support damping and friction, the cutting force's regularised sign). The valve
+    // commands of a TDCSA-ISS run with 96 fixed substeps (4x the old fixed rule; converged)
+    // are replayed open loop with the chosen substeps: the tip must follow the same path,
+    // on free space, the paper's gravel lines and a 10 cm cut whose cutting force is
+    // ~10 kN. (Closed loop the comparison would measure the feedback, not the integrator:
+    // a 14-bit resolver step is 2.7 mm at the tip, and any difference that flips one
+    // changes the next command.)
+    let mut heavy = cut(0.0, 0.1);
+    heavy.name = "cut-10cm-10kN".into();
+    if let Contact::Scraping { soil, .. } = &mut heavy.contact {
+        soil.surcharge_pa = 2e4;
+    }
+    for s in [
+        Scenario::free_space(0.0),
+        Scenario::gravel(0.0),
+        Scenario::gravel(30.0),
+        heavy,
+    ] {
+        let with = |substeps: u32| {
+            let mut s = s.clone();
+            s.plant.integrator.substeps = substeps;
+            s
+        };
+        let mut commands = Vec::new();
+        each_step(&with(96), |_, u| commands.push(u));
+        let replay = |substeps: u32| {
+            let (mut ep, _) = Episode::new(with(substeps), 0).unwrap();
+            commands
+                .iter()
+                .map(|u| ep.step(u).unwrap().info.vertical_error_m)
+                .collect::<Vec<f64>>()
+        };
+        let (chosen, fixed) = (replay(0), replay(96));
+        let worst = chosen
+            .iter()
+            .zip(&fixed)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let old = replay(24)
+            .iter()
+            .zip(&fixed)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{}: open-loop replay, largest tip vertical difference to 96 fixed substeps: chosen {worst:.2e} m, 24 fixed {old:.2e} m",
+            s.name
+        );
+        assert!(worst < 1e-4, "{}: {worst} m", s.name);
+    }
+}

@@ -269,6 +269,9 @@ pub struct Plant {
     rule: SubstepRule,
     /// Smallest effective piston masses over the joint ranges, kg.
     m_eff: [f64; 3],
+    /// The largest tip mobility `trace(J M^-1 J^T)` over the joint ranges, 1/kg (for the
+    /// soil contact modes of the substep rule, [`Plant::contact_bound`]).
+    tip_mobility: f64,
     substeps: u32,
     substeps_taken: u64,
     state: PlantState,
@@ -468,6 +471,7 @@ impl Plant {
             .map(|c| [c.head_area(), c.rod_area()]);
         let prep = Prepared::new(&params);
         let m_eff = smallest_piston_masses(&front, &linkage);
+        let tip_mobility = largest_tip_mobility(&front, &linkage);
         let mut plant = Self {
             params,
             front,
@@ -485,6 +489,7 @@ impl Plant {
                 h_max: 0.0,
             },
             m_eff,
+            tip_mobility,
             substeps: 1,
             substeps_taken: 0,
             state: PlantState::default(),
@@ -638,10 +643,12 @@ impl Plant {
     /// ceiling, the number the stiffest state needs ([`Self::stable_substeps`]); each
     /// substep is then chosen from the state ([`Self::stiffness_at`]), usually far fewer
     /// per control period (the default plant: 2 at rest, ~7 in motion, 43 at the ceiling).
-    /// Each substep but the last of a control period is at least half the ceiling's, so a
-    /// control period takes at most `2 substeps + 1` while the state's bound stays under
-    /// the ceiling's; only the bulk modulus' air term, which the ceiling leaves out (it
-    /// grows with the net flow into a chamber at a few bar), can take it beyond.
+    /// Each substep but the last of a control period is at least half the ceiling's while
+    /// the state's bound stays under the ceiling's. The ceiling leaves out the bulk
+    /// modulus' air term (it grows with the net flow into a chamber at a few bar) and the
+    /// soil contact (it grows with the contact force); a state stiffer than the ceiling
+    /// gets the shortest substep the plant allows, the control period over
+    /// `2 substeps + 1`, so a control period never takes more than `2 substeps + 1`.
     /// Otherwise the fixed number set by `integrator.substeps`.
     pub fn substeps(&self) -> u32 {
         self.substeps
@@ -976,7 +983,83 @@ impl Plant {
         let [d2, d3] = div2([r.beta; 2], [vol[1], vol[4]]);
         let [d4, d5] = div2([r.beta; 2], [vol[2], vol[5]]);
         e.d = [[d0, d1], [d2, d3], [d4, d5]];
-        self.envelope_bound(&e)
+        let network = self.envelope_bound(&e);
+        match &self.params.soil {
+            Some(soil) => network.max(self.contact_bound(soil, x, sq, k1)),
+            None => network,
+        }
+    }
+
+    /// An upper bound on the soil contact modes at the state `x` and over the longest
+    /// substep, 1/s ([`Self::contact_modes`] with the penetration, speed and cutting depth
+    /// the tip can reach within `h_max`: travel `|v| h + |a| h^2` from the present tip
+    /// velocity and the tip acceleration of the joint accelerations in `k1`); zero while
+    /// the tip cannot reach the surface or the floor.
+    #[inline(always)]
+    fn contact_bound(
+        &self,
+        soil: &SoilParams,
+        x: &[f64; N_STATES],
+        sq: &[(f64, f64); 3],
+        k1: &[f64; N_STATES],
+    ) -> f64 {
+        let sc = absolute_sin_cos(sq);
+        let (tip, tj) = self.front.tip_jacobian(&sc);
+        let phid = absolute_rates(&[x[ix::QD], x[ix::QD + 1], x[ix::QD + 2]]);
+        let phidd = absolute_rates(&[k1[ix::QD], k1[ix::QD + 1], k1[ix::QD + 2]]);
+        let lin = |w: &[f64; 3]| {
+            let v = [
+                tj[0][0] * w[0] + tj[1][0] * w[1] + tj[2][0] * w[2],
+                tj[0][1] * w[0] + tj[1][1] * w[1] + tj[2][1] * w[2],
+            ];
+            (v[0] * v[0] + v[1] * v[1]).sqrt()
+        };
+        // The centripetal part of the tip acceleration, |phid|^2 times the reach of the
+        // links, bounds what the Jacobian's own rate adds.
+        let reach_len: f64 = self.front.lengths().iter().sum();
+        let centripetal = phid.iter().map(|w| w * w).sum::<f64>() * reach_len;
+        let h = self.rule.h_max;
+        let speed = lin(&phid);
+        let acc = lin(&phidd) + centripetal;
+        let travel = speed * h + acc * h * h;
+        let (sa, ca) = self.prep.soil_frame;
+        let depth = sa * (tip[0] - soil.point_m[0]) - ca * (tip[1] - soil.point_m[1]);
+        let pen = depth - x[ix::FLOOR];
+        if depth + travel <= 0.0 && pen + travel <= 0.0 {
+            return 0.0;
+        }
+        let pen_max = (pen + travel).max(0.0);
+        let v_max = speed + acc * h;
+        let f_n = soil.stiffness_npm * pen_max + soil.damping_nspm * v_max;
+        self.contact_modes(soil, f_n, (depth + travel).max(0.0), v_max, pen_max > 0.0)
+    }
+
+    /// The rate bound of the soil contact at a normal support force up to `f_n` (N), a
+    /// cutting depth up to `d` (m) and a tip speed up to `v` (m/s), 1/s: with the tip
+    /// mobility `m` (1/kg, [`largest_tip_mobility`]), `c m + sqrt(k m)` for the contact's
+    /// damping `c` and stiffness `k`, each the sum of the magnitudes of its laws' slopes:
+    /// support damping, the friction's and the cutting force's regularised sign
+    /// (`mu f_n / v_s`, `2 P / v_s`), the support spring with its friction (`k (1 + mu)`),
+    /// the damping's onset over 1 mm (`c v / 1 mm`) and the cutting force's depth slope.
+    fn contact_modes(&self, soil: &SoilParams, f_n: f64, d: f64, v: f64, support: bool) -> f64 {
+        let vs = soil.friction_smoothing_mps;
+        let mu = soil.friction_coefficient;
+        let (p, dp) = match &self.prep.cutting {
+            Some(t) if d > 0.0 => t.force_bound(
+                d,
+                soil.cutting_width_m,
+                soil.unit_weight_npm3,
+                soil.surcharge_pa,
+            ),
+            _ => (0.0, 0.0),
+        };
+        let (mut c, mut k) = (2.0 * p / vs, dp);
+        if support {
+            c += soil.damping_nspm + mu * f_n / vs;
+            k += soil.stiffness_npm * (1.0 + mu) + soil.damping_nspm * v / SOIL_DAMPING_ONSET_M;
+        }
+        let m = self.tip_mobility;
+        c * m + (k * m).sqrt()
     }
 
     /// Gershgorin's bound on the stiffest mode of the pressure network linearised over
@@ -1164,16 +1247,20 @@ impl Plant {
         if self.params.integrator.substeps == 0 {
             // Each substep from the state: the remaining time split into equal substeps
             // at the stiffness there, the first of them taken.
+            // No substep shorter than the control period over `2 substeps + 1` (the cost
+            // bound the server admits a plant by): a state stiffer than the ceiling (the
+            // air term at a few bar, an extreme soil contact) takes that substep.
             let mut rem = self.control_period();
+            let h_min = rem / (2 * self.substeps + 1) as f64;
             loop {
                 let lam = self.stiffness_at(&sub.x, &sub.sq, &sub.k1, u);
                 let n = Self::substeps_for(rem, lam);
                 self.substeps_taken += 1;
-                if n == 1 {
+                let h = (rem / n as f64).max(h_min);
+                if n == 1 || h >= rem * (1.0 - 1e-12) {
                     self.substep(&mut sub, u, &mut modes, rem, &mut scratch);
                     break;
                 }
-                let h = rem / n as f64;
                 self.substep(&mut sub, u, &mut modes, h, &mut scratch);
                 rem -= h;
             }
@@ -2124,6 +2211,39 @@ fn smallest_piston_masses(front: &RigidFront, linkage: &Linkage) -> [f64; 3] {
         }
     }
     m_eff
+}
+
+/// The largest tip mobility `trace(J M^-1 J^T)` of the front (J the tip Jacobian and M
+/// the mass matrix, both in absolute angles) over a grid of postures, times 1.25 for the
+/// postures between the grid points (estimated: the trace varies by less than 10 %
+/// between neighbouring points of the 7^3 grid), 1/kg. It bounds the largest
+/// eigenvalue of the mobility, so `c * mobility` bounds the rate of a contact damping
+/// `c` (N s/m) at the tip, and `k * mobility` the square of a contact stiffness `k`'s.
+fn largest_tip_mobility(front: &RigidFront, linkage: &Linkage) -> f64 {
+    let r = [0, 1, 2].map(|i| linkage.joint_range(i));
+    let n = 6;
+    let mut worst: f64 = 0.0;
+    for a in 0..=n {
+        for b in 0..=n {
+            for k in 0..=n {
+                let f = |i: usize, t: usize| r[i][0] + (r[i][1] - r[i][0]) * t as f64 / n as f64;
+                let q = [f(0, a), f(1, b), f(2, k)];
+                let sc = absolute_sin_cos(&q.map(f64::sin_cos));
+                let Some(minv) = front.dynamics(&sc, &[0.0; 3]).mass.try_inverse() else {
+                    continue;
+                };
+                let (_, jac) = front.tip_jacobian(&sc);
+                let mut tr = 0.0;
+                for (j, jj) in jac.iter().enumerate() {
+                    for (l, jl) in jac.iter().enumerate() {
+                        tr += minv[(j, l)] * (jj[0] * jl[0] + jj[1] * jl[1]);
+                    }
+                }
+                worst = worst.max(tr);
+            }
+        }
+    }
+    1.25 * worst
 }
 
 /// Sines and cosines of the joint angles of a packed state.

@@ -75,6 +75,8 @@ pub struct CuttingTable {
     n: Vec<f64>,
     /// `delta`, rad.
     delta: f64,
+    /// The largest tabulated `N_gamma`, 1.
+    n_max: f64,
 }
 
 /// Rake angles are clamped to at least this, rad (5 deg): a blade lying almost flat on
@@ -90,10 +92,12 @@ impl CuttingTable {
         let step = 0.5f64.to_radians();
         let k = ((beta_max - beta_min) / step).ceil() as usize;
         let step = (beta_max - beta_min) / k as f64;
-        let n = (0..=k)
+        let n: Vec<f64> = (0..=k)
             .map(|i| n_gamma(beta_min + i as f64 * step, phi, delta).0)
             .collect();
+        let n_max = n.iter().copied().fold(0.0, f64::max);
         Self {
+            n_max,
             beta_min,
             beta_max,
             inv_step: 1.0 / step,
@@ -109,6 +113,17 @@ impl CuttingTable {
         let i = (s as usize).min(self.n.len() - 2);
         let f = s - i as f64;
         self.n[i] + f * (self.n[i + 1] - self.n[i])
+    }
+
+    /// An upper bound on the blade force `P` of a cut of depth `d` (m) at any rake angle,
+    /// N, and on its slope `dP/dd`, N/m (the largest tabulated `N_gamma`), for width `w`
+    /// (m), unit weight `gamma` (N/m^3) and surcharge `q` (Pa). For the substep rule.
+    pub fn force_bound(&self, d: f64, w: f64, gamma: f64, q: f64) -> (f64, f64) {
+        let n = self.n_max;
+        (
+            w * n * (gamma * d * d + 2.0 * q * d),
+            w * n * (2.0 * gamma * d + 2.0 * q),
+        )
     }
 
     /// The blade force of a cut: `(against cutting, into the soil)`, N, for rake angle
