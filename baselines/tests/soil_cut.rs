@@ -7,7 +7,7 @@
 //! vs scraping on the paper's three surface lines.
 
 use excavator_baselines::eval::run_named;
-use excavator_baselines::{make, BaselineConfig, ControlInput};
+use excavator_baselines::{make, BaselineConfig, ClosedLoop, Residual};
 use excavator_env::task::{Contact, Episode, Scenario};
 
 fn cut(incline_deg: f64, depth_m: f64) -> Scenario {
@@ -44,29 +44,19 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
     // tangential cutting force is the law's `w gamma d^2 N_gamma sin(beta + delta)` at the
     // measured depth and rake angle, and the cut soil ends up in the bucket.
     let s = cut(0.0, 0.1);
-    let (mut ep, _) = Episode::new(s.clone(), 0).unwrap();
-    let mut c = make("tdcsa-iss", &BaselineConfig::default(), 0.01).unwrap();
-    c.reset();
-    let soil = ep.plant().params().soil.unwrap();
+    let soil = match &s.contact {
+        Contact::Scraping { soil, .. } => *soil,
+        Contact::FreeSpace => unreachable!(),
+    };
     let table = excavator_env::soil::CuttingTable::new(
         soil.friction_angle_rad,
         soil.friction_coefficient.atan(),
     );
-    let (mut n, mut sum_meas, mut sum_law) = (0, 0.0, 0.0);
-    loop {
-        let r = *ep.current_reference();
-        let input = ControlInput {
-            t: ep.steps() as f64 * 0.01,
-            l: ep.measurement().piston,
-            l_d: r.l,
-            ld_d: r.ld,
-            ldd_d: r.ldd,
-        };
-        let out = c.update(&input);
-        let res = ep.step(&out.u).unwrap();
-        let t = res.info.time_s;
-        if (2.0..6.0).contains(&t) {
-            let o = ep.plant().outputs(&out.u);
+    let (mut n, mut sum_meas, mut sum_law, mut carried) = (0, 0.0, 0.0, 0.0);
+    each_step(&s, |ep, u| {
+        carried = ep.plant().state().soil.carried_m3;
+        if (2.0..6.0).contains(&(ep.steps() as f64 * 0.01)) {
+            let o = ep.plant().outputs(&u);
             let (h, _) = table.force(
                 o.rake_angle,
                 o.penetration,
@@ -82,12 +72,8 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
             sum_law += h * sgn.abs();
             n += 1;
         }
-        if res.terminated || res.truncated {
-            break;
-        }
-    }
+    });
     let (meas, law) = (sum_meas / n as f64, sum_law / n as f64);
-    let carried = ep.plant().state().soil.carried_m3;
     eprintln!("2-6 s: mean tangential cutting force {meas:.0} N (law at the measured depth and rake {law:.0} N); soil in the bucket at the end {carried:.3} m^3");
     assert!(
         meas > 100.0 && (meas / law - 1.0).abs() < 1e-9,
@@ -95,6 +81,61 @@ fn while_cutting_the_bucket_feels_the_reece_mckyes_force_and_fills() {
     );
     // About width x depth x stroke length (0.95 m x 0.1 m x 4 m = 0.38 m^3).
     assert!((0.25..0.6).contains(&carried), "{carried} m^3");
+}
+
+/// Runs one TDCSA-ISS episode of `s` (seed 0, no residual) to its end, calling `each`
+/// after every step with the episode and the applied valve command.
+fn each_step(s: &Scenario, mut each: impl FnMut(&Episode, [f64; 3])) {
+    let iss = make("tdcsa-iss", &BaselineConfig::default(), 0.01).unwrap();
+    let (mut lp, _) = ClosedLoop::new(s.clone(), 0, Some(iss), Residual::default()).unwrap();
+    loop {
+        let st = lp.step(&[0.0; 3]).unwrap();
+        assert!(!st.result.terminated, "{}: terminated", s.name);
+        each(lp.episode(), st.command);
+        if st.result.truncated {
+            break;
+        }
+    }
+}
+
+/// Mean tangential cutting force of a TDCSA-ISS episode over its steady part (2-6 s), N.
+fn mean_cutting_force(s: &Scenario) -> f64 {
+    let (mut n, mut sum) = (0, 0.0);
+    each_step(s, |ep, u| {
+        if (2.0..6.0).contains(&(ep.steps() as f64 * 0.01)) {
+            sum += ep.plant().outputs(&u).cutting_force[0].abs();
+            n += 1;
+        }
+    });
+    sum / n as f64
+}
+
+#[test]
+fn arm_effort_rises_with_the_tangential_cutting_force() {
+    // The open-centre circuit is load sensitive: a larger resisting force at the tip raises
+    // the arm's load pressure, so more of the pump's flow leaves through the centre bypass
+    // and TDCSA-ISS must open the arm spool further for the same speed. The surcharge `q`
+    // (the law's `q d N_q` term) is used here only as a knob on the force: it prints how
+    // large a tangential resistance a +10 % arm effort takes (the README's profile).
+    let free = arm_effort(&Scenario::free_space(0.0));
+    let mut last = free;
+    for q in [0.0, 5e3, 1e4, 2e4] {
+        let mut s = cut(0.0, 0.1);
+        if let Contact::Scraping { soil, .. } = &mut s.contact {
+            soil.surcharge_pa = q;
+        }
+        let (force, effort) = (mean_cutting_force(&s), arm_effort(&s));
+        eprintln!(
+            "10 cm cut, surcharge {:5.0} Pa: mean tangential cutting force {force:6.0} N, arm effort {effort:.4} ({:+.1} % over free space)",
+            q,
+            100.0 * (effort / free - 1.0)
+        );
+        assert!(
+            effort > last,
+            "surcharge {q}: effort {effort} not above {last}"
+        );
+        last = effort;
+    }
 }
 
 #[test]
@@ -107,5 +148,59 @@ fn effort_on_the_papers_surface_lines() {
             100.0 * (surface / free - 1.0)
         );
         assert!(free.is_finite() && surface.is_finite());
+    }
+}
+
+#[test]
+fn the_substep_rule_resolves_the_soil_contact() {
+    // The plant chooses each substep from the state, the soil contact's modes included
+    // (support damping and friction, the cutting force's regularised sign). The valve
+    // commands of a TDCSA-ISS run with 96 fixed substeps (4x the old fixed rule; converged)
+    // are replayed open loop with the chosen substeps: the tip must follow the same path,
+    // on free space, the paper's gravel lines and a 10 cm cut whose cutting force is
+    // ~10 kN. (Closed loop the comparison would measure the feedback, not the integrator:
+    // a 14-bit resolver step is 2.7 mm at the tip, and any difference that flips one
+    // changes the next command.)
+    let mut heavy = cut(0.0, 0.1);
+    heavy.name = "cut-10cm-10kN".into();
+    if let Contact::Scraping { soil, .. } = &mut heavy.contact {
+        soil.surcharge_pa = 2e4;
+    }
+    for s in [
+        Scenario::free_space(0.0),
+        Scenario::gravel(0.0),
+        Scenario::gravel(30.0),
+        heavy,
+    ] {
+        let with = |substeps: u32| {
+            let mut s = s.clone();
+            s.plant.integrator.substeps = substeps;
+            s
+        };
+        let mut commands = Vec::new();
+        each_step(&with(96), |_, u| commands.push(u));
+        let replay = |substeps: u32| {
+            let (mut ep, _) = Episode::new(with(substeps), 0).unwrap();
+            commands
+                .iter()
+                .map(|u| ep.step(u).unwrap().info.vertical_error_m)
+                .collect::<Vec<f64>>()
+        };
+        let (chosen, fixed) = (replay(0), replay(96));
+        let worst = chosen
+            .iter()
+            .zip(&fixed)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let old = replay(24)
+            .iter()
+            .zip(&fixed)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{}: open-loop replay, largest tip vertical difference to 96 fixed substeps: chosen {worst:.2e} m, 24 fixed {old:.2e} m",
+            s.name
+        );
+        assert!(worst < 1e-4, "{}: {worst} m", s.name);
     }
 }
