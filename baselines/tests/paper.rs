@@ -112,7 +112,7 @@ fn compensators_reduce_the_error_at_motion_start() {
     // Both compensators together against each one off, over the first 2 s. The dead-zone
     // compensator matters on every incline; the time-lag compensator at -30 and 0 deg and
     // over the three inclines together, but not at +30 deg, where the line starts with the
-    // boom and arm barely moving (with 1.46 cm, without 1.25 cm: README, paper
+    // boom and arm barely moving (with 1.46 cm, without 1.24 cm: README, paper
     // reproduction table).
     let mut no_dz = cfg();
     no_dz.compensators.dead_zone_on = false;
