@@ -90,6 +90,24 @@ impl Running {
     }
 }
 
+/// Creates a session of `scenario` (a preset name or JSON) and returns its id; panics on
+/// any other reply.
+async fn create(c: &mut Client, scenario: &str, mode: ActionMode, seed: u64) -> SessionId {
+    match c
+        .request(RequestBody::CreateSession {
+            scenario_json: scenario.into(),
+            mode,
+            seed,
+        })
+        .await
+        .unwrap()
+        .body
+    {
+        ResponseBody::Created { session, .. } => session,
+        other => panic!("{other:?}"),
+    }
+}
+
 /// Sends a create (direct mode, default scenario) until the server's queryable answers
 /// (it is declared asynchronously, and through a router the route comes later); whether
 /// the first answer was `Created`.
@@ -291,19 +309,7 @@ async fn load_8_clients_16_sessions_2000_steps_no_reply_lost_or_crossed() {
             let mut ids = Vec::new();
             for s in 0..SESSIONS {
                 let seed = (client * SESSIONS + s) as u64;
-                match c
-                    .request(RequestBody::CreateSession {
-                        scenario_json: "free-0".into(),
-                        mode: ActionMode::Direct,
-                        seed,
-                    })
-                    .await
-                    .unwrap()
-                    .body
-                {
-                    ResponseBody::Created { session, .. } => ids.push(session),
-                    other => panic!("{other:?}"),
-                }
+                ids.push(create(&mut c, "free-0", ActionMode::Direct, seed).await);
             }
             // Per session: the rewards seen, for the replay check.
             let mut rewards: Vec<Vec<f64>> =
@@ -683,19 +689,7 @@ fn p99(v: &mut [f64]) -> f64 {
 
 /// Steps `n` times on a fresh session and returns the round trips, s.
 async fn step_rtts(c: &mut Client, n: usize) -> Vec<f64> {
-    let id = match c
-        .request(RequestBody::CreateSession {
-            scenario_json: "free-0".into(),
-            mode: ActionMode::Direct,
-            seed: 0,
-        })
-        .await
-        .unwrap()
-        .body
-    {
-        ResponseBody::Created { session, .. } => session,
-        other => panic!("{other:?}"),
-    };
+    let id = create(c, "free-0", ActionMode::Direct, 0).await;
     let mut seq = 0u64;
     let mut out = Vec::with_capacity(n);
     for k in 0..n {
@@ -794,19 +788,7 @@ async fn hostile_requests_get_typed_errors_and_a_good_client_keeps_stepping() {
     let mut ids = Vec::new();
     let mut ops = Vec::new();
     for k in 0..1024u64 {
-        match bad
-            .request(RequestBody::CreateSession {
-                scenario_json: long.into(),
-                mode: ActionMode::Residual,
-                seed: k,
-            })
-            .await
-            .unwrap()
-            .body
-        {
-            ResponseBody::Created { session, .. } => ids.push(session),
-            other => panic!("{other:?}"),
-        }
+        ids.push(create(&mut bad, long, ActionMode::Residual, k).await);
     }
     for round in 0..2u64 {
         ops.clear();
@@ -851,19 +833,7 @@ async fn a_step_whose_reply_is_lost_and_retried_is_applied_once() {
     let _serial = SERIAL.lock().await;
     let srv = start("lost", Limits::default()).await;
     let mut c = srv.client("lost").await;
-    let id = match c
-        .request(RequestBody::CreateSession {
-            scenario_json: "gravel-0".into(),
-            mode: ActionMode::Direct,
-            seed: 2,
-        })
-        .await
-        .unwrap()
-        .body
-    {
-        ResponseBody::Created { session, .. } => session,
-        other => panic!("{other:?}"),
-    };
+    let id = create(&mut c, "gravel-0", ActionMode::Direct, 2).await;
     let (mut local, _) = Episode::new(Scenario::preset("gravel-0").unwrap(), 2).unwrap();
     for k in 0..30u64 {
         let a = vec![0.2, -0.1 * k as f64 / 30.0, 0.3];
