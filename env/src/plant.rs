@@ -1008,10 +1008,7 @@ impl Plant {
         let phid = absolute_rates(&[x[ix::QD], x[ix::QD + 1], x[ix::QD + 2]]);
         let phidd = absolute_rates(&[k1[ix::QD], k1[ix::QD + 1], k1[ix::QD + 2]]);
         let lin = |w: &[f64; 3]| {
-            let v = [
-                tj[0][0] * w[0] + tj[1][0] * w[1] + tj[2][0] * w[2],
-                tj[0][1] * w[0] + tj[1][1] * w[1] + tj[2][1] * w[2],
-            ];
+            let v = tip_rate(&tj, w);
             (v[0] * v[0] + v[1] * v[1]).sqrt()
         };
         // The centripetal part of the tip acceleration, |phid|^2 times the reach of the
@@ -1022,8 +1019,7 @@ impl Plant {
         let speed = lin(&phid);
         let acc = lin(&phidd) + centripetal;
         let travel = speed * h + acc * h * h;
-        let (sa, ca) = self.prep.soil_frame;
-        let depth = sa * (tip[0] - soil.point_m[0]) - ca * (tip[1] - soil.point_m[1]);
+        let depth = soil_depth(soil, self.prep.soil_frame, tip);
         let pen = depth - x[ix::FLOOR];
         if depth + travel <= 0.0 && pen + travel <= 0.0 {
             return 0.0;
@@ -2009,14 +2005,11 @@ impl Plant {
         out: &mut Outputs,
     ) -> [f64; 3] {
         let (tip, tj) = self.front.tip_jacobian(sc);
-        let tipd = [
-            tj[0][0] * phid[0] + tj[1][0] * phid[1] + tj[2][0] * phid[2],
-            tj[0][1] * phid[0] + tj[1][1] * phid[1] + tj[2][1] * phid[2],
-        ];
+        let tipd = tip_rate(&tj, phid);
         let (sa, ca) = self.prep.soil_frame;
         let n = [-sa, ca];
         let t = [ca, sa];
-        let depth = -(n[0] * (tip[0] - soil.point_m[0]) + n[1] * (tip[1] - soil.point_m[1]));
+        let depth = soil_depth(soil, self.prep.soil_frame, tip);
         let vn = n[0] * tipd[0] + n[1] * tipd[1];
         let vt = t[0] * tipd[0] + t[1] * tipd[1];
         let floor = x[ix::FLOOR];
@@ -2244,6 +2237,25 @@ fn largest_tip_mobility(front: &RigidFront, linkage: &Linkage) -> f64 {
         }
     }
     1.25 * worst
+}
+
+/// The tip velocity (base frame, m/s) of the absolute angle rates `w` through the tip
+/// Jacobian `tj` ([`RigidFront::tip_jacobian`]).
+#[inline(always)]
+fn tip_rate(tj: &[[f64; 2]; 3], w: &[f64; 3]) -> [f64; 2] {
+    [
+        tj[0][0] * w[0] + tj[1][0] * w[1] + tj[2][0] * w[2],
+        tj[0][1] * w[0] + tj[1][1] * w[1] + tj[2][1] * w[2],
+    ]
+}
+
+/// Depth of the point `tip` below the soil surface (`soil.point_m`, incline with sine
+/// and cosine `frame`), m.
+#[inline(always)]
+fn soil_depth(soil: &SoilParams, frame: (f64, f64), tip: [f64; 2]) -> f64 {
+    let (sa, ca) = frame;
+    let n = [-sa, ca];
+    -(n[0] * (tip[0] - soil.point_m[0]) + n[1] * (tip[1] - soil.point_m[1]))
 }
 
 /// Sines and cosines of the joint angles of a packed state.
