@@ -180,6 +180,13 @@ class ExcavatorVectorEnv(VectorEnv):
                     else:
                         todo.append((server, group, seqs))
                     continue
+                if not r.errors and not server.uncertain:
+                    # The common case, every row applied: the rows are copied as arrays
+                    # (a Python loop over the rows was a third of a large batch's time).
+                    for k, i in enumerate(group):
+                        server.seq[self._sessions[i]] = seqs[k] + 1
+                    self._take_rows(out, r, group)
+                    continue
                 retry_rows = []
                 for k, i in enumerate(group):
                     sid = self._sessions[i]
@@ -200,10 +207,25 @@ class ExcavatorVectorEnv(VectorEnv):
                 break
         return out, failed
 
+    _ROW_FIELDS = ("kind", "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m", "reward_terms")
+
+    @classmethod
+    def _take_rows(cls, out: BatchReply, r: BatchReply, group: list[int]) -> None:
+        """Every row of ``r`` into rows ``group`` of ``out`` (``r`` has no errors)."""
+        idx = np.asarray(group, dtype=np.intp)
+        for name in cls._ROW_FIELDS:
+            getattr(out, name)[idx] = getattr(r, name)
+        for name in ("termination", "resets"):
+            src = getattr(r, name)
+            if src:
+                dst = getattr(out, name)
+                for k, v in src.items():
+                    dst[group[k]] = v
+
     @staticmethod
     def _take(out: BatchReply, r: BatchReply, k: int, i: int) -> None:
         """Row ``k`` of ``r`` into row ``i`` of ``out``."""
-        for name in ("kind", "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m", "reward_terms"):
+        for name in ExcavatorVectorEnv._ROW_FIELDS:
             getattr(out, name)[i] = getattr(r, name)[k]
         for name in ("termination", "errors", "resets"):
             src = getattr(r, name)
