@@ -47,7 +47,7 @@ import numpy as np
 
 from . import scenarios as sc
 from .cli import add_connection_args, connection_kwargs
-from .policy import LinearPolicy, raw_features
+from .policy import LinearPolicy
 from .rollout import episode_cost, run_episodes
 from .vector import ExcavatorVectorEnv
 
@@ -82,6 +82,19 @@ class RunningStats:
         return np.maximum(np.sqrt(self.m2 / self.n), 1e-2)
 
 
+def direction_cells(directions: int, per_direction: int, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """Which (scenario, seed) cells each direction runs on, ``(directions, per_direction)``:
+    every cell when ``per_direction == n_cells``, else ``per_direction`` consecutive cells
+    in turn, so the cells are shared out evenly (each gets ``directions * per_direction /
+    n_cells`` directions when that divides). Also each direction's group: directions run on
+    the same set of cells share a group, whose mean reward the update's ranking and scale
+    are centred on."""
+    cells = np.array([[(k * per_direction + j) % n_cells for j in range(per_direction)] for k in range(directions)])
+    groups: dict[tuple, int] = {}
+    group = np.array([groups.setdefault(tuple(sorted(row)), len(groups)) for row in cells.tolist()])
+    return cells, group
+
+
 def _save(policy: LinearPolicy, out: Path) -> None:
     """Writes atomically (a checkpoint is never half written)."""
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -100,10 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--top", type=int, default=16, help="best directions used in the update (16 of 16: with the ratio objective every direction's difference is informative)")
     p.add_argument("--step-size", type=float, default=0.01, help="ARS step size alpha (0.02 with the 8 best of 16 directions drove policies into terminations within 20 iterations)")
     p.add_argument("--noise", type=float, default=0.01, help="perturbation scale nu (0.03 before issue 10)")
-    p.add_argument("--rollout-seeds", type=int, default=1, help="fresh episode seeds per training scenario and direction in each iteration")
+    p.add_argument("--rollout-seeds", type=int, default=1, help="fresh episode seeds per training scenario in each iteration")
+    p.add_argument("--cells-per-direction", type=int, default=None, help="(scenario, seed) cells each direction is run on (default: all of them); fewer cells per direction buy more directions for the same rollouts, and the cells are shared out evenly")
     p.add_argument("--eval-seeds", type=int, default=3, help="fixed seeds per training scenario on which the best policy is chosen")
     p.add_argument("--objective", choices=("ratio", "cm"), default="ratio", help="ratio: mean over episodes of the policy's RMS over the baseline's on the same scenario and seed (the baseline runs on each iteration's seeds too); cm: mean RMS in cm (dominated by the hardest parameter draws)")
     p.add_argument("--phase-basis", type=int, default=20, help="Gaussian bumps of the stroke's progress (and a bias) added to the linear policy's inputs; 0: none")
+    p.add_argument("--phase-products", default="", help="comma-separated observation names (e.g. q_boom, or ld_dir_boom: the direction of the reference piston velocities, see policy.DERIVED) multiplied by each progress bump and added to the inputs: a feed-forward by phase that scales with them; empty: none")
+    p.add_argument("--highpass", default="", help="comma-separated observation names (e.g. qd_arm,p_head_boom) added to the inputs less their moving average (policy.HighPass): their swing without their level, which differs with the line, load and soil; empty: none")
+    p.add_argument("--highpass-tau-s", type=float, default=0.5, help="time constant of --highpass's moving average, s")
     p.add_argument("--channels", default="0,1,2", help="residual elements the policy drives (0 normal offset, 1 tangent offset, 2 attack angle); the others stay zero")
     p.add_argument("--inputs", default="all", help="observations the policy reads: 'all' or comma-separated names of the spec's observation fields (q_boom, qd_arm, vertical_error, ...); the weights of the others stay zero (fewer weights: a better gradient estimate per iteration)")
     p.add_argument("--scenarios", default="default", help="'default' (excavator_gym.scenarios.TRAIN_SCENARIOS) or a JSON file")
@@ -119,12 +136,17 @@ def main(argv: list[str] | None = None) -> int:
     if not channels or any(c not in (0, 1, 2) for c in channels):
         p.error("--channels: a comma-separated subset of 0, 1, 2")
     chan_mask = np.isin(np.arange(3), channels).astype(float)[None, :, None]  # (1, 3, 1)
+    n_cells = S * M
+    C = n_cells if a.cells_per_direction is None else a.cells_per_direction
+    if not 1 <= C <= n_cells:
+        p.error(f"--cells-per-direction: between 1 and {n_cells} (training scenarios x rollout seeds)")
     top = min(a.top, K)
+    cells_k, dir_group = direction_cells(K, C, n_cells)
     rng = np.random.default_rng(a.seed)
     # Sub-environments: [direction k][sign +/-][scenario s][seed m]; then (ratio objective)
     # the baseline on each scenario and seed of the iteration; then the current policy on
     # each scenario and fixed seed.
-    layout = [(k, sign, s, m) for k in range(K) for sign in (0, 1) for s in range(S) for m in range(M)]
+    layout = [(k, sign, *divmod(int(cells_k[k, j]), M)) for k in range(K) for sign in (0, 1) for j in range(C)]
     n_pert = len(layout)
     cells = [(s, m) for s in range(S) for m in range(M)]
     n_base = len(cells) if ratio else 0
@@ -143,7 +165,22 @@ def main(argv: list[str] | None = None) -> int:
             venv.close()
             p.error(f"--inputs: unknown observation names {unknown} (the spec has {names})")
         inputs = sorted(names.index(x) for x in want)
-    raw_dim = obs_dim + max(a.phase_basis, 0)
+    want_prod = [x.strip() for x in a.phase_products.split(",") if x.strip()]
+    from .policy import DERIVED
+
+    ext_names = list(names) + list(DERIVED)
+    bad_prod = [x for x in want_prod if x not in ext_names]
+    if bad_prod or (want_prod and a.phase_basis <= 0):
+        venv.close()
+        p.error(f"--phase-products: unknown observation names {bad_prod} (the spec has {names}, and {list(DERIVED)} are derived)" if bad_prod else "--phase-products needs --phase-basis > 0")
+    products = [ext_names.index(x) for x in want_prod]
+    want_hp = [x.strip() for x in a.highpass.split(",") if x.strip()]
+    bad_hp = [x for x in want_hp if x not in names]
+    if bad_hp or not a.highpass_tau_s > 0:
+        venv.close()
+        p.error(f"--highpass: unknown observation names {bad_hp} (the spec has {names})" if bad_hp else "--highpass-tau-s must be > 0")
+    highpass = [names.index(x) for x in want_hp]
+    raw_dim = obs_dim + max(a.phase_basis, 0) * (1 + len(products)) + len(highpass)
     feat_dim = raw_dim + (1 if a.phase_basis > 0 else 0)
     W = np.zeros((3, feat_dim))
     in_mask = np.ones(feat_dim)
@@ -156,10 +193,10 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     t0 = time.perf_counter()
     meta = {"algorithm": "ARS V2-t (numpy)", "objective": a.objective, "directions": K, "top": top, "step_size": a.step_size, "noise": a.noise,
-            "rollout_seeds": M, "phase_basis": a.phase_basis, "channels": channels, "inputs": [names[i] for i in inputs] if names else inputs, "train_scenarios": train, "eval_seeds": eval_seeds, "seed": a.seed}
+            "rollout_seeds": M, "cells_per_direction": C, "phase_basis": a.phase_basis, "phase_products": want_prod, "highpass": want_hp, "highpass_tau_s": a.highpass_tau_s, "channels": channels, "inputs": [names[i] for i in inputs] if names else inputs, "train_scenarios": train, "eval_seeds": eval_seeds, "seed": a.seed}
 
     def policy(W_, mean, std):
-        return LinearPolicy(W_, mean, std, meta, phase_basis=a.phase_basis)
+        return LinearPolicy(W_, mean, std, meta, phase_basis=a.phase_basis, phase_products=products, highpass=highpass, highpass_tau_s=a.highpass_tau_s)
 
     def on_term(signum, frame):
         raise KeyboardInterrupt
@@ -171,8 +208,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         # The baseline (the zero policy) on the fixed evaluation seeds; its states start the
         # normalisation.
+        inputs0 = policy(np.zeros((3, feat_dim)), np.zeros(raw_dim), np.ones(raw_dim))
+
         def zero(o):
-            stats.push(raw_features(o, a.phase_basis))
+            stats.push(inputs0.raw(o))
             return np.zeros((venv.num_envs, 3))
 
         eps = run_episodes(venv, zero, [0] * (n_pert + n_base) + eval_seeds)
@@ -201,23 +240,33 @@ def main(argv: list[str] | None = None) -> int:
             Ws = np.concatenate([W[None] + a.noise * sign_of[:, None, None] * delta[dirs_idx], np.zeros((n_base, 3, feat_dim)), np.repeat(W[None], n_ev, axis=0)])
             seeds = [int(x) for x in rng.integers(0, 2**62, size=S * M)]
             ep_seeds = [seeds[s * M + m] for _, _, s, m in layout] + seeds[:n_base] + eval_seeds
-            feats = LinearPolicy(W, mean, std, phase_basis=a.phase_basis)
+            feats = policy(W, mean, std)  # a fresh high-pass state for this batch of episodes
             seen = []
 
             def act(o):
-                seen.append(o[:n_pert])
-                return np.clip(np.einsum("nij,nj->ni", Ws, feats.features(o)), -1.0, 1.0)
+                raw = feats.raw(o)
+                seen.append(raw[:n_pert])
+                return np.clip(np.einsum("nij,nj->ni", Ws, feats.normalised(raw)), -1.0, 1.0)
 
             eps = run_episodes(venv, act, ep_seeds)
-            for o in seen:
-                stats.push(raw_features(o, a.phase_basis))
+            for raw in seen:
+                stats.push(raw)
             rms = np.array([e.metrics()["rms_vertical_error_cm"] for e in eps])
             term = np.array([e.terminated for e in eps], dtype=float)
             base_iter = rms[n_pert:n_pert + n_base][cell_of] if ratio else None
             base_term_iter = term[n_pert:n_pert + n_base][cell_of] if ratio else None
             cost, keep = episode_cost(rms[:n_pert], term[:n_pert], base_iter, base_term_iter)
-            keep = keep.reshape(K, 2, S * M)
-            r = -(cost.reshape(K, 2, S * M) * keep).sum(axis=2) / keep.sum(axis=2)  # (K, 2): +, -
+            keep = keep.reshape(K, 2, C)
+            # A direction whose cells were all left out (the baseline terminated there) gets
+            # no difference.
+            r = -(cost.reshape(K, 2, C) * keep).sum(axis=2) / np.maximum(keep.sum(axis=2), 1)  # (K, 2): +, -
+            # Rewards centred on the mean of the directions run on the same cells: with
+            # fewer cells per direction than cells, the scenarios' own differences would
+            # otherwise decide the ranking and the scale (a constant shift with all cells).
+            rc = r.copy()
+            if C < n_cells:
+                for g in range(int(dir_group.max()) + 1):
+                    rc[dir_group == g] -= r[dir_group == g].mean()
             ev_rms = rms[n_pert + n_base:]
             c_ev, _ = episode_cost(ev_rms, term[n_pert + n_base:], base_eval_rms if ratio else None)
             cur = float(c_ev[eval_keep].mean())
@@ -227,11 +276,13 @@ def main(argv: list[str] | None = None) -> int:
                 best = (cur, W.copy(), mean, std, it, cur_cm)
                 meta.update(policy_rms_cm=cur_cm, policy_score=cur, iterations=it, best_iteration=it, elapsed_s=time.perf_counter() - t0)
                 _save(policy(W, mean, std), out)
-            order = np.argsort(-np.maximum(r[:, 0], r[:, 1]))[:top]
-            sigma = r[order].std() + 1e-12
+            order = np.argsort(-np.maximum(rc[:, 0], rc[:, 1]))[:top]
+            sigma = rc[order].std() + 1e-12
             W = W + (a.step_size / (top * sigma)) * np.einsum("k,kij->ij", r[order, 0] - r[order, 1], delta[order])
-            history.append({"iteration": it, "score": cur, "rms_cm": cur_cm, "best_direction_score": float(-r.max()), "elapsed_s": time.perf_counter() - t0})
-            print(f"iteration {it:4d}: policy {cur:.4f} {unit} ({cur_cm:.4f} cm) on fixed seeds (baseline {base_score:.4f}, best {best[0]:.4f}){' *saved' if improved else ''}, best direction {-r.max():.4f}, {time.perf_counter() - t0:6.1f} s", file=sys.stderr)
+            ran = keep.any(axis=(1, 2))
+            best_dir = float(-r[ran].max()) if ran.any() else float("nan")
+            history.append({"iteration": it, "score": cur, "rms_cm": cur_cm, "best_direction_score": best_dir, "elapsed_s": time.perf_counter() - t0})
+            print(f"iteration {it:4d}: policy {cur:.4f} {unit} ({cur_cm:.4f} cm) on fixed seeds (baseline {base_score:.4f}, best {best[0]:.4f}){' *saved' if improved else ''}, best direction {best_dir:.4f}, {time.perf_counter() - t0:6.1f} s", file=sys.stderr)
     except KeyboardInterrupt:
         stop = "interrupted"
         print("interrupted: the best policy so far is saved", file=sys.stderr)

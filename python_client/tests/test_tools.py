@@ -78,6 +78,35 @@ def test_phase_basis_policy_round_trips_and_is_a_feed_forward_of_progress(tmp_pa
         LinearPolicy(np.zeros((3, 37)), np.zeros(37 + nb), np.ones(37 + nb), phase_basis=nb)
 
 
+def test_phase_products_scale_a_bump_by_an_observation(tmp_path):
+    nb, prod = 6, [21, 22, 23]  # the reference piston velocities
+    dim = 37 + nb * (1 + len(prod))
+    W = np.zeros((3, dim + 1))
+    W[0, 37 + nb + 2 * len(prod) + 1] = 0.5  # bump 2 times ld_arm, on the normal offset
+    p = LinearPolicy(W, np.zeros(dim), np.ones(dim), {}, phase_basis=nb, phase_products=prod)
+    p.save(tmp_path / "p.npz")
+    q = load_policy(str(tmp_path / "p.npz"))
+    assert q.phase_products == tuple(prod) and q.obs_dim == 37
+    o = np.zeros((3, 37), dtype=np.float32)
+    o[:, 35] = 2 / 5  # at bump 2's centre
+    o[:, 22] = [0.0, 0.2, -0.4]
+    assert np.allclose(q(o)[:, 0], 0.5 * o[:, 22]) and np.all(q(o)[:, 1:] == 0.0)
+    o[:, 35] = 1.0  # far from bump 2: a small fraction of it
+    assert np.all(np.abs(q(o)[:, 0]) < 0.5 * 0.4 * np.exp(-0.5 * 3**2) * 1.01)
+    with pytest.raises(ValueError, match="phase basis"):
+        LinearPolicy(np.zeros((3, 37)), np.zeros(37), np.ones(37), phase_products=[21])
+    # Index 37 is the first derived value: the direction of the reference piston
+    # velocities, which does not scale with the speed and fades out at rest.
+    W = np.zeros((3, 37 + 2 * nb + 1))
+    W[0, 37 + nb + 2] = 1.0  # bump 2 times ld_dir_boom
+    d = LinearPolicy(W, np.zeros(37 + 2 * nb), np.ones(37 + 2 * nb), {}, phase_basis=nb, phase_products=[37])
+    o = np.zeros((3, 37), dtype=np.float32)
+    o[:, 35] = 2 / 5
+    o[:, 21:24] = [[0.3, 0.4, 0.0], [0.03, 0.04, 0.0], [0.0, 0.0, 0.0]]
+    a = d(o)[:, 0]
+    assert np.isclose(a[0], 0.3 / np.hypot(0.5, 0.02), atol=1e-6) and np.isclose(a[1], 0.03 / np.hypot(0.05, 0.02), atol=1e-6) and a[2] == 0.0
+
+
 def test_ratio_objective_counts_every_episode_equally_and_skips_baseline_failures():
     rms = np.array([1.0, 10.0, 0.5, 3.0])
     base = np.array([2.0, 20.0, 0.5, 30.0])
@@ -157,3 +186,64 @@ def test_validation_scenarios_share_nothing_with_the_held_out_set():
     assert not {sc.name_of(v) for v in val} & {sc.name_of(h) for h in held}
     # The validation rows that are not held out are the paper's training grid, as in compare.
     assert [s for s, h in sc.VALIDATION_SCENARIOS if not h] == [s for s, h in sc.COMPARE_SCENARIOS if not h]
+
+
+def test_directions_share_the_cells_out_evenly():
+    cells, group = train_residual.direction_cells(96, 1, 6)
+    assert cells.shape == (96, 1)
+    assert np.bincount(cells.ravel(), minlength=6).tolist() == [16] * 6
+    assert np.array_equal(group, cells[:, 0])  # one group per cell
+    cells, group = train_residual.direction_cells(48, 2, 6)
+    assert np.bincount(cells.ravel(), minlength=6).tolist() == [16] * 6
+    assert len(set(group.tolist())) == 3 and all(len(set(r)) == 2 for r in cells.tolist())
+    cells, group = train_residual.direction_cells(16, 6, 6)  # every direction on every cell
+    assert all(sorted(r) == list(range(6)) for r in cells.tolist()) and not group.any()
+
+
+def test_train_residual_with_one_cell_per_direction(server, tmp_path):
+    scen = tmp_path / "train.json"
+    scen.write_text(json.dumps(["free-0", "free-p30"]))
+    out = tmp_path / "pol.npz"
+    rc = train_residual.main([
+        "--endpoint", server.endpoint, "--server-id", server.server_id, "--scenarios", str(scen),
+        "--iterations", "4", "--directions", "8", "--cells-per-direction", "1", "--eval-seeds", "1", "--out", str(out),
+    ])
+    assert rc == 0
+    pol = LinearPolicy.load(out)
+    assert pol.meta["cells_per_direction"] == 1
+    # Fixed seeds and no randomisation: the first updates find an improvement.
+    assert pol.meta["best_iteration"] >= 1 and pol.meta["policy_score"] < pol.meta["baseline_score"]
+    with pytest.raises(SystemExit):
+        train_residual.main(["--endpoint", server.endpoint, "--server-id", server.server_id, "--scenarios", str(scen),
+                             "--iterations", "1", "--cells-per-direction", "3", "--out", str(out)])
+
+
+def test_highpass_inputs_keep_the_swing_and_drop_the_level(tmp_path):
+    from excavator_gym.policy import HighPass
+
+    hp = HighPass([26], tau_s=0.5)
+    t = np.arange(900) * 0.01
+    o = np.zeros((900, 2, 37))
+    o[:, :, 35] = np.minimum(t / 8.0, 1.0)[:, None]
+    o[:, 0, 26] = 2.0 + 0.1 * np.sin(2 * np.pi * 4.0 * t)  # a level and a 4 Hz swing
+    o[:, 1, 26] = 0.5 + 0.1 * np.sin(2 * np.pi * 4.0 * t)  # another level, the same swing
+    out = np.array([hp(o[k]) for k in range(900)])[:, :, 0]
+    assert np.all(out[0] == 0.0)  # an episode's first observation: no swing yet
+    late = out[300:]
+    assert np.allclose(late[:, 0], late[:, 1], atol=1e-9)  # the level is gone
+    # The gain at 4 Hz is the filter's, (1 - z^-1) / (1 - (1 - alpha) z^-1) with alpha =
+    # dt / tau (1.0076: a high-pass at 0.32 Hz passes the swing whole).
+    z = np.exp(-1j * 2 * np.pi * 4.0 * 0.01)
+    gain = abs((1 - z) / (1 - (1 - 0.02) * z))
+    assert abs(late[:, 0].std() / (0.1 / np.sqrt(2)) - gain) < 1e-3
+    # A new episode (progress back to 0) restarts the row.
+    assert np.all(hp(o[0]) == 0.0)
+    # Saved and loaded with the policy; the policy's output follows the swing.
+    W = np.zeros((3, 37 + 1))
+    W[0, 37] = 1.0
+    p = LinearPolicy(W[:, :38], np.zeros(38), np.ones(38), {}, highpass=[26], highpass_tau_s=0.5)
+    p.save(tmp_path / "hp.npz")
+    q = load_policy(str(tmp_path / "hp.npz"))
+    assert q.highpass == (26,) and q.highpass_tau_s == 0.5 and q.obs_dim == 37
+    a = np.array([q(o[k])[:, 0] for k in range(900)])
+    assert np.allclose(a, np.clip(out, -1, 1), atol=1e-6)
