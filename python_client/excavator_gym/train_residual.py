@@ -8,10 +8,15 @@ scenario with ``W + nu * delta`` and ``W - nu * delta`` in one ``ExcavatorVector
 rollouts are sub-environments of one batched request per step), and moves ``W`` along
 the best ``--top`` directions. The policy (:class:`~excavator_gym.policy.LinearPolicy`)
 is linear in the observations and, with ``--phase-basis N``, in N Gaussian bumps of the
-stroke's progress and a bias, all normalised by running statistics (ARS V2): the bumps
-let a linear policy learn a feed-forward correction by phase of the stroke (most of
-TDCSA-ISS's error comes at the start of the stroke and at its stop, and feedback of the
-measured error through the reference makes it worse; see the README).
+stroke's progress and a bias, and (``--highpass``, by default the joint velocities and
+pressures) observations less their 0.5 s moving average, all normalised by running
+statistics (ARS V2). The bumps let a linear policy learn a feed-forward correction by
+phase of the stroke (TDCSA-ISS's start transient and its stop; feedback of the measured
+error through the reference makes things worse, see the README). The high-passed inputs
+let it damp the 3-6 Hz oscillation of the stroke, which is most of what remains once the
+start is corrected: a single-scenario policy learns that from the raw pressures and
+velocities, but their levels (the load's, the line's) differ from one scenario to the
+next, so the same weights put a different offset on each; their swing does not.
 
 The objective (``--objective ratio``, the default) is the mean over the iteration's
 episodes of the policy's RMS vertical error divided by TDCSA-ISS's on the same scenario
@@ -50,6 +55,14 @@ from .cli import add_connection_args, connection_kwargs
 from .policy import LinearPolicy
 from .rollout import episode_cost, run_episodes
 from .vector import ExcavatorVectorEnv
+
+
+#: The default ``--highpass`` inputs: joint velocities and pressures, whose swing a damping
+#: feedback needs and whose level (the load's, the line's) differs between scenarios.
+#: Chosen on ``compare --scenarios validation`` (10-minute runs: 0.495 -> 0.254 cm held
+#: out there, against 0.318 cm without them and 0.293 cm with the commands and piston
+#: errors added).
+DEFAULT_HIGHPASS = ("qd_boom", "qd_arm", "qd_bucket", "p_pump1", "p_pump2", "p_head_boom", "p_head_arm", "p_head_bucket", "p_rod_boom", "p_rod_arm", "p_rod_bucket")
 
 
 class RunningStats:
@@ -119,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--objective", choices=("ratio", "cm"), default="ratio", help="ratio: mean over episodes of the policy's RMS over the baseline's on the same scenario and seed (the baseline runs on each iteration's seeds too); cm: mean RMS in cm (dominated by the hardest parameter draws)")
     p.add_argument("--phase-basis", type=int, default=20, help="Gaussian bumps of the stroke's progress (and a bias) added to the linear policy's inputs; 0: none")
     p.add_argument("--phase-products", default="", help="comma-separated observation names (e.g. q_boom, or ld_dir_boom: the direction of the reference piston velocities, see policy.DERIVED) multiplied by each progress bump and added to the inputs: a feed-forward by phase that scales with them; empty: none")
-    p.add_argument("--highpass", default="", help="comma-separated observation names (e.g. qd_arm,p_head_boom) added to the inputs less their moving average (policy.HighPass): their swing without their level, which differs with the line, load and soil; empty: none")
+    p.add_argument("--highpass", default=",".join(DEFAULT_HIGHPASS), help="comma-separated observation names (e.g. qd_arm,p_head_boom) added to the inputs less their moving average (policy.HighPass): their swing without their level, which differs with the line, load and soil; empty string: none; default: joint velocities and pressures)")
     p.add_argument("--highpass-tau-s", type=float, default=0.5, help="time constant of --highpass's moving average, s")
     p.add_argument("--channels", default="0,1,2", help="residual elements the policy drives (0 normal offset, 1 tangent offset, 2 attack angle); the others stay zero")
     p.add_argument("--inputs", default="all", help="observations the policy reads: 'all' or comma-separated names of the spec's observation fields (q_boom, qd_arm, vertical_error, ...); the weights of the others stay zero (fewer weights: a better gradient estimate per iteration)")

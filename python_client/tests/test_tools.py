@@ -124,10 +124,13 @@ def test_train_residual_beats_the_baseline_on_its_training_scenario(server, tmp_
     out = tmp_path / "pol.npz"
     rc = train_residual.main([
         "--endpoint", server.endpoint, "--server-id", server.server_id, "--scenarios", str(scen),
-        "--iterations", "6", "--directions", "6", "--top", "3", "--out", str(out),
+        "--iterations", "12", "--directions", "6", "--top", "3", "--out", str(out),
     ])
     assert rc == 0
     pol = load_policy(str(out))
+    # The default recipe: progress bumps and the high-passed velocities and pressures (its
+    # first updates are worse here; the 8th is the first better one).
+    assert pol.phase_basis == 20 and len(pol.highpass) == len(train_residual.DEFAULT_HIGHPASS) == 11
     assert pol.meta["policy_rms_cm"] < pol.meta["baseline_rms_cm"]
     # Checked independently by compare on the training scenario, fixed seeds.
     rows = cmp.compare(pol, [("free-0", False)], [0], endpoint=server.endpoint, server_id=[server.server_id])
@@ -141,7 +144,7 @@ def test_train_residual_channels_and_inputs_restrict_the_weights(server, tmp_pat
     out = tmp_path / "pol.npz"
     conn = ["--endpoint", server.endpoint, "--server-id", server.server_id, "--scenarios", str(scen)]
     rc = train_residual.main(conn + ["--iterations", "4", "--directions", "4", "--phase-basis", "5", "--channels", "0",
-                                     "--inputs", "q_boom,vertical_error", "--eval-seeds", "1", "--out", str(out)])
+                                     "--inputs", "q_boom,vertical_error", "--highpass", "", "--eval-seeds", "1", "--out", str(out)])
     assert rc == 0
     last = LinearPolicy.load(out)
     assert last.W.shape == (3, 37 + 5 + 1) and last.phase_basis == 5
@@ -206,7 +209,7 @@ def test_train_residual_with_one_cell_per_direction(server, tmp_path):
     out = tmp_path / "pol.npz"
     rc = train_residual.main([
         "--endpoint", server.endpoint, "--server-id", server.server_id, "--scenarios", str(scen),
-        "--iterations", "4", "--directions", "8", "--cells-per-direction", "1", "--eval-seeds", "1", "--out", str(out),
+        "--iterations", "4", "--directions", "8", "--cells-per-direction", "1", "--highpass", "", "--eval-seeds", "1", "--out", str(out),
     ])
     assert rc == 0
     pol = LinearPolicy.load(out)
