@@ -20,9 +20,8 @@ import numpy as np
 
 from excavator_gym import scenarios as sc
 from excavator_gym.cli import add_connection_args, connection_kwargs
+from excavator_gym.compare import paired_episodes
 from excavator_gym.policy import load_policy
-from excavator_gym.rollout import run_episodes
-from excavator_gym.vector import ExcavatorVectorEnv
 
 PHASES = ((0, 200), (200, 800), (800, 900))  # control steps of 10 ms
 BANDS = ((0.0, 0.5), (0.5, 1.5), (1.5, 3.0), (3.0, 6.0), (6.0, 51.0))  # Hz
@@ -36,20 +35,10 @@ def main() -> None:
     a = p.parse_args()
     pol = load_policy(a.policy)
     scen = [s for s, _ in (sc.VALIDATION_SCENARIOS if a.scenarios == "validation" else sc.COMPARE_SCENARIOS)]
-    n = len(scen)
-    venv = ExcavatorVectorEnv(2 * n, mode="residual", scenario=scen * 2, **connection_kwargs(a))
-    try:
-        def act(o):
-            out = np.zeros((2 * n, 3), dtype=np.float32)
-            out[n:] = pol(o[n:])
-            return out
-
-        eps = run_episodes(venv, act, [0] * (2 * n))
-    finally:
-        venv.close()
+    base, learned = paired_episodes(pol, scen, [0] * len(scen), **connection_kwargs(a))
     print(f"{'scenario':22s} who  RMS cm | start stroke stop (cm^2) | stroke bands {' '.join(f'{lo:g}-{hi:g}' for lo, hi in BANDS)} Hz | stroke mean cm")
     for k, s in enumerate(scen):
-        for who, e in (("B", eps[k]), ("P", eps[n + k])):
+        for who, e in (("B", base[k]), ("P", learned[k])):
             x = e.vertical_error_m * 100.0
             shares = [np.sum(x[lo:hi] ** 2) / len(x) for lo, hi in PHASES]
             y = x[200:800]

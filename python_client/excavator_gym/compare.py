@@ -32,29 +32,37 @@ import numpy as np
 from . import scenarios as sc
 from .cli import add_connection_args, connection_kwargs
 from .policy import load_policy
-from .rollout import run_episodes
+from .rollout import Episode, run_episodes
 from .vector import ExcavatorVectorEnv
 
 METRICS = ("max_abs_vertical_error_cm", "rms_vertical_error_cm", "mean_vertical_error_cm")
 
 
-def compare(policy, scenarios: list[tuple[sc.Scenario, bool]], seeds: list[int], **conn) -> list[dict]:
-    """One row per (scenario, seed, controller) with the episode's metrics."""
-    runs = [(s, held, seed) for s, held in scenarios for seed in seeds]
-    n = len(runs)
-    venv = ExcavatorVectorEnv(2 * n, mode="residual", scenario=[s for s, _, _ in runs] * 2, **conn)
+def paired_episodes(policy, scenarios: list[sc.Scenario], seeds: list[int], **conn) -> tuple[list[Episode], list[Episode]]:
+    """The baseline's (the zero residual) and the policy's episodes, one each per
+    (scenario, seed) in that order, stepped together in one vector env with the same
+    episode seeds."""
+    n = len(scenarios)
+    venv = ExcavatorVectorEnv(2 * n, mode="residual", scenario=list(scenarios) * 2, **conn)
     try:
         def act(obs):
             a = np.zeros((2 * n, 3), dtype=np.float32)
             a[n:] = np.asarray(policy(obs[n:]), dtype=np.float32).reshape(n, 3)
             return a
 
-        eps = run_episodes(venv, act, [seed for _, _, seed in runs] * 2)
+        eps = run_episodes(venv, act, list(seeds) * 2)
     finally:
         venv.close()
+    return eps[:n], eps[n:]
+
+
+def compare(policy, scenarios: list[tuple[sc.Scenario, bool]], seeds: list[int], **conn) -> list[dict]:
+    """One row per (scenario, seed, controller) with the episode's metrics."""
+    runs = [(s, held, seed) for s, held in scenarios for seed in seeds]
+    base, pol = paired_episodes(policy, [s for s, _, _ in runs], [seed for _, _, seed in runs], **conn)
     rows = []
     for k, (s, held, seed) in enumerate(runs):
-        for who, ep in (("tdcsa-iss", eps[k]), ("policy", eps[n + k])):
+        for who, ep in (("tdcsa-iss", base[k]), ("policy", pol[k])):
             rows.append({"scenario": sc.name_of(s), "held_out": held, "seed": seed, "controller": who, **ep.metrics()})
     return rows
 

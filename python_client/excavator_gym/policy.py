@@ -51,6 +51,12 @@ def phase_features(progress: np.ndarray, n: int) -> np.ndarray:
     return np.concatenate([np.exp(-0.5 * ((p - c) / w) ** 2), np.ones_like(p)], axis=-1)
 
 
+def input_dim(obs_dim: int, phase_basis: int, n_products: int = 0, n_highpass: int = 0) -> int:
+    """Length of a :class:`LinearPolicy`'s inputs before the bias: the observation, the
+    bumps, the bumps' products and the high-passed observations."""
+    return obs_dim + max(phase_basis, 0) * (1 + n_products) + n_highpass
+
+
 def raw_features(obs: np.ndarray, phase_basis: int, products: tuple[int, ...] | list[int] = ()) -> np.ndarray:
     """The observations followed by ``phase_basis`` Gaussian bumps of their progress
     element (:func:`phase_features` without its constant), then each bump times each of
@@ -108,8 +114,9 @@ class LinearPolicy:
     episodes stepped together), and then a constant 1.
 
     Attributes:
-        W: ``(3, obs_dim)`` weights; ``(3, obs_dim + phase_basis + 1)`` with a phase basis.
-        mean, std: input normalisation, ``(obs_dim + phase_basis,)`` each.
+        W: ``(3, d)`` weights, ``d`` = :func:`input_dim` (plus 1, the bias, with a phase
+            basis).
+        mean, std: input normalisation, ``(input_dim,)`` each.
         phase_basis: number of progress bumps (0: none, and no bias column).
         phase_products: observation indices multiplied by each bump (empty: none).
         highpass, highpass_tau_s: observation indices fed through a :class:`HighPass`, and
@@ -143,7 +150,7 @@ class LinearPolicy:
 
     @property
     def obs_dim(self) -> int:
-        return self.mean.size - self.phase_basis * (1 + len(self.phase_products)) - len(self.highpass)
+        return self.mean.size - input_dim(0, self.phase_basis, len(self.phase_products), len(self.highpass))
 
     def raw(self, obs: np.ndarray) -> np.ndarray:
         """The inputs before normalisation (advances the high-pass state)."""

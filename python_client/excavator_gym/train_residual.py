@@ -52,7 +52,7 @@ import numpy as np
 
 from . import scenarios as sc
 from .cli import add_connection_args, connection_kwargs
-from .policy import LinearPolicy
+from .policy import DERIVED, LinearPolicy, input_dim
 from .rollout import episode_cost, run_episodes
 from .vector import ExcavatorVectorEnv
 
@@ -179,8 +179,6 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--inputs: unknown observation names {unknown} (the spec has {names})")
         inputs = sorted(names.index(x) for x in want)
     want_prod = [x.strip() for x in a.phase_products.split(",") if x.strip()]
-    from .policy import DERIVED
-
     ext_names = list(names) + list(DERIVED)
     bad_prod = [x for x in want_prod if x not in ext_names]
     if bad_prod or (want_prod and a.phase_basis <= 0):
@@ -193,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         venv.close()
         p.error(f"--highpass: unknown observation names {bad_hp} (the spec has {names})" if bad_hp else "--highpass-tau-s must be > 0")
     highpass = [names.index(x) for x in want_hp]
-    raw_dim = obs_dim + max(a.phase_basis, 0) * (1 + len(products)) + len(highpass)
+    raw_dim = input_dim(obs_dim, a.phase_basis, len(products), len(highpass))
     feat_dim = raw_dim + (1 if a.phase_basis > 0 else 0)
     W = np.zeros((3, feat_dim))
     in_mask = np.ones(feat_dim)

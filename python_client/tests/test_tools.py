@@ -244,7 +244,7 @@ def test_highpass_inputs_keep_the_swing_and_drop_the_level(tmp_path):
     # Saved and loaded with the policy; the policy's output follows the swing.
     W = np.zeros((3, 37 + 1))
     W[0, 37] = 1.0
-    p = LinearPolicy(W[:, :38], np.zeros(38), np.ones(38), {}, highpass=[26], highpass_tau_s=0.5)
+    p = LinearPolicy(W, np.zeros(38), np.ones(38), {}, highpass=[26], highpass_tau_s=0.5)
     p.save(tmp_path / "hp.npz")
     q = load_policy(str(tmp_path / "hp.npz"))
     assert q.highpass == (26,) and q.highpass_tau_s == 0.5 and q.obs_dim == 37
