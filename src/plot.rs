@@ -1,6 +1,5 @@
 //! SVG plots of simulation results (plotters, SVG backend).
 
-use crate::simulate::Row;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -74,69 +73,24 @@ fn panel<S: AsRef<str>>(
     Ok(())
 }
 
-/// Joint angles, piston displacements, pressures and spool positions over time.
-pub fn simulation(rows: &[Row], path: &Path) -> Result<(), String> {
-    if rows.is_empty() {
+/// Untitled panels stacked in a `size` (width, height in px) canvas, sharing the x
+/// series `t` (the open-loop simulation's figure).
+pub fn stacked(
+    path: &Path,
+    size: (u32, u32),
+    x_label: &str,
+    t: &[f64],
+    panels: &[Panel<'_>],
+) -> Result<(), String> {
+    if t.is_empty() || panels.is_empty() {
         return Err("nothing to plot".into());
     }
-    let root = SVGBackend::new(path, (1000, 1100)).into_drawing_area();
+    let root = SVGBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let panels = root.split_evenly((4, 1));
-    let t: Vec<f64> = rows.iter().map(|r| r.t).collect();
-    let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
-    panel(
-        &panels[0],
-        "Joint angles",
-        "t [s]",
-        "deg",
-        &t,
-        &[
-            ("boom", col(&|r| r.q_deg[0])),
-            ("arm", col(&|r| r.q_deg[1])),
-            ("bucket", col(&|r| r.q_deg[2])),
-        ],
-    )?;
-    panel(
-        &panels[1],
-        "Piston displacements",
-        "t [s]",
-        "m",
-        &t,
-        &[
-            ("boom", col(&|r| r.piston[0])),
-            ("arm", col(&|r| r.piston[1])),
-            ("bucket", col(&|r| r.piston[2])),
-        ],
-    )?;
-    panel(
-        &panels[2],
-        "Pressures",
-        "t [s]",
-        "bar",
-        &t,
-        &[
-            ("pump 1", col(&|r| r.p_pump[0] * 1e-5)),
-            ("pump 2", col(&|r| r.p_pump[1] * 1e-5)),
-            ("boom head", col(&|r| r.p_head[0] * 1e-5)),
-            ("arm head", col(&|r| r.p_head[1] * 1e-5)),
-            ("bucket head", col(&|r| r.p_head[2] * 1e-5)),
-        ],
-    )?;
-    panel(
-        &panels[3],
-        "Main spool positions and valve commands",
-        "t [s]",
-        "fraction of stroke",
-        &t,
-        &[
-            ("spool boom", col(&|r| r.spool[0])),
-            ("spool arm", col(&|r| r.spool[1])),
-            ("spool bucket", col(&|r| r.spool[2])),
-            ("u boom", col(&|r| r.u[0])),
-            ("u arm", col(&|r| r.u[1])),
-            ("u bucket", col(&|r| r.u[2])),
-        ],
-    )?;
+    let areas = root.split_evenly((panels.len(), 1));
+    for (area, (title, y, series)) in areas.iter().zip(panels) {
+        panel(area, title, x_label, y, t, series)?;
+    }
     root.present().map_err(|e| e.to_string())?;
     Ok(())
 }

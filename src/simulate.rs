@@ -265,7 +265,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     w.flush().map_err(|e| e.to_string())?;
     eprintln!("wrote {} rows to {}", rows.len(), args.out.display());
     if let Some(path) = &args.plot {
-        crate::plot::simulation(&rows, path)?;
+        plot(&rows, path)?;
         eprintln!("wrote plot to {}", path.display());
     }
     if args.summary {
@@ -319,4 +319,54 @@ pub fn summary(rows: &[Row]) -> String {
         start = end;
     }
     out
+}
+
+/// Joint angles, piston displacements, pressures and spool positions over time, as SVG.
+fn plot(rows: &[Row], path: &Path) -> Result<(), String> {
+    let t: Vec<f64> = rows.iter().map(|r| r.t).collect();
+    let col = |name: &str, f: &dyn Fn(&Row) -> f64| (name.to_owned(), rows.iter().map(f).collect());
+    let panels: [crate::plot::Panel; 4] = [
+        (
+            "Joint angles",
+            "deg",
+            vec![
+                col("boom", &|r| r.q_deg[0]),
+                col("arm", &|r| r.q_deg[1]),
+                col("bucket", &|r| r.q_deg[2]),
+            ],
+        ),
+        (
+            "Piston displacements",
+            "m",
+            vec![
+                col("boom", &|r| r.piston[0]),
+                col("arm", &|r| r.piston[1]),
+                col("bucket", &|r| r.piston[2]),
+            ],
+        ),
+        (
+            "Pressures",
+            "bar",
+            vec![
+                col("pump 1", &|r| r.p_pump[0] * 1e-5),
+                col("pump 2", &|r| r.p_pump[1] * 1e-5),
+                col("boom head", &|r| r.p_head[0] * 1e-5),
+                col("arm head", &|r| r.p_head[1] * 1e-5),
+                col("bucket head", &|r| r.p_head[2] * 1e-5),
+            ],
+        ),
+        (
+            "Main spool positions and valve commands",
+            "fraction of stroke",
+            vec![
+                col("spool boom", &|r| r.spool[0]),
+                col("spool arm", &|r| r.spool[1]),
+                col("spool bucket", &|r| r.spool[2]),
+                col("u boom", &|r| r.u[0]),
+                col("u arm", &|r| r.u[1]),
+                col("u bucket", &|r| r.u[2]),
+            ],
+        ),
+    ];
+    crate::plot::stacked(path, (1000, 1100), "t [s]", &t, &panels)
 }

@@ -7,8 +7,16 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_excavator"))
 }
 
+/// A path in a folder of the calling test's own: libtest names each test's thread after
+/// the test, and tests run in parallel, so no two tests share a file.
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("excavator-cli-{}", std::process::id()));
+    let test = std::thread::current()
+        .name()
+        .unwrap_or("main")
+        .replace("::", "-");
+    let d = std::env::temp_dir()
+        .join(format!("excavator-cli-{}", std::process::id()))
+        .join(test);
     std::fs::create_dir_all(&d).unwrap();
     d.join(name)
 }

@@ -13,10 +13,29 @@ fn parse(v: &str) -> (u32, u32) {
     (it.next().unwrap(), it.next().unwrap_or(0))
 }
 
+/// The host's target triple, as `rustc -vV` prints it.
+fn host_triple() -> String {
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+    let out = Command::new(rustc)
+        .arg("-vV")
+        .output()
+        .expect("rustc -vV runs");
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("host: ").map(str::to_owned))
+        .expect("rustc -vV names the host")
+}
+
 #[test]
 fn rust_version_is_the_highest_of_the_locked_dependencies_and_our_own_floor() {
+    // `--filter-platform` to the host: offline, cargo has only the packages the build
+    // downloaded, which are this platform's. Without it `cargo metadata` wants every
+    // platform's packages of the lock file (android_system_properties and the like) and
+    // fails on a fresh machine whose cache holds only what the build fetched.
     let out = Command::new(env!("CARGO"))
         .args(["metadata", "--format-version", "1", "--locked", "--offline"])
+        .args(["--filter-platform", &host_triple()])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("cargo metadata runs");
