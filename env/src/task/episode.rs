@@ -1,9 +1,13 @@
-//! Episodes of the scraping task: reset and step at 100 Hz, observation, reward,
-//! termination and metrics. The episode owns time, the RNG and the reference; the plant
-//! owns the physics.
+//! Episodes of the scraping task: reset and step at 100 Hz. The episode owns time (the
+//! control step count), the RNG and the reference, and assembles each step from the
+//! observation (`observation.rs`), the reward (`reward.rs`) and the termination
+//! (`termination.rs`); the plant owns the physics.
 
 use super::metrics::{EpisodeMetrics, MetricsAccumulator};
+use super::observation::{observe, ObservationSource};
+pub use super::observation::{Observation, OBSERVATION_LAYOUT, OBS_DIM, PREVIEW_STEPS};
 use super::reference::{RefPoint, Reference, ReferenceError};
+use super::reward::{reward, reward_terms};
 use super::scenario::{Contact, Scenario, ScenarioError};
 use crate::error::{CommandError, ParamError};
 use crate::params::SoilParams;
@@ -38,76 +42,6 @@ pub enum TaskError {
     #[error("the episode has ended; reset it before stepping")]
     EpisodeOver,
 }
-
-/// Number of observation elements.
-pub const OBS_DIM: usize = 37;
-
-/// Steps ahead of the reference preview in the observation.
-pub const PREVIEW_STEPS: [usize; 3] = [1, 5, 10];
-
-/// Centimetres per metre: piston errors, previews and the vertical error are observed in
-/// cm, so that typical values lie within +/-10.
-const CM: f64 = 100.0;
-
-/// Pressures are observed in units of 10 MPa (100 bar): 0-4.5 over the relief range.
-const P_UNIT_PA: f64 = 1e7;
-
-/// Layout of the observation: name, unit, lower bound, upper bound. Values are clipped to
-/// the bounds. Errors are reference minus measurement. Units are chosen so that typical
-/// values lie within about +/-10 without running statistics (cm for piston and tip
-/// errors, 10 MPa for pressures).
-pub const OBSERVATION_LAYOUT: [(&str, &str, f64, f64); OBS_DIM] = [
-    ("q_boom", "rad (resolver)", -3.15, 3.15),
-    ("q_arm", "rad (resolver)", -3.15, 3.15),
-    ("q_bucket", "rad (resolver)", -3.15, 3.15),
-    (
-        "qd_boom",
-        "rad/s (backward difference of resolver angles)",
-        -5.0,
-        5.0,
-    ),
-    ("qd_arm", "rad/s", -5.0, 5.0),
-    ("qd_bucket", "rad/s", -5.0, 5.0),
-    ("e_l_boom", "cm (l_d - l)", -200.0, 200.0),
-    ("e_l_arm", "cm", -200.0, 200.0),
-    ("e_l_bucket", "cm", -200.0, 200.0),
-    ("int_e_l_boom", "cm s (integral of e_l)", -2000.0, 2000.0),
-    ("int_e_l_arm", "cm s", -2000.0, 2000.0),
-    ("int_e_l_bucket", "cm s", -2000.0, 2000.0),
-    ("preview1_boom", "cm (l_d(t + 10 ms) - l)", -200.0, 200.0),
-    ("preview1_arm", "cm", -200.0, 200.0),
-    ("preview1_bucket", "cm", -200.0, 200.0),
-    ("preview5_boom", "cm (l_d(t + 50 ms) - l)", -200.0, 200.0),
-    ("preview5_arm", "cm", -200.0, 200.0),
-    ("preview5_bucket", "cm", -200.0, 200.0),
-    ("preview10_boom", "cm (l_d(t + 100 ms) - l)", -200.0, 200.0),
-    ("preview10_arm", "cm", -200.0, 200.0),
-    ("preview10_bucket", "cm", -200.0, 200.0),
-    ("ld_boom", "m/s (reference piston velocity)", -1.0, 1.0),
-    ("ld_arm", "m/s", -1.0, 1.0),
-    ("ld_bucket", "m/s", -1.0, 1.0),
-    ("p_pump1", "10 MPa", -0.01, 4.5),
-    ("p_pump2", "10 MPa", -0.01, 4.5),
-    ("p_head_boom", "10 MPa", -0.01, 4.5),
-    ("p_head_arm", "10 MPa", -0.01, 4.5),
-    ("p_head_bucket", "10 MPa", -0.01, 4.5),
-    ("p_rod_boom", "10 MPa", -0.01, 4.5),
-    ("p_rod_arm", "10 MPa", -0.01, 4.5),
-    ("p_rod_bucket", "10 MPa", -0.01, 4.5),
-    ("u_prev_boom", "1 (previous command)", -1.0, 1.0),
-    ("u_prev_arm", "1", -1.0, 1.0),
-    ("u_prev_bucket", "1", -1.0, 1.0),
-    ("progress", "1 (t / motion duration, clipped)", 0.0, 1.0),
-    (
-        "vertical_error",
-        "cm (tip above the task line, from resolver angles)",
-        -200.0,
-        200.0,
-    ),
-];
-
-/// An observation vector laid out as [`OBSERVATION_LAYOUT`].
-pub type Observation = [f64; OBS_DIM];
 
 /// Per-step details.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -270,21 +204,17 @@ impl Episode {
         let tip = pins.tip;
         let vertical = self.reference.normal_offset(tip);
         let joint_err = [r.q[0] - q[0], r.q[1] - q[1], r.q[2] - q[2]];
-        let reward_terms = self.reward_terms(vertical, &joint_err, &u);
-        let reward = 1.0 - reward_terms.iter().sum::<f64>();
-        let lim = &self.scenario.limits;
-        let dist = ((tip[0] - r.tip[0]).powi(2) + (tip[1] - r.tip[1]).powi(2)).sqrt();
-        if termination.is_none() && dist > lim.max_tracking_error_m {
-            termination = Some(format!(
-                "tip {dist:.3} m from its reference (limit {} m)",
-                lim.max_tracking_error_m
-            ));
-        }
-        if termination.is_none() && vertical < -lim.max_dig_depth_m {
-            termination = Some(format!(
-                "tip {:.3} m below the task line (limit {} m)",
-                -vertical, lim.max_dig_depth_m
-            ));
+        let reward_terms = reward_terms(
+            &self.scenario.reward,
+            vertical,
+            &joint_err,
+            &u,
+            &self.prev_u,
+        );
+        let reward = reward(&reward_terms);
+        if termination.is_none() {
+            termination =
+                super::termination::termination(&self.scenario.limits, tip, r.tip, vertical);
         }
         self.prev_u = u;
         self.metrics.push(vertical, joint_err, &u, reward);
@@ -309,54 +239,18 @@ impl Episode {
         })
     }
 
-    /// The weighted costs `[vertical, joint, command rate]` of a step, each
-    /// `weight * g(error / scale)` with `g(x) = x^2 / (1 + x^2)`.
-    fn reward_terms(&self, vertical: f64, joint_err: &[f64; 3], u: &[f64; 3]) -> [f64; 3] {
-        let w = &self.scenario.reward;
-        let g = |x: f64| {
-            let x2 = x * x;
-            x2 / (1.0 + x2)
-        };
-        let js = w.joint_scale_deg.to_radians();
-        let du = (0..3)
-            .map(|i| (u[i] - self.prev_u[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        [
-            w.vertical_weight * g(vertical / w.vertical_scale_m),
-            w.joint_weight * joint_err.iter().map(|e| g(e / js)).sum::<f64>() / 3.0,
-            w.command_rate_weight * g(du / w.command_rate_scale),
-        ]
-    }
-
+    /// The observation after the latest step.
     fn observe(&self) -> Observation {
-        let m = &self.meas;
-        let dt = self.plant.control_period();
-        let r = self.reference.at(self.k);
-        let s = self.plant.state();
-        let mut o = [0.0; OBS_DIM];
-        for i in 0..3 {
-            o[i] = m.q[i];
-            o[3 + i] = (m.q[i] - self.prev_meas_q[i]) / dt;
-            o[6 + i] = (r.l[i] - m.piston[i]) * CM;
-            o[9 + i] = self.err_int[i] * CM;
-            for (j, &ahead) in PREVIEW_STEPS.iter().enumerate() {
-                o[12 + 3 * j + i] = (self.reference.at(self.k + ahead).l[i] - m.piston[i]) * CM;
-            }
-            o[21 + i] = r.ld[i];
-            o[26 + i] = m.p_head[i] / P_UNIT_PA;
-            o[29 + i] = m.p_rod[i] / P_UNIT_PA;
-            o[32 + i] = self.prev_u[i];
-        }
-        o[24] = m.p_pump[0] / P_UNIT_PA;
-        o[25] = m.p_pump[1] / P_UNIT_PA;
-        o[35] = (s.time_s / self.scenario.line.duration_s).clamp(0.0, 1.0);
-        let tip = self.plant.front().pins(&m.q).tip;
-        o[36] = self.reference.normal_offset(tip) * CM;
-        for (v, (_, _, lo, hi)) in o.iter_mut().zip(OBSERVATION_LAYOUT.iter()) {
-            *v = v.clamp(*lo, *hi);
-        }
-        o
+        observe(&ObservationSource {
+            plant: &self.plant,
+            reference: &self.reference,
+            k: self.k,
+            meas: &self.meas,
+            prev_meas_q: &self.prev_meas_q,
+            err_int: &self.err_int,
+            prev_u: &self.prev_u,
+            duration_s: self.scenario.line.duration_s,
+        })
     }
 
     /// Metrics of the steps taken so far.

@@ -1,16 +1,22 @@
 //! The paper's straight-line scraping task, apart from the physics (like dm_control):
 //! reference trajectories and inverse kinematics, scenarios, episodes with observation,
 //! reward and termination, and metrics.
+//!
+//! The task owns the reference (`reference.rs`), the observation (`observation.rs`), the
+//! reward (`reward.rs`) and the termination (`termination.rs`); an episode (`episode.rs`)
+//! owns time and the RNG and steps the plant.
 
 pub mod episode;
 pub mod metrics;
+mod observation;
 pub mod reference;
+mod reward;
 pub mod scenario;
+mod termination;
 
-pub use episode::{
-    Episode, Observation, StepInfo, StepResult, TaskError, OBSERVATION_LAYOUT, OBS_DIM,
-};
+pub use episode::{Episode, StepInfo, StepResult, TaskError};
 pub use metrics::{welch_psd, EpisodeMetrics};
+pub use observation::{Observation, OBSERVATION_LAYOUT, OBS_DIM};
 pub use reference::{
     default_attack, default_start, inverse_kinematics, FlowDemand, LineSpec, RefPoint, Reference,
     ReferenceError, PLACEMENTS,
