@@ -427,3 +427,6 @@ impl Paths {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -71,3 +71,6 @@ pub(crate) fn sin_cos_near(base: (f64, f64), q0: f64, q: f64) -> (f64, f64) {
 pub(crate) fn root4_div2(num: [f64; 2], den4: [f64; 2]) -> [f64; 2] {
     div2(num, sqrt2(sqrt2(den4)))
 }
+
+#[cfg(test)]
+mod tests;
