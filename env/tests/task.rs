@@ -277,16 +277,118 @@ fn same_seed_same_episode_other_seed_differs_with_randomisation() {
     assert_ne!(a.2, c.2);
 }
 
-#[test]
-fn observations_stay_within_their_declared_bounds() {
-    let mut s = Scenario::free_space(30.0);
-    s.limits.max_tracking_error_m = 100.0;
-    let (obs, _, _) = roll(&s, 3, 900);
-    for o in &obs {
-        for (v, (name, _, lo, hi)) in o.iter().zip(OBSERVATION_LAYOUT.iter()) {
-            assert!(v.is_finite() && *v >= *lo && *v <= *hi, "{name} = {v}");
+/// The observation recomputed from the episode's public state, element by element as
+/// [`OBSERVATION_LAYOUT`] documents it, before clipping: `prev_q` the measured angles
+/// of the step before, `err_int` the integral of `l_d - l` (m s), `prev_u` the last
+/// command.
+fn documented_observation(
+    ep: &Episode,
+    prev_q: &[f64; 3],
+    err_int: &[f64; 3],
+    prev_u: &[f64; 3],
+) -> [f64; OBS_DIM] {
+    let m = ep.measurement();
+    let dt = ep.plant().control_period();
+    let (rf, k) = (ep.reference(), ep.steps());
+    let r = rf.at(k);
+    let mut o = [0.0; OBS_DIM];
+    for i in 0..3 {
+        o[i] = m.q[i];
+        o[3 + i] = (m.q[i] - prev_q[i]) / dt;
+        o[6 + i] = (r.l[i] - m.piston[i]) * 100.0;
+        o[9 + i] = err_int[i] * 100.0;
+        // Previews 10, 50 and 100 ms ahead.
+        for (j, ahead) in [1, 5, 10].into_iter().enumerate() {
+            o[12 + 3 * j + i] = (rf.at(k + ahead).l[i] - m.piston[i]) * 100.0;
+        }
+        o[21 + i] = r.ld[i];
+        o[26 + i] = m.p_head[i] / 1e7;
+        o[29 + i] = m.p_rod[i] / 1e7;
+        o[32 + i] = prev_u[i];
+    }
+    o[24] = m.p_pump[0] / 1e7;
+    o[25] = m.p_pump[1] / 1e7;
+    o[35] = ep.plant().state().time_s / ep.scenario().line.duration_s;
+    o[36] = rf.normal_offset(ep.plant().front().pins(&m.q).tip) * 100.0;
+    o
+}
+
+/// Steps `ep` with `command(k)` to its end, checking after every step that each element
+/// of the observation is its documented quantity clipped to its bounds; returns how many
+/// times each element was clipped.
+fn check_observations(ep: &mut Episode, command: impl Fn(usize) -> [f64; 3]) -> [usize; OBS_DIM] {
+    let mut clipped = [0; OBS_DIM];
+    let mut err_int = [0.0; 3];
+    let dt = ep.plant().control_period();
+    for k in 0.. {
+        let prev_q = ep.measurement().q;
+        let u = command(k);
+        let r = ep.step(&u).unwrap();
+        let l_d = ep.current_reference().l;
+        for i in 0..3 {
+            err_int[i] += (l_d[i] - ep.measurement().piston[i]) * dt;
+        }
+        let want = documented_observation(ep, &prev_q, &err_int, &u);
+        for (j, (name, _, lo, hi)) in OBSERVATION_LAYOUT.iter().enumerate() {
+            let v = r.obs[j];
+            if want[j] < *lo || want[j] > *hi {
+                clipped[j] += 1;
+                // Outside its bounds the element is the bound itself.
+                let bound = if want[j] < *lo { *lo } else { *hi };
+                assert_eq!(v, bound, "step {k}: {name} = {v}, unclipped {}", want[j]);
+            } else {
+                assert!(
+                    (v - want[j]).abs() <= 1e-9 * want[j].abs().max(1.0),
+                    "step {k}: {name} = {v}, documented {}",
+                    want[j]
+                );
+            }
+        }
+        if r.terminated || r.truncated {
+            break;
         }
     }
+    clipped
+}
+
+#[test]
+fn observations_are_their_documented_quantities_within_their_bounds() {
+    // A 30 deg free-space episode under smooth commands: every element is the quantity
+    // its layout names, and none of them needs clipping (the bounds hold these values).
+    let mut s = Scenario::free_space(30.0);
+    s.limits.max_tracking_error_m = 100.0;
+    let (mut ep, _) = Episode::new(s, 3).unwrap();
+    let clipped = check_observations(&mut ep, |k| {
+        let t = k as f64 * 0.01;
+        [
+            0.6 * (1.3 * t).sin(),
+            0.5 * (0.7 * t).cos(),
+            0.4 * (2.0 * t).sin(),
+        ]
+    });
+    let names: Vec<_> = (0..OBS_DIM)
+        .filter(|&j| clipped[j] > 0)
+        .map(|j| (OBSERVATION_LAYOUT[j].0, clipped[j]))
+        .collect();
+    // Progress (time over the motion's duration) is clipped to 1 during the settle time.
+    assert_eq!(names.len(), 1, "clipped: {names:?}");
+    assert_eq!(names[0].0, "progress");
+}
+
+#[test]
+fn out_of_range_quantities_are_clipped_to_their_bounds() {
+    // Holding every valve against the reference for a long settle time drives the
+    // pistons far from it: the integral of the piston error leaves its +/-2000 cm s and
+    // the observation holds it at the bound (checked element by element).
+    let mut s = Scenario::free_space(0.0);
+    s.limits.max_tracking_error_m = 100.0;
+    s.limits.max_dig_depth_m = 100.0;
+    s.settle_s = 20.0;
+    let (mut ep, _) = Episode::new(s, 0).unwrap();
+    let clipped = check_observations(&mut ep, |_| [1.0, -1.0, 1.0]);
+    let int_clipped: usize = clipped[9..12].iter().sum();
+    assert!(int_clipped > 0, "no integral clipped: {clipped:?}");
+    assert!(clipped[35] > 0, "progress not clipped: {clipped:?}");
 }
 
 #[test]
