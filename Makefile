@@ -4,7 +4,7 @@ OUT ?= out
 PYTHON ?= python3
 VENV ?= .venv
 
-.PHONY: all build demo open-loop-demo test lint test-gym12 test-sb3 bench bench-python clean venv
+.PHONY: all build demo open-loop-demo test test-long lint test-gym12 test-sb3 bench bench-python clean venv
 
 all: build
 
@@ -39,6 +39,12 @@ test: lint $(VENV)/.installed
 	$(CARGO) test --release --workspace
 	$(VENV)/bin/python -m pytest -q python_client/tests
 	$(MAKE) test-gym12
+
+# Opt-in (not part of `make test`): the long explorations that
+# `make test` runs a part of, as `#[ignore]`d tests of the env and baselines crates
+# (e.g. all 10,000 random command sequences of env/tests/robustness.rs, ~140 s on 2 cores).
+test-long:
+	$(CARGO) test --release -p excavator-env -p excavator-baselines --tests -- --ignored
 
 # The client under gymnasium 1.2.2 (Ray 2.60 pins it), in its own small venv.
 VENV_GYM12 ?= .venv-gym12

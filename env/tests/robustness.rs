@@ -1,12 +1,19 @@
 //! 10,000 seeded random command sequences with saturations, rapid reversals, end stops
 //! and hard ground: never a NaN, an infinity, a divergence or a panic.
+//!
+//! `make test` runs the first 1,000 sequences (about 14 s on 2 cores); the whole 10,000
+//! (about 140 s) run with `make test-long`, i.e.
+//! `cargo test --release -p excavator-env --test robustness -- --ignored`.
 
 use excavator_env::params::SoilParams;
 use excavator_env::{Plant, PlantParams, Randomization};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Sequences of the full search (`make test-long`).
 const SEQUENCES: u64 = 10_000;
+/// Sequences of `make test`: the first tenth of the full search.
+const QUICK_SEQUENCES: u64 = 1_000;
 const STEPS: usize = 150;
 
 fn sequence(seed: u64) -> Result<(), String> {
@@ -72,16 +79,16 @@ fn sequence(seed: u64) -> Result<(), String> {
     Ok(())
 }
 
-#[test]
-fn ten_thousand_random_sequences_stay_finite() {
+/// Runs sequences `0..n` on all cores (up to 8); the failures.
+fn run(n: u64) -> Vec<String> {
     let threads = std::thread::available_parallelism()
         .map_or(2, |n| n.get())
         .min(8) as u64;
-    let failures: Vec<String> = std::thread::scope(|s| {
+    std::thread::scope(|s| {
         let handles: Vec<_> = (0..threads)
             .map(|t| {
                 s.spawn(move || {
-                    (0..SEQUENCES)
+                    (0..n)
                         .filter(|i| i % threads == t)
                         .filter_map(|seed| sequence(seed).err())
                         .collect::<Vec<_>>()
@@ -92,11 +99,26 @@ fn ten_thousand_random_sequences_stay_finite() {
             .into_iter()
             .flat_map(|h| h.join().expect("no panic"))
             .collect()
-    });
+    })
+}
+
+fn assert_none_failed(n: u64) {
+    let failures = run(n);
     assert!(
         failures.is_empty(),
-        "{} of {SEQUENCES} sequences failed, first: {:?}",
+        "{} of {n} sequences failed, first: {:?}",
         failures.len(),
         &failures[..failures.len().min(5)]
     );
+}
+
+#[test]
+fn a_thousand_random_sequences_stay_finite() {
+    assert_none_failed(QUICK_SEQUENCES);
+}
+
+#[test]
+#[ignore = "the full 10,000-sequence search (~140 s on 2 cores): make test-long"]
+fn ten_thousand_random_sequences_stay_finite() {
+    assert_none_failed(SEQUENCES);
 }
