@@ -252,26 +252,24 @@ impl ClosedLoop {
                 tip_tangent_m,
                 attack_rad,
             } => {
-                if a != [0.0; 3] {
-                    let rf = ep.reference();
-                    let (n, d) = (rf.normal, rf.direction);
-                    let tip = [
-                        a[0] * tip_normal_m * n[0] + a[1] * tip_tangent_m * d[0],
-                        a[0] * tip_normal_m * n[1] + a[1] * tip_tangent_m * d[1],
-                    ];
-                    input.l_d =
-                        shifted_pistons(ep.plant(), &r, rf.bucket_angle, tip, a[2] * attack_rad);
-                }
+                // No shortcut for a zero action: it takes this same path, and the zero
+                // shift reproduces the controller alone bit for bit (tests/closed_loop.rs).
+                let rf = ep.reference();
+                let (n, d) = (rf.normal, rf.direction);
+                let tip = [
+                    a[0] * tip_normal_m * n[0] + a[1] * tip_tangent_m * d[0],
+                    a[0] * tip_normal_m * n[1] + a[1] * tip_tangent_m * d[1],
+                ];
+                input.l_d =
+                    shifted_pistons(ep.plant(), &r, rf.bucket_angle, tip, a[2] * attack_rad);
                 c.update(&input)
             }
             Residual::Command { scale } => {
                 let mut out = c.update(&input);
-                if a != [0.0; 3] {
-                    out.u = [0, 1, 2].map(|i| (out.u[i] + scale * a[i]).clamp(-1.0, 1.0));
-                    // The time-delay estimate uses the applied command, so the residual acts
-                    // on the plant instead of being cancelled at the next step.
-                    c.applied(out.u);
-                }
+                out.u = [0, 1, 2].map(|i| (out.u[i] + scale * a[i]).clamp(-1.0, 1.0));
+                // The time-delay estimate uses the applied command, so the residual acts on
+                // the plant instead of being cancelled at the next step.
+                c.applied(out.u);
                 out
             }
         };

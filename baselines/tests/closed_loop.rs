@@ -27,14 +27,15 @@ fn grid() -> Vec<Scenario> {
 }
 
 /// The loop written out by hand (controller, then episode), as `excavator eval` ran it
-/// before the loop had one home: the zero residual must reproduce it bit for bit.
+/// before the loop had one home: the zero residual must reproduce it bit for bit. A zero
+/// action takes the same path as any other (no shortcut in `ClosedLoop::step`): the
+/// reference residual shifts the piston references by zero through the first-order
+/// kinematics, the command residual adds zero and tells the controller the applied
+/// command; on every scenario of the grid each must leave every bit as it was.
 #[test]
 fn zero_action_is_the_controller_alone_bit_for_bit() {
     for residual in [Residual::default(), Residual::Command { scale: 0.2 }] {
-        for sc in [
-            Scenario::preset("free-m30").unwrap(),
-            Scenario::preset("gravel-0").unwrap(),
-        ] {
+        for sc in grid() {
             let (mut lp, _) = ClosedLoop::new(sc.clone(), 0, Some(iss()), residual).unwrap();
             let (mut ep, _) = Episode::new(sc.clone(), 0).unwrap();
             let mut c = iss();
