@@ -139,16 +139,37 @@ fn arm_effort_rises_with_the_tangential_cutting_force() {
 }
 
 #[test]
-fn effort_on_the_papers_surface_lines() {
+fn scraping_the_papers_surface_lines_costs_the_arm_little_effort() {
+    // The README ("Soil and effort"): scraping the gravel surface changes the mean arm
+    // effort by +0.7 / +0.2 / -0.4 % on the -30 / 0 / +30 deg lines (measured with this
+    // test's `--nocapture`, commit ec05d08). Asserted: within +/-2 % of free space on every
+    // line (the cohesionless gravel's passive wedge at the surface is small), and on the
+    // level line less than the 10 cm cut below the surface costs (+0.7 %): cutting deeper
+    // costs more.
+    let mut level = None;
     for inc in [-30.0, 0.0, 30.0] {
         let free = arm_effort(&Scenario::free_space(inc));
         let surface = arm_effort(&Scenario::gravel(inc));
+        let rel = surface / free - 1.0;
         eprintln!(
             "{inc:+} deg line, mean arm effort: free space {free:.4}, scraping the gravel surface {surface:.4} ({:+.1} %)",
-            100.0 * (surface / free - 1.0)
+            100.0 * rel
         );
-        assert!(free.is_finite() && surface.is_finite());
+        assert!(
+            rel.abs() < 0.02,
+            "{inc:+} deg: scraping the surface changes the arm effort by {:+.2} %",
+            100.0 * rel
+        );
+        if inc == 0.0 {
+            level = Some(surface);
+        }
     }
+    let surface = level.unwrap();
+    let deep = arm_effort(&cut(0.0, 0.1));
+    assert!(
+        surface < deep,
+        "0 deg: scraping the surface {surface} vs cutting 10 cm deep {deep}"
+    );
 }
 
 #[test]
@@ -201,6 +222,8 @@ fn the_substep_rule_resolves_the_soil_contact() {
             "{}: open-loop replay, largest tip vertical difference to 96 fixed substeps: chosen {worst:.2e} m, 24 fixed {old:.2e} m",
             s.name
         );
+        // Measured at most 1.27e-5 m (gravel-p30; `--nocapture`, commit ec05d08): the
+        // 1e-4 m requirement is within 8x of it, tighter than a 10x band.
         assert!(worst < 1e-4, "{}: {worst} m", s.name);
     }
 }
