@@ -137,8 +137,9 @@ impl SoilParams {
                 "must be within (0, 1.2) rad",
             ),
         )?;
+        // Both are finite here (checked above).
         require(
-            !(self.friction_coefficient.atan() + self.friction_angle_rad > 2.0),
+            self.friction_coefficient.atan() + self.friction_angle_rad <= 2.0,
             "soil.friction_coefficient",
             self.friction_coefficient,
             "atan of it plus friction_angle_rad must be below 2 rad",
