@@ -27,3 +27,35 @@ pub(super) fn termination(
     }
     None
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn limits_against_hand_values() {
+        // Defaults: 1 m from the reference, 0.3 m below the line.
+        let lim = Limits::default();
+        let r = [5.0, -1.0];
+        assert_eq!(termination(&lim, r, r, 0.0), None);
+        // 0.6 m and 0.8 m off: 1.0 m (to rounding), at the limit, is still inside.
+        assert_eq!(termination(&lim, [5.6, -0.2], r, 0.0), None);
+        // 0.9 m and 0.9 m off: sqrt(1.62) = 1.273 m.
+        assert_eq!(
+            termination(&lim, [5.9, -0.1], r, 0.0).as_deref(),
+            Some("tip 1.273 m from its reference (limit 1 m)")
+        );
+        // 0.25 m below the line is scraping; 0.35 m is digging.
+        assert_eq!(termination(&lim, r, r, -0.25), None);
+        assert_eq!(
+            termination(&lim, r, r, -0.35).as_deref(),
+            Some("tip 0.350 m below the task line (limit 0.3 m)")
+        );
+        // High above the line is no failure of its own.
+        assert_eq!(termination(&lim, r, r, 0.9), None);
+        // Both at once: the tracking limit is reported.
+        assert!(termination(&lim, [7.0, -1.0], r, -0.5)
+            .unwrap()
+            .starts_with("tip 2.000 m from its reference"));
+    }
+}
