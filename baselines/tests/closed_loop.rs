@@ -150,3 +150,41 @@ fn bad_actions_are_refused_and_change_nothing() {
         y.result.obs.map(f64::to_bits)
     );
 }
+
+/// The observation's bounds hold the paper's runs: under TDCSA-ISS (zero residual) on
+/// every scenario of the grid no element reaches a bound (a clipped element sits exactly
+/// on one), except progress, held at 1 through the settle time; and the units keep every
+/// element within +/-10, as `OBSERVATION_LAYOUT` says they are chosen to (largest
+/// measured: 3.63, the arm's rod pressure in 10 MPa; `cargo test --release -p
+/// excavator-baselines --test closed_loop observations -- --nocapture` prints them all).
+#[test]
+fn observations_of_the_papers_runs_stay_inside_their_bounds() {
+    use excavator_env::task::OBSERVATION_LAYOUT;
+    let mut largest = [0.0f64; excavator_env::task::OBS_DIM];
+    for sc in grid() {
+        let (mut lp, obs0) =
+            ClosedLoop::new(sc.clone(), 0, Some(iss()), Residual::default()).unwrap();
+        let mut all = vec![obs0];
+        loop {
+            let s = lp.step(&[0.0; 3]).unwrap();
+            all.push(s.result.obs);
+            if s.result.terminated || s.result.truncated {
+                break;
+            }
+        }
+        for o in &all {
+            for (j, (name, _, lo, hi)) in OBSERVATION_LAYOUT.iter().enumerate() {
+                let v = o[j];
+                largest[j] = largest[j].max(v.abs());
+                if *name != "progress" {
+                    assert!(*lo < v && v < *hi, "{}: {name} = {v} at a bound", sc.name);
+                }
+            }
+        }
+    }
+    for (j, (name, ..)) in OBSERVATION_LAYOUT.iter().enumerate() {
+        println!("{name}: largest |value| {:.3}", largest[j]);
+    }
+    let worst = largest.iter().cloned().fold(0.0, f64::max);
+    assert!(worst < 10.0, "largest |observation| {worst}");
+}
