@@ -34,13 +34,16 @@ venv: $(VENV)/.installed
 
 # Every test: the formatting and lint gates, the Rust workspace (release profile, so
 # physics tests run optimised), then the Python client's tests (gymnasium 1.4), then the
-# environment tests again under gymnasium 1.2.2 (RLlib's pin).
-test: lint $(VENV)/.installed
+# environment tests again under gymnasium 1.2.2 (RLlib's pin). The two venvs are made
+# while clippy compiles (pip mostly waits on the network): on a fresh machine that saves
+# their minute or so of set-up.
+test:
+	$(MAKE) -j3 lint $(VENV)/.installed $(VENV_GYM12)/.installed
 	$(CARGO) test --release --workspace
 	$(VENV)/bin/python -m pytest -q python_client/tests
 	$(MAKE) test-gym12
 
-# Opt-in (not part of `make test`): the long explorations that
+# Not part of `make test` (CI runs it after, see .ci/run): the long explorations that
 # `make test` runs a part of, as `#[ignore]`d tests of the env and baselines crates
 # (e.g. all 10,000 random command sequences of env/tests/robustness.rs, ~140 s on 2 cores).
 test-long:
@@ -48,7 +51,8 @@ test-long:
 
 # The client under gymnasium 1.2.2 (Ray 2.60 pins it), in its own small venv.
 VENV_GYM12 ?= .venv-gym12
-$(VENV_GYM12)/.installed: python_client/pyproject.toml
+# After the main venv: two editable installs at once would race on python_client/*.egg-info.
+$(VENV_GYM12)/.installed: python_client/pyproject.toml $(VENV)/.installed
 	$(PYTHON) -m venv $(VENV_GYM12)
 	$(VENV_GYM12)/bin/pip install -q --upgrade pip
 	$(VENV_GYM12)/bin/pip install -q -e 'python_client[test]' 'gymnasium==1.2.2'
