@@ -3,7 +3,7 @@
 use excavator_baselines::BaselineConfig;
 use excavator_env::task::{Episode, Scenario};
 use excavator_protocol::*;
-use excavator_server::{run, Client, Limits, NetConfig, ServeConfig};
+use excavator_server::{run, run_with_clock, Client, Clock, Limits, NetConfig, ServeConfig};
 use std::time::Duration;
 
 #[path = "../server/tests/common/hostile.rs"]
@@ -28,6 +28,21 @@ struct Running {
 static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 async fn start(server_id: &str, limits: Limits) -> Running {
+    start_with_clock(server_id, limits, Clock::system()).await
+}
+
+/// A clock moved by hand (`set`), and the server's view of it.
+fn manual_clock() -> (Clock, impl Fn(f64)) {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let now = std::sync::Arc::new(AtomicU64::new(0f64.to_bits()));
+    let read = now.clone();
+    (
+        Clock::from_fn(move || f64::from_bits(read.load(Ordering::SeqCst))),
+        move |t: f64| now.store(t.to_bits(), Ordering::SeqCst),
+    )
+}
+
+async fn start_with_clock(server_id: &str, limits: Limits, clock: Clock) -> Running {
     // A port from the OS can be taken again before the server binds it: retry with another.
     for _ in 0..5 {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
@@ -41,7 +56,7 @@ async fn start(server_id: &str, limits: Limits) -> Running {
             baseline: BaselineConfig::default(),
         };
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-        let task = tokio::spawn(run(cfg, async move {
+        let task = tokio::spawn(run_with_clock(cfg, clock.clone(), async move {
             let _ = rx.await;
         }));
         let addr = endpoint.trim_start_matches("tcp/").to_string();
@@ -569,6 +584,14 @@ fn the_example_zenoh_configs_parse() {
     }
 }
 
+/// How many sessions the server lists.
+async fn live_sessions(c: &mut Client) -> usize {
+    match c.request(RequestBody::ListSessions).await.unwrap().body {
+        ResponseBody::Sessions(v) => v.len(),
+        other => panic!("{other:?}"),
+    }
+}
+
 fn error_kind(r: &Response) -> ErrorKind {
     match &r.body {
         ResponseBody::Error(e) => e.kind,
@@ -579,13 +602,15 @@ fn error_kind(r: &Response) -> ErrorKind {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_error_kind_over_zenoh_and_ttl_and_cap() {
     let _serial = SERIAL.lock().await;
-    let srv = start(
+    let (clock, set_clock) = manual_clock();
+    let srv = start_with_clock(
         "errs",
         Limits {
             max_sessions: 2,
             session_ttl_s: 1.0,
             ..Limits::default()
         },
+        clock,
     )
     .await;
     let mut c = srv.client("errs").await;
@@ -658,16 +683,24 @@ async fn every_error_kind_over_zenoh_and_ttl_and_cap() {
     let r = c.request(create(2)).await.unwrap();
     assert_eq!(error_kind(&r), ErrorKind::ServerFull);
     assert!(matches!(&r.body, ResponseBody::Error(e) if e.message.contains("server full")));
-    // The first session still steps, then both go idle past the 1 s TTL and are reclaimed.
+    // The TTL on the server's clock, moved by hand: both sessions were last used at 0 s.
+    // At 0.9 s both live, and the first steps (its idle clock starts again); at 1.5 s the
+    // second is past the 1 s TTL and reclaimed, the first (idle 0.6 s) lives; at 2.5 s both
+    // are gone.
+    set_clock(0.9);
+    assert_eq!(live_sessions(&mut c).await, 2);
     assert!(matches!(
         c.request(step(vec![0.0; 3])).await.unwrap().body,
         ResponseBody::Step(_)
     ));
-    tokio::time::sleep(Duration::from_millis(2500)).await;
-    match c.request(RequestBody::ListSessions).await.unwrap().body {
-        ResponseBody::Sessions(v) => assert!(v.is_empty(), "idle sessions reclaimed: {v:?}"),
-        other => panic!("{other:?}"),
-    }
+    set_clock(1.5);
+    assert_eq!(
+        live_sessions(&mut c).await,
+        1,
+        "the idle session is reclaimed, the used one lives"
+    );
+    set_clock(2.5);
+    assert_eq!(live_sessions(&mut c).await, 0, "idle sessions reclaimed");
     assert_eq!(
         error_kind(&c.request(step(vec![0.0; 3])).await.unwrap()),
         ErrorKind::UnknownSession
@@ -1151,4 +1184,66 @@ async fn the_secure_recipe_refuses_strangers_and_impostors() {
     }
     z.close().await.unwrap();
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// One scenario file, with a `preset` and overrides, JSON or TOML: `excavator eval
+/// --scenario FILE` runs it (the same run from either format), and the server creates a
+/// session of the same scenario from the JSON text (`server/tests/scenarios.rs` checks
+/// that the two readings give equal `Scenario`s).
+#[test]
+fn one_scenario_file_is_accepted_by_eval_and_serve() {
+    let dir = std::env::temp_dir().join(format!("excavator-eval-serve-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = r#"{"preset": "gravel-p30", "name": "mine", "line": {"length_m": 3.5}}"#;
+    let toml = "preset = \"gravel-p30\"\nname = \"mine\"\n[line]\nlength_m = 3.5\n";
+    let (jp, tp) = (dir.join("mine.json"), dir.join("mine.toml"));
+    std::fs::write(&jp, json).unwrap();
+    std::fs::write(&tp, toml).unwrap();
+    let eval = |p: &std::path::Path| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_excavator"))
+            .args(["eval", "--controller", "tdcsa-iss", "--json", "--scenario"])
+            .arg(p)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "eval --scenario {}: {}",
+            p.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let from_json = eval(&jp);
+    assert_eq!(
+        from_json,
+        eval(&tp),
+        "the JSON and TOML files are one scenario"
+    );
+    let runs: serde_json::Value = serde_json::from_str(&from_json).unwrap();
+    assert_eq!(runs[0]["scenario"], "mine");
+    assert_eq!(runs[0]["contact"], true);
+    let s = excavator_server::Sessions::new("files", Limits::default(), BaselineConfig::default());
+    let r = s.handle(
+        Request {
+            version: PROTOCOL_VERSION,
+            id: 1,
+            body: RequestBody::CreateSession {
+                scenario_json: std::fs::read_to_string(&jp).unwrap(),
+                mode: ActionMode::Residual,
+                seed: 0,
+            },
+        },
+        0.0,
+    );
+    match r.body {
+        ResponseBody::Created { episode, .. } => {
+            assert_eq!(episode.task.scenario, "mine");
+            assert!(episode.task.contact);
+            let (a, b) = (&episode.task.line_start_m, &episode.task.line_end_m);
+            let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+            assert!((len - 3.5).abs() < 1e-9, "line length {len}");
+        }
+        other => panic!("{other:?}"),
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -13,6 +13,9 @@
 
 use serde::{Deserialize, Serialize};
 
+mod kinds;
+pub use kinds::{body_index, BatchOpKind, BatchResultKind, RequestKind, ResponseKind};
+
 /// Protocol version carried by every request and by the spec reply. Version 2: steps and
 /// resets carry the session's sequence number (exactly-once retries), `StepBatch` is gone,
 /// replies are bounded by [`MAX_MESSAGE_BYTES`], new error kinds.

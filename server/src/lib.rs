@@ -1,13 +1,35 @@
-//! The excavator simulation server's request handling, independent of the transport:
-//! a [`Sessions`] table and one handler per protocol request (like tokio-rs/mini-redis).
-//! The zenoh transport (`excavator serve`) is built on top of [`Sessions::handle_bytes`].
+//! The excavator simulation server's request handling, independent of the transport, in
+//! tokio-rs/mini-redis's layout:
 //!
-//! Tests: `server/tests/sessions.rs` (handlers) and the root package's `tests/serve.rs`
-//! (over zenoh: bit-identical episodes, hostile bytes, load, router, authentication).
+//! - [`Sessions`] (`server.rs`): bytes to request, the version check, the panic guard,
+//!   and the dispatch to the handlers (`cmd/mod.rs`);
+//! - `cmd/`: one handler file per request (spec, create, reset, step, batch, close, list);
+//! - `table.rs`: the [`SessionTable`](crate::table) of sessions, their idle clocks, TTL
+//!   reclaim and the cap on their number; `session.rs`: one session and the exactly-once
+//!   rule of its steps and resets;
+//! - `admission.rs` ([`AdmissionLimits`]), `reply.rs` (replies and error kinds),
+//!   `scenario.rs` ([`parse_scenario`]), `limits.rs` ([`Limits`]);
+//! - `transport.rs`: the zenoh transport (`excavator serve`), built on
+//!   [`Sessions::handle_bytes`], and its [`Clock`].
+//!
+//! Tests: `server/tests/sessions.rs` (handlers), `server/tests/hardening.rs` (admission,
+//! exactly-once, panics, concurrency, fuzz), `server/tests/scenarios.rs` (the golden
+//! scenarios) and the root package's `tests/serve.rs` (over zenoh: bit-identical episodes,
+//! hostile bytes, load, router, authentication).
 #![warn(missing_docs)]
 
-pub mod sessions;
+mod admission;
+mod cmd;
+mod limits;
+mod reply;
+mod scenario;
+mod server;
+mod session;
+mod table;
 pub mod transport;
 
-pub use sessions::{parse_scenario, AdmissionLimits, Limits, Sessions, CONTROL_PERIOD_S};
-pub use transport::{run, Client, NetConfig, ServeConfig};
+pub use admission::{AdmissionLimits, CONTROL_PERIOD_S};
+pub use limits::Limits;
+pub use scenario::parse_scenario;
+pub use server::Sessions;
+pub use transport::{run, run_with_clock, Client, Clock, NetConfig, ServeConfig};

@@ -13,11 +13,12 @@
 //! heavy workers and never for the light ones a stepping client needs. A full queue
 //! answers at once with `Unavailable`.
 
-use crate::sessions::{Limits, Sessions};
+use crate::limits::Limits;
+use crate::server::Sessions;
 use excavator_baselines::BaselineConfig;
 use excavator_protocol::{
-    decode_response, encode, keys, ErrorKind, ErrorReply, Request, RequestBody, Response,
-    ResponseBody, HEADER_BYTES, PROTOCOL_VERSION,
+    decode_response, encode, keys, ErrorKind, ErrorReply, Request, RequestBody, RequestKind,
+    Response, ResponseBody, HEADER_BYTES, PROTOCOL_VERSION,
 };
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
@@ -50,21 +51,53 @@ pub fn alive_key(server_id: &str) -> String {
 }
 
 /// Whether a request (its raw bytes) goes to the heavy queue: above [`LIGHT_MAX_BYTES`],
-/// create, reset, or a batch of more than [`LIGHT_BATCH_OPS`] ops, read from the header and the variant index without
-/// decoding the body (the worker decodes and checks everything).
+/// create, reset, or a batch of more than [`LIGHT_BATCH_OPS`] ops, read from the header and
+/// the variant index ([`RequestKind::peek`]) without decoding the body (the worker decodes
+/// and checks everything).
 pub fn is_heavy(bytes: &[u8]) -> bool {
     if bytes.len() > LIGHT_MAX_BYTES {
         return true;
     }
-    let variant = bytes
-        .get(HEADER_BYTES..HEADER_BYTES + 4)
-        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")));
-    match variant {
-        Some(1) | Some(2) => true,
-        Some(6) => bytes
+    match RequestKind::peek(bytes) {
+        Some(RequestKind::CreateSession | RequestKind::Reset) => true,
+        // The op count is the `u64` length of `ops`, right after the variant index.
+        Some(RequestKind::Batch) => bytes
             .get(HEADER_BYTES + 4..HEADER_BYTES + 12)
             .is_none_or(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) > LIGHT_BATCH_OPS),
-        _ => false,
+        Some(
+            RequestKind::Spec | RequestKind::Step | RequestKind::Close | RequestKind::ListSessions,
+        )
+        | None => false,
+    }
+}
+
+/// The server's clock: seconds since the server started, read by the idle clocks of the
+/// sessions and the reaper. [`Clock::system`] in service; a test injects its own (so a TTL
+/// is tested without waiting for it).
+#[derive(Clone)]
+pub struct Clock(Arc<dyn Fn() -> f64 + Send + Sync>);
+
+impl Clock {
+    /// Wall time since this call, s (monotonic).
+    pub fn system() -> Self {
+        let start = Instant::now();
+        Self(Arc::new(move || start.elapsed().as_secs_f64()))
+    }
+
+    /// A clock that reads `now_s()`, s (tests: a clock moved by hand).
+    pub fn from_fn(now_s: impl Fn() -> f64 + Send + Sync + 'static) -> Self {
+        Self(Arc::new(now_s))
+    }
+
+    /// The time now, s.
+    pub fn now_s(&self) -> f64 {
+        (self.0)()
+    }
+}
+
+impl std::fmt::Debug for Clock {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Clock({} s)", self.now_s())
     }
 }
 
@@ -149,6 +182,15 @@ pub async fn run(
     cfg: ServeConfig,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), String> {
+    run_with_clock(cfg, Clock::system(), shutdown).await
+}
+
+/// [`run`] on the clock `clock` (the sessions' idle clocks and the reaper read it).
+pub async fn run_with_clock(
+    cfg: ServeConfig,
+    clock: Clock,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), String> {
     if !keys::valid_server_id(&cfg.server_id) {
         return Err(format!(
             "invalid server id `{}`: 1 to 64 ASCII letters, digits, `-`, `_` or `.`",
@@ -164,7 +206,6 @@ pub async fn run(
         cfg.limits.clone(),
         cfg.baseline.clone(),
     ));
-    let start = Instant::now();
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     let workers = cores.max(2);
     let mut handles = Vec::new();
@@ -174,7 +215,8 @@ pub async fn run(
         queues.push(tx);
         let rx = Arc::new(Mutex::new(rx));
         for w in 0..workers {
-            let (rx, sessions, key) = (rx.clone(), sessions.clone(), key.clone());
+            let (rx, sessions, key, clock) =
+                (rx.clone(), sessions.clone(), key.clone(), clock.clone());
             let background = pool == "heavy";
             let h = std::thread::Builder::new()
                 .name(format!("excavator-{pool}-{w}"))
@@ -182,7 +224,7 @@ pub async fn run(
                     if background {
                         lower_priority();
                     }
-                    serve_queue(&rx, &sessions, &key, start)
+                    serve_queue(&rx, &sessions, &key, &clock)
                 })
                 .map_err(|e| e.to_string())?;
             handles.push(h);
@@ -228,7 +270,7 @@ pub async fn run(
     loop {
         tokio::select! {
             _ = tick.tick() => {
-                let now = start.elapsed().as_secs_f64();
+                let now = clock.now_s();
                 // The reaper survives anything a handler did (reclaim does not panic on
                 // poisoned locks; this guards against the unforeseen).
                 match catch_unwind(AssertUnwindSafe(|| sessions.reclaim(now))) {
@@ -279,7 +321,7 @@ fn serve_queue(
     rx: &Mutex<Receiver<zenoh::query::Query>>,
     sessions: &Sessions,
     key: &str,
-    start: Instant,
+    clock: &Clock,
 ) {
     loop {
         let next = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
@@ -289,7 +331,7 @@ fn serve_queue(
             .map(|p| p.to_bytes().into_owned())
             .unwrap_or_default();
         let reply = catch_unwind(AssertUnwindSafe(|| {
-            sessions.handle_bytes(&payload, start.elapsed().as_secs_f64())
+            sessions.handle_bytes(&payload, clock.now_s())
         }))
         .unwrap_or_else(|_| {
             let id = excavator_protocol::decode_header(&payload).map_or(0, |(_, id)| id);

@@ -493,49 +493,48 @@ fn the_version_is_checked_before_the_body() {
     );
 }
 
-/// A long request holds only its own sessions: while a batch of 1024 resets of the
-/// longest episode runs on one thread, the table lock is free and another session steps
-/// 200 times (an ordering, not a timing: the batch is still running afterwards).
+/// A long request holds only its own sessions: a batch of resets of 64 sessions is held
+/// inside its first op (a test hook waits there, under that session's lock, until
+/// released), and meanwhile the table lock is free at every probe and another session
+/// steps 200 times; released, the batch answers every op. An order of events, not a
+/// timing.
 #[test]
 fn a_long_batch_does_not_hold_the_table_or_other_sessions() {
-    let s = Arc::new(server(Limits {
-        max_sessions: 1025,
-        ..Limits::default()
-    }));
-    let long = r#"{"line": {"duration_s": 29}, "settle_s": 1}"#;
-    let ids: Vec<SessionId> = (0..1024).map(|k| create(&s, long, k)).collect();
-    let mine = create(&s, "free-0", 7);
-    let first = ids[0];
-    let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let t = {
-        let (s, done) = (s.clone(), done.clone());
+    use std::sync::{mpsc, Mutex};
+    const HELD: u64 = 1 << 40;
+    let (entered_tx, entered) = mpsc::channel::<()>();
+    let (release, release_rx) = mpsc::channel::<()>();
+    let (entered_tx, release_rx) = (Mutex::new(entered_tx), Mutex::new(release_rx));
+    let mut s = server(Limits::default());
+    s.inject_seed_hook(move |seed| {
+        if seed == HELD {
+            entered_tx.lock().unwrap().send(()).unwrap();
+            release_rx.lock().unwrap().recv().unwrap();
+        }
+    });
+    let s = Arc::new(s);
+    let ids: Vec<SessionId> = (0..64).map(|k| create(&s, "free-0", k)).collect();
+    let mine = create(&s, "free-0", 1000);
+    let batch = {
+        let s = s.clone();
         std::thread::spawn(move || {
-            for round in 0..3u64 {
-                let ops = ids
-                    .iter()
-                    .map(|id| BatchOp::Reset {
-                        session: *id,
-                        seq: round,
-                        seed: None,
-                        scenario_json: None,
-                    })
-                    .collect();
-                let r = s.handle(req(round, RequestBody::Batch { ops }), 0.0);
-                assert!(
-                    matches!(r.body, ResponseBody::Batch(ref v) if v.iter().all(|x| matches!(x, BatchResult::Reset(_)))),
-                    "round {round}"
-                );
-            }
-            done.store(true, std::sync::atomic::Ordering::SeqCst);
+            let ops = ids
+                .iter()
+                .enumerate()
+                .map(|(k, id)| BatchOp::Reset {
+                    session: *id,
+                    seq: 0,
+                    seed: Some(if k == 0 { HELD } else { 100 + k as u64 }),
+                    scenario_json: None,
+                })
+                .collect();
+            s.handle(req(1, RequestBody::Batch { ops }), 0.0)
         })
     };
-    // Wait until the batch has started (its sessions' numbers move).
-    while s.seq_of(&first) == Some(0) {
-        std::thread::yield_now();
-    }
-    let mut unlocked = 0;
+    // The batch is inside its first op.
+    entered.recv().unwrap();
     for k in 0..200u64 {
-        unlocked += s.table_is_unlocked() as u32;
+        assert!(s.table_is_unlocked(), "the table is locked at probe {k}");
         let r = s.handle(
             req(
                 k,
@@ -547,17 +546,21 @@ fn a_long_batch_does_not_hold_the_table_or_other_sessions() {
             ),
             0.0,
         );
-        assert!(matches!(r.body, ResponseBody::Step(_)));
+        assert!(matches!(r.body, ResponseBody::Step(_)), "step {k}: {r:?}");
     }
-    assert!(
-        !done.load(std::sync::atomic::Ordering::SeqCst),
-        "the long batch is still running after 200 steps of another session"
-    );
-    assert!(
-        unlocked >= 150,
-        "the table lock was free at {unlocked} of 200 probes"
-    );
-    t.join().unwrap();
+    assert_eq!(s.seq_of(&mine), Some(200));
+    release.send(()).unwrap();
+    let r = batch.join().unwrap();
+    match r.body {
+        ResponseBody::Batch(v) => {
+            assert_eq!(v.len(), 64);
+            assert!(
+                v.iter().all(|x| matches!(x, BatchResult::Reset(_))),
+                "{v:?}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 /// Fuzz: 100,000 seeded requests (random bytes, mutated valid requests, valid requests

@@ -136,3 +136,50 @@ fn the_scenario_keys_are_the_documented_ones() {
         .collect();
     assert_eq!(actual, documented, "Scenario's top-level keys vs WIRE.md");
 }
+
+/// A scenario file that `excavator eval --scenario FILE` reads (`Scenario::from_file`),
+/// JSON or TOML, with a `preset` and overrides, is the same scenario the server reads from
+/// the JSON text (`parse_scenario`): the merge is written once, in excavator-env.
+#[test]
+fn one_scenario_file_reads_alike_for_eval_and_serve() {
+    let dir = std::env::temp_dir().join(format!("excavator-scenario-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = r#"{"preset": "gravel-p30", "name": "mine", "payload_kg": 250,
+        "line": {"length_m": 3.5}, "contact": {"depth_m": 0.02}}"#;
+    let toml = "preset = \"gravel-p30\"\nname = \"mine\"\npayload_kg = 250.0\n\
+        [line]\nlength_m = 3.5\n[contact]\ndepth_m = 0.02\n";
+    let (jp, tp) = (dir.join("mine.json"), dir.join("mine.toml"));
+    std::fs::write(&jp, json).unwrap();
+    std::fs::write(&tp, toml).unwrap();
+    let served = parse_scenario(json).unwrap();
+    let mut want = Scenario::preset("gravel-p30").unwrap();
+    want.name = "mine".into();
+    want.payload_kg = 250.0;
+    want.line.length_m = 3.5;
+    match &mut want.contact {
+        excavator_env::task::Contact::Scraping { depth_m, .. } => *depth_m = 0.02,
+        other => panic!("gravel-p30 scrapes: {other:?}"),
+    }
+    assert_eq!(served, want);
+    assert_eq!(Scenario::from_file(&jp).unwrap(), want, "JSON file");
+    assert_eq!(Scenario::from_file(&tp).unwrap(), want, "TOML file");
+    // Refused alike: an unknown preset, an unknown field.
+    for (bad, what) in [
+        (r#"{"preset": "nope"}"#, "unknown scenario preset `nope`"),
+        (
+            r#"{"preset": "free-0", "no_such_field": 1}"#,
+            "no_such_field",
+        ),
+    ] {
+        std::fs::write(&jp, bad).unwrap();
+        let file = Scenario::from_file(&jp).unwrap_err().to_string();
+        let wire = parse_scenario(bad).unwrap_err();
+        assert_eq!(wire.kind, ErrorKind::InvalidScenario);
+        assert!(
+            file.contains(what) && wire.message.contains(what),
+            "{file} / {}",
+            wire.message
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

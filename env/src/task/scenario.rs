@@ -153,6 +153,10 @@ pub enum ScenarioError {
         /// Constraint.
         reason: &'static str,
     },
+    /// A scenario document that does not match the schema (the parser's message names
+    /// the field), or whose `preset` is not a string.
+    #[error("scenario JSON: {0}")]
+    Json(String),
     /// Unknown preset name.
     #[error("unknown scenario preset `{0}` (known: {known})", known = PRESETS.join(", "))]
     UnknownPreset(String),
@@ -210,13 +214,58 @@ impl Scenario {
         })
     }
 
-    /// Reads a scenario from JSON (`.json`) or TOML; missing fields default.
+    /// Reads a scenario file, JSON (`.json`) or TOML (any other extension), as
+    /// [`Scenario::from_document`] reads it: its fields override those of the default
+    /// scenario, or of the preset its `preset` key names. The server reads the same JSON
+    /// text alike ([`Scenario::from_text`]).
     pub fn from_file(path: &std::path::Path) -> Result<Self, ScenarioError> {
-        let s: Self = crate::config_file::read(path).map_err(|e| ScenarioError::File {
+        let file = |message: String| ScenarioError::File {
             path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        Ok(s)
+            message,
+        };
+        let doc: serde_json::Value =
+            crate::config_file::read(path).map_err(|e| file(e.to_string()))?;
+        Self::from_document(doc).map_err(|e| match e {
+            ScenarioError::Json(m) => file(m),
+            other => file(other.to_string()),
+        })
+    }
+
+    /// Parses a scenario text as a request carries it: empty for the default scenario, a
+    /// preset name, or a JSON object read by [`Scenario::from_document`].
+    pub fn from_text(text: &str) -> Result<Self, ScenarioError> {
+        let t = text.trim();
+        if t.is_empty() {
+            return Ok(Scenario::default());
+        }
+        if !t.starts_with('{') {
+            return Scenario::preset(t);
+        }
+        let doc: serde_json::Value =
+            serde_json::from_str(t).map_err(|e| ScenarioError::Json(e.to_string()))?;
+        Self::from_document(doc)
+    }
+
+    /// A scenario from a parsed document (a JSON object, or a TOML table converted to
+    /// one). It is merged field by field (recursively) over the default scenario, or over
+    /// the preset named by its `"preset"` key, so `{"preset": "gravel-0", "payload_kg":
+    /// 500, "line": {"incline_deg": 10}}` changes just those fields. An object whose `mode`
+    /// tag differs from the base's (the contact mode) replaces it instead of merging.
+    /// Unknown keys are refused.
+    pub fn from_document(mut doc: serde_json::Value) -> Result<Self, ScenarioError> {
+        let json = |e: serde_json::Error| ScenarioError::Json(e.to_string());
+        let base = match doc.as_object_mut().and_then(|o| o.remove("preset")) {
+            None => Scenario::default(),
+            Some(serde_json::Value::String(name)) => Scenario::preset(&name)?,
+            Some(other) => {
+                return Err(ScenarioError::Json(format!(
+                    "`preset` must be a preset name, got {other}"
+                )))
+            }
+        };
+        let mut merged = serde_json::to_value(&base).map_err(json)?;
+        merge(&mut merged, doc);
+        serde_json::from_value(merged).map_err(json)
     }
 
     /// Checks the fields that are the scenario's own (the line and the plant are checked
@@ -293,6 +342,30 @@ impl Scenario {
                 value: f64::NAN,
                 reason: "ranges must be in [0, 1) and payload 0 <= min <= max",
             })
+    }
+}
+
+/// Writes `over` onto `base`: objects key by key (recursively), anything else replaces. An
+/// object whose `mode` differs from the base's replaces it whole (another enum variant).
+fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+    use serde_json::Value;
+    match (base, over) {
+        (Value::Object(b), Value::Object(o)) => {
+            let retag = matches!((b.get("mode"), o.get("mode")), (Some(x), Some(y)) if x != y);
+            if retag {
+                *b = o;
+                return;
+            }
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
     }
 }
 

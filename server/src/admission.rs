@@ -1,0 +1,137 @@
+//! Admission control: every cost a scenario can ask for is bounded on arrival, before it
+//! is spent (see `protocol/WIRE.md`, "Scenarios"). The checks run in the order WIRE.md's
+//! "Which error wins" lists: the text's size, its parse, the parsed scenario's declared
+//! costs, the episode's construction, the built plant's substeps.
+
+use crate::reply::{error_reply, task_error};
+use crate::scenario::parse_scenario;
+use excavator_env::task::{Episode, Observation, Scenario};
+use excavator_protocol::{ErrorKind, ErrorReply};
+
+/// The control period of every served session, s. Fixed, so that the spec's `dt` holds
+/// for every session and a scenario cannot buy a cost per simulated second (1 ns: 10^7
+/// control steps per second of episode) or per step (10,000 s: one step of millions of
+/// substeps) that the other bounds would have to catch.
+pub const CONTROL_PERIOD_S: f64 = 0.01;
+
+/// Bounds on what one scenario may cost, checked when a session is created or reset,
+/// before the episode is built.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdmissionLimits {
+    /// Longest `scenario_json`, bytes. Default 65,536 (a full scenario with every plant
+    /// parameter written out is about 6 KB).
+    pub max_scenario_bytes: usize,
+    /// Longest scenario name, bytes (it is stored and echoed in every reset reply and
+    /// session list). Default 128.
+    pub max_name_bytes: usize,
+    /// Longest episode, line duration plus settle time, s. Default 30 (the paper's lines
+    /// take 8 s plus 1 s settle). This bounds the steps of an episode (3,000 at 10 ms)
+    /// and so a session's memory: the reference holds one 184-byte point per step and
+    /// the metrics one `f64` per step.
+    pub max_episode_s: f64,
+    /// Most plant substeps per control period, whether the plant chose them from its
+    /// stiffest mode (`Plant::stable_substeps`) or the scenario set
+    /// `plant.integrator.substeps`. Default 200 (the default plant's ceiling is 43; it takes
+    /// ~7 on average): bounds the cost of a step at about 5x the default's ceiling. It is what bounds stiffness (bulk
+    /// modulus, soil and end-stop stiffness, ...) without naming each parameter.
+    pub max_substeps: u32,
+}
+
+impl Default for AdmissionLimits {
+    fn default() -> Self {
+        Self {
+            max_scenario_bytes: 64 << 10,
+            max_name_bytes: 128,
+            max_episode_s: 30.0,
+            max_substeps: 200,
+        }
+    }
+}
+
+impl AdmissionLimits {
+    /// Checks what can be checked from the text alone: its size.
+    pub(crate) fn check_text(&self, text: &str) -> Result<(), ErrorReply> {
+        if text.len() > self.max_scenario_bytes {
+            return Err(error_reply(
+                ErrorKind::LimitExceeded,
+                format!(
+                    "scenario of {} bytes exceeds the {}-byte limit",
+                    text.len(),
+                    self.max_scenario_bytes
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks a parsed scenario's declared costs before its episode is built.
+    pub(crate) fn check_scenario(&self, sc: &Scenario) -> Result<(), ErrorReply> {
+        if sc.name.len() > self.max_name_bytes {
+            return Err(error_reply(
+                ErrorKind::LimitExceeded,
+                format!(
+                    "scenario name of {} bytes exceeds the {}-byte limit",
+                    sc.name.len(),
+                    self.max_name_bytes
+                ),
+            ));
+        }
+        let dt = sc.plant.integrator.control_period_s;
+        if dt != CONTROL_PERIOD_S {
+            return Err(error_reply(ErrorKind::InvalidScenario, format!("plant.integrator.control_period_s = {dt} s: served sessions run at the fixed {CONTROL_PERIOD_S} s control period")));
+        }
+        let len = sc.line.duration_s + sc.settle_s;
+        if !(len.is_finite() && len <= self.max_episode_s) {
+            return Err(error_reply(
+                ErrorKind::LimitExceeded,
+                format!(
+                    "episode of {len} s (line.duration_s {} + settle_s {}) exceeds the {} s limit",
+                    sc.line.duration_s, sc.settle_s, self.max_episode_s
+                ),
+            ));
+        }
+        if sc.plant.integrator.substeps > self.max_substeps {
+            return Err(error_reply(
+                ErrorKind::LimitExceeded,
+                format!(
+                    "plant.integrator.substeps = {} exceeds the limit of {}",
+                    sc.plant.integrator.substeps, self.max_substeps
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks the built episode's plant (its substeps follow from every stiffness,
+    /// randomised with the seed).
+    pub(crate) fn check_episode(&self, e: &Episode) -> Result<(), ErrorReply> {
+        let n = e.plant().substeps();
+        if n > self.max_substeps {
+            return Err(error_reply(
+                ErrorKind::LimitExceeded,
+                format!("the plant needs {n} substeps per control period for a stable integration (its stiffest mode), more than the limit of {}: lower the stiffness (e.g. hydraulics bulk modulus)", self.max_substeps),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Parses and admits `text`.
+    pub(crate) fn scenario(&self, text: &str) -> Result<Scenario, ErrorReply> {
+        self.check_text(text)?;
+        let sc = parse_scenario(text)?;
+        self.check_scenario(&sc)?;
+        Ok(sc)
+    }
+
+    /// Builds an admitted episode.
+    pub(crate) fn episode(
+        &self,
+        sc: Scenario,
+        seed: u64,
+    ) -> Result<(Episode, Observation), ErrorReply> {
+        self.check_scenario(&sc)?;
+        let (e, obs) = Episode::new(sc, seed).map_err(task_error)?;
+        self.check_episode(&e)?;
+        Ok((e, obs))
+    }
+}

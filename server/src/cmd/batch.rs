@@ -1,0 +1,100 @@
+//! `Batch`: steps and resets of many sessions in one request; each op succeeds or fails on
+//! its own. An op runs exactly as the request of its kind does (the same
+//! [`Sessions::step_session`] and [`Sessions::reset_session`]).
+
+use crate::reply::{err, unknown_session};
+use crate::server::Sessions;
+use crate::table::Entry;
+use excavator_protocol::{BatchOp, BatchResult, ErrorKind, ResponseBody, MAX_MESSAGE_BYTES};
+use std::sync::{Arc, Mutex};
+
+/// Batches of at least this many distinct sessions are stepped on all cores.
+const PARALLEL_BATCH: usize = 32;
+
+impl Sessions {
+    /// One op on the session of `entry`.
+    fn run_op(&self, entry: &Entry, op: &BatchOp) -> BatchResult {
+        let r = match op {
+            BatchOp::Step { seq, action, .. } => self
+                .step_session(entry, *seq, action)
+                .map(BatchResult::Step),
+            BatchOp::Reset {
+                seq,
+                seed,
+                scenario_json,
+                ..
+            } => self
+                .reset_session(entry, *seq, *seed, scenario_json.as_deref())
+                .map(BatchResult::Reset),
+        };
+        r.unwrap_or_else(BatchResult::Err)
+    }
+
+    /// Steps and resets; each op succeeds or fails on its own. Batches of at least
+    /// [`PARALLEL_BATCH`] distinct sessions run on all cores. The table is locked once, to
+    /// find the sessions; each op then locks only its session.
+    pub(crate) fn on_batch(&self, ops: &[BatchOp], now_s: f64) -> ResponseBody {
+        if ops.len() > self.limits.max_batch {
+            return err(
+                ErrorKind::BatchTooLarge,
+                format!("{} ops, limit {}", ops.len(), self.limits.max_batch),
+            );
+        }
+        let bound = self.bounds.batch(ops);
+        if bound > MAX_MESSAGE_BYTES {
+            return err(ErrorKind::ReplyTooLarge, format!("the reply to {} ops could take {bound} bytes, more than the {MAX_MESSAGE_BYTES}-byte limit: send fewer ops", ops.len()));
+        }
+        let entries = self.table.get_many(
+            ops.iter().map(|op| match op {
+                BatchOp::Step { session, .. } | BatchOp::Reset { session, .. } => session,
+            }),
+            now_s,
+        );
+        let work: Vec<(&BatchOp, Option<Arc<Entry>>)> = ops.iter().zip(entries).collect();
+        let run = |(op, e): &(&BatchOp, Option<Arc<Entry>>)| match e {
+            Some(e) => self.run_op(e, op),
+            None => BatchResult::Err(unknown_session()),
+        };
+        let mut distinct: Vec<*const Entry> = work
+            .iter()
+            .filter_map(|(_, e)| e.as_ref().map(Arc::as_ptr))
+            .collect();
+        let found = distinct.len();
+        distinct.sort_unstable();
+        distinct.dedup();
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if distinct.len() < found || work.len() < PARALLEL_BATCH || threads < 2 {
+            // Sequential: a session named twice is used twice, in order.
+            return ResponseBody::Batch(work.iter().map(run).collect());
+        }
+        let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
+        // Small chunks handed out from a shared iterator: a thread that is preempted (by
+        // zenoh's threads or a client on the same cores) does not hold up the others.
+        let chunk = (work.len() / (threads * 8)).max(4);
+        let chunks = Mutex::new(work.chunks(chunk).zip(results.chunks_mut(chunk)));
+        let worker = || loop {
+            let next = chunks.lock().unwrap_or_else(|p| p.into_inner()).next();
+            match next {
+                Some((w, r)) => {
+                    for (item, out) in w.iter().zip(r.iter_mut()) {
+                        *out = Some(run(item));
+                    }
+                }
+                None => break,
+            }
+        };
+        std::thread::scope(|scope| {
+            for _ in 1..threads {
+                scope.spawn(worker);
+            }
+            // The calling thread works too: one thread fewer to start and to wait for.
+            worker();
+        });
+        ResponseBody::Batch(
+            results
+                .into_iter()
+                .map(|r| r.expect("every op answered"))
+                .collect(),
+        )
+    }
+}

@@ -1,0 +1,36 @@
+//! `Step`: one control period of a session.
+
+use crate::reply::unknown_session;
+use crate::server::Sessions;
+use crate::table::Entry;
+use excavator_protocol::{ErrorReply, ResponseBody, SessionId, StepReply};
+
+impl Sessions {
+    /// A step of the session of `entry`, as a request or a batch op.
+    pub(crate) fn step_session(
+        &self,
+        entry: &Entry,
+        seq: u64,
+        action: &[f64],
+    ) -> Result<StepReply, ErrorReply> {
+        entry.with(|s| s.step(seq, action))
+    }
+
+    pub(crate) fn on_step(
+        &self,
+        id: SessionId,
+        seq: u64,
+        action: &[f64],
+        now_s: f64,
+    ) -> ResponseBody {
+        let r = self
+            .table
+            .get(&id, now_s)
+            .ok_or_else(unknown_session)
+            .and_then(|e| self.step_session(&e, seq, action));
+        match r {
+            Ok(r) => ResponseBody::Step(r),
+            Err(e) => ResponseBody::Error(e),
+        }
+    }
+}

@@ -1,0 +1,185 @@
+//! Replies: error replies and the mapping of the episode's errors to error kinds, the
+//! step reply and the task of a new episode, and the bounds on the encoded size of each
+//! kind of batch result (so a reply is refused before the work is done).
+
+use excavator_baselines::LoopStep;
+use excavator_env::task::{Episode, TaskError, OBS_DIM};
+use excavator_env::CommandError;
+use excavator_protocol::{
+    bounded_text, encoded_len, ActionMode, BatchOp, BatchResult, ErrorKind, ErrorReply, ResetReply,
+    ResponseBody, SessionInfo, StepReply, TaskInfo, HEADER_BYTES, MAX_TEXT_BYTES,
+};
+
+/// An error reply, its message bounded to [`MAX_TEXT_BYTES`].
+pub(crate) fn error_reply(kind: ErrorKind, message: impl Into<String>) -> ErrorReply {
+    ErrorReply {
+        kind,
+        message: bounded_text(message.into()),
+    }
+}
+
+/// An error reply as a response body.
+pub(crate) fn err(kind: ErrorKind, message: impl Into<String>) -> ResponseBody {
+    ResponseBody::Error(error_reply(kind, message))
+}
+
+/// The reply to a request that names no live session.
+pub(crate) fn unknown_session() -> ErrorReply {
+    error_reply(
+        ErrorKind::UnknownSession,
+        "unknown session (never created, closed or reclaimed)",
+    )
+}
+
+/// The error kind of an episode's error.
+pub(crate) fn task_error(e: TaskError) -> ErrorReply {
+    match e {
+        TaskError::ActionLength { .. } => error_reply(ErrorKind::WrongActionLength, e.to_string()),
+        TaskError::Action(CommandError::NonFinite { .. }) => {
+            error_reply(ErrorKind::NonFiniteAction, e.to_string())
+        }
+        TaskError::Action(CommandError::OutOfRange { .. }) => {
+            error_reply(ErrorKind::ActionOutOfRange, e.to_string())
+        }
+        TaskError::EpisodeOver => error_reply(ErrorKind::EpisodeOver, e.to_string()),
+        other => error_reply(ErrorKind::InvalidScenario, other.to_string()),
+    }
+}
+
+fn flat(pins: excavator_env::mechanics::Pins) -> Vec<f64> {
+    vec![
+        pins.arm_pin[0],
+        pins.arm_pin[1],
+        pins.bucket_pin[0],
+        pins.bucket_pin[1],
+        pins.tip[0],
+        pins.tip[1],
+    ]
+}
+
+fn current_pins(e: &Episode) -> Vec<f64> {
+    flat(e.plant().front().pins(&e.plant().state().mech.q))
+}
+
+/// The reply to a step of the closed loop.
+pub(crate) fn step_reply(s: LoopStep) -> StepReply {
+    let r = s.result;
+    StepReply {
+        obs: r.obs.to_vec(),
+        reward: r.reward,
+        terminated: r.terminated,
+        truncated: r.truncated,
+        time_s: r.info.time_s,
+        vertical_error_m: r.info.vertical_error_m,
+        termination: bounded_text(r.info.termination.unwrap_or_default()),
+        joint_error_rad: r.info.joint_error_rad.to_vec(),
+        command: s.command.to_vec(),
+        pins_m: flat(r.info.pins),
+        reward_terms: r.info.reward_terms.to_vec(),
+    }
+}
+
+/// The task of the episode `e`, which has just started.
+pub(crate) fn task_info(e: &Episode) -> TaskInfo {
+    let r = e.reference();
+    let sc = e.scenario();
+    let len = sc.line.length_m;
+    TaskInfo {
+        scenario: sc.name.clone(),
+        contact: !matches!(sc.contact, excavator_env::task::Contact::FreeSpace),
+        line_start_m: r.start.to_vec(),
+        line_end_m: vec![
+            r.start[0] + len * r.direction[0],
+            r.start[1] + len * r.direction[1],
+        ],
+        pins_m: current_pins(e),
+        duration_s: (r.points.len() - 1) as f64 * r.dt,
+    }
+}
+
+/// The reply to a new episode: its first observation and its task.
+pub(crate) fn reset_reply(e: &Episode, obs: &excavator_env::task::Observation) -> ResetReply {
+    ResetReply {
+        obs: obs.to_vec(),
+        task: task_info(e),
+    }
+}
+
+/// Upper bounds of the encoded size of one result of each kind, bytes: a result with
+/// every text at its longest (names at the admission bound, messages at
+/// [`MAX_TEXT_BYTES`]).
+pub(crate) struct ReplyBounds {
+    step_result_bytes: usize,
+    reset_result_bytes: usize,
+    error_result_bytes: usize,
+    session_info_bytes: usize,
+}
+
+impl ReplyBounds {
+    /// The bounds for scenario names of at most `max_name_bytes` bytes.
+    pub(crate) fn new(max_name_bytes: usize) -> Self {
+        let name = "n".repeat(max_name_bytes);
+        let text = "t".repeat(MAX_TEXT_BYTES);
+        let task = TaskInfo {
+            scenario: name.clone(),
+            contact: false,
+            line_start_m: vec![0.0; 2],
+            line_end_m: vec![0.0; 2],
+            pins_m: vec![0.0; 6],
+            duration_s: 0.0,
+        };
+        let step = StepReply {
+            obs: vec![0.0; OBS_DIM],
+            reward: 0.0,
+            terminated: false,
+            truncated: false,
+            time_s: 0.0,
+            vertical_error_m: 0.0,
+            termination: text.clone(),
+            joint_error_rad: vec![0.0; 3],
+            command: vec![0.0; 3],
+            pins_m: vec![0.0; 6],
+            reward_terms: vec![0.0; 3],
+        };
+        Self {
+            step_result_bytes: encoded_len(&BatchResult::Step(step)),
+            reset_result_bytes: encoded_len(&BatchResult::Reset(ResetReply {
+                obs: vec![0.0; OBS_DIM],
+                task,
+            })),
+            error_result_bytes: encoded_len(&BatchResult::Err(ErrorReply {
+                kind: ErrorKind::Internal,
+                message: text,
+            })),
+            session_info_bytes: encoded_len(&SessionInfo {
+                scenario: name,
+                mode: ActionMode::Direct,
+                steps: 0,
+                seq: 0,
+                idle_s: 0.0,
+            }),
+        }
+    }
+
+    /// The largest reply a batch of `ops` can get, bytes.
+    pub(crate) fn batch(&self, ops: &[BatchOp]) -> usize {
+        let step = self.step_result_bytes.max(self.error_result_bytes);
+        let reset = self.reset_result_bytes.max(self.error_result_bytes);
+        let items: usize = ops
+            .iter()
+            .map(|op| {
+                if matches!(op, BatchOp::Step { .. }) {
+                    step
+                } else {
+                    reset
+                }
+            })
+            .sum();
+        HEADER_BYTES + 4 + 8 + items
+    }
+
+    /// The largest reply a list of `sessions` sessions can get, bytes.
+    pub(crate) fn list(&self, sessions: usize) -> usize {
+        HEADER_BYTES + 4 + 8 + sessions * self.session_info_bytes
+    }
+}
