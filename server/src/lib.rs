@@ -4,7 +4,7 @@
 //! - [`Sessions`] (`server.rs`): bytes to request, the version check, the panic guard,
 //!   and the dispatch to the handlers (`cmd/mod.rs`);
 //! - `cmd/`: one handler file per request (spec, create, reset, step, batch, close, list);
-//! - `table.rs`: the [`SessionTable`](crate::table) of sessions, their idle clocks, TTL
+//! - `table.rs`: the `SessionTable` of sessions, their idle clocks, TTL
 //!   reclaim and the cap on their number; `session.rs`: one session and the exactly-once
 //!   rule of its steps and resets;
 //! - `admission.rs` ([`AdmissionLimits`]), `reply.rs` (replies and error kinds),
