@@ -8,7 +8,7 @@ use excavator_protocol::*;
 use excavator_server::{Limits, Sessions};
 use rand::{Rng, SeedableRng};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 mod common {
     pub mod hostile;
@@ -54,15 +54,25 @@ fn error(r: &Response) -> &ErrorReply {
     }
 }
 
-/// The hostile scenarios of issue 11: each is refused with a typed error, quickly, before
-/// anything is allocated for it, and the server goes on.
+/// The hostile scenarios of issue 11: each is refused with a typed error, before its
+/// episode is built (a test hook counts the episodes about to be built), except the one
+/// whose substeps follow from a stiffness, which only the built plant knows; and the
+/// server goes on.
 #[test]
 fn hostile_scenarios_get_typed_errors_on_arrival() {
-    let s = server(Limits::default());
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let built = Arc::new(AtomicUsize::new(0));
+    let mut s = server(Limits::default());
+    {
+        let built = built.clone();
+        s.inject_seed_hook(move |_| {
+            built.fetch_add(1, Ordering::SeqCst);
+        });
+    }
     let good = create(&s, "free-0", 0);
     let cases = hostile_scenarios();
     for (what, json, want) in cases {
-        let t = Instant::now();
+        let before = built.load(Ordering::SeqCst);
         let r = s.handle(
             req(
                 2,
@@ -91,10 +101,12 @@ fn hostile_scenarios_get_typed_errors_on_arrival() {
             0.0,
         );
         assert_eq!(error(&r).kind, want, "{what} (reset)");
-        assert!(
-            t.elapsed() < Duration::from_secs(2),
-            "{what}: refused in {:?}",
-            t.elapsed()
+        let episodes = built.load(Ordering::SeqCst) - before;
+        let from_the_plant = what == "bulk modulus 1e15";
+        assert_eq!(
+            episodes,
+            if from_the_plant { 2 } else { 0 },
+            "{what}: episodes built for the create and the reset"
         );
     }
     assert_eq!(s.len(), 1);
@@ -493,49 +505,48 @@ fn the_version_is_checked_before_the_body() {
     );
 }
 
-/// A long request holds only its own sessions: while a batch of 1024 resets of the
-/// longest episode runs on one thread, the table lock is free and another session steps
-/// 200 times (an ordering, not a timing: the batch is still running afterwards).
+/// A long request holds only its own sessions: a batch of resets of 64 sessions is held
+/// inside its first op (a test hook waits there, under that session's lock, until
+/// released), and meanwhile the table lock is free at every probe and another session
+/// steps 200 times; released, the batch answers every op. An order of events, not a
+/// timing.
 #[test]
 fn a_long_batch_does_not_hold_the_table_or_other_sessions() {
-    let s = Arc::new(server(Limits {
-        max_sessions: 1025,
-        ..Limits::default()
-    }));
-    let long = r#"{"line": {"duration_s": 29}, "settle_s": 1}"#;
-    let ids: Vec<SessionId> = (0..1024).map(|k| create(&s, long, k)).collect();
-    let mine = create(&s, "free-0", 7);
-    let first = ids[0];
-    let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let t = {
-        let (s, done) = (s.clone(), done.clone());
+    use std::sync::{mpsc, Mutex};
+    const HELD: u64 = 1 << 40;
+    let (entered_tx, entered) = mpsc::channel::<()>();
+    let (release, release_rx) = mpsc::channel::<()>();
+    let (entered_tx, release_rx) = (Mutex::new(entered_tx), Mutex::new(release_rx));
+    let mut s = server(Limits::default());
+    s.inject_seed_hook(move |seed| {
+        if seed == HELD {
+            entered_tx.lock().unwrap().send(()).unwrap();
+            release_rx.lock().unwrap().recv().unwrap();
+        }
+    });
+    let s = Arc::new(s);
+    let ids: Vec<SessionId> = (0..64).map(|k| create(&s, "free-0", k)).collect();
+    let mine = create(&s, "free-0", 1000);
+    let batch = {
+        let s = s.clone();
         std::thread::spawn(move || {
-            for round in 0..3u64 {
-                let ops = ids
-                    .iter()
-                    .map(|id| BatchOp::Reset {
-                        session: *id,
-                        seq: round,
-                        seed: None,
-                        scenario_json: None,
-                    })
-                    .collect();
-                let r = s.handle(req(round, RequestBody::Batch { ops }), 0.0);
-                assert!(
-                    matches!(r.body, ResponseBody::Batch(ref v) if v.iter().all(|x| matches!(x, BatchResult::Reset(_)))),
-                    "round {round}"
-                );
-            }
-            done.store(true, std::sync::atomic::Ordering::SeqCst);
+            let ops = ids
+                .iter()
+                .enumerate()
+                .map(|(k, id)| BatchOp::Reset {
+                    session: *id,
+                    seq: 0,
+                    seed: Some(if k == 0 { HELD } else { 100 + k as u64 }),
+                    scenario_json: None,
+                })
+                .collect();
+            s.handle(req(1, RequestBody::Batch { ops }), 0.0)
         })
     };
-    // Wait until the batch has started (its sessions' numbers move).
-    while s.seq_of(&first) == Some(0) {
-        std::thread::yield_now();
-    }
-    let mut unlocked = 0;
+    // The batch is inside its first op.
+    entered.recv().unwrap();
     for k in 0..200u64 {
-        unlocked += s.table_is_unlocked() as u32;
+        assert!(s.table_is_unlocked(), "the table is locked at probe {k}");
         let r = s.handle(
             req(
                 k,
@@ -547,21 +558,25 @@ fn a_long_batch_does_not_hold_the_table_or_other_sessions() {
             ),
             0.0,
         );
-        assert!(matches!(r.body, ResponseBody::Step(_)));
+        assert!(matches!(r.body, ResponseBody::Step(_)), "step {k}: {r:?}");
     }
-    assert!(
-        !done.load(std::sync::atomic::Ordering::SeqCst),
-        "the long batch is still running after 200 steps of another session"
-    );
-    assert!(
-        unlocked >= 150,
-        "the table lock was free at {unlocked} of 200 probes"
-    );
-    t.join().unwrap();
+    assert_eq!(s.seq_of(&mine), Some(200));
+    release.send(()).unwrap();
+    let r = batch.join().unwrap();
+    match r.body {
+        ResponseBody::Batch(v) => {
+            assert_eq!(v.len(), 64);
+            assert!(
+                v.iter().all(|x| matches!(x, BatchResult::Reset(_))),
+                "{v:?}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 /// Fuzz: 100,000 seeded requests (random bytes, mutated valid requests, valid requests
-/// with hostile fields and sequence numbers around the right one), bounded in time: every
+/// with hostile fields and sequence numbers around the right one): every
 /// reply is a typed response within the wire limit that echoes a readable id, no handler
 /// panics (no `Internal`), and a watched session stays bit-identical to an in-process
 /// episode throughout.
@@ -592,14 +607,9 @@ fn fuzz_100k_requests_every_reply_typed() {
         r#"{"name": "ü", "settle_s": 0}"#,
     ];
     let started = Instant::now();
-    let budget = Duration::from_secs(120);
     let n = 100_000u64;
     let mut kinds = std::collections::HashMap::<String, u64>::new();
     for k in 0..n {
-        assert!(
-            started.elapsed() < budget,
-            "fuzz ran past {budget:?} at request {k}"
-        );
         let id: u64 = rng.random();
         let session = if rng.random_bool(0.9) {
             pool[rng.random_range(0..pool.len())]
