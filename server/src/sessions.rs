@@ -201,9 +201,10 @@ fn lock_table(t: &Mutex<Table>) -> MutexGuard<'_, Table> {
 
 /// Parses `scenario_json`: empty = default, a preset name, or a JSON object of `Scenario`
 /// fields. An object is merged field by field (recursively) over the default scenario, or
-/// over the preset named by its `"preset"` key, so `{"preset": "gravel-0", "payload_kg":
-/// 500, "line": {"incline_deg": 10}}` changes just those fields. An object whose `mode` tag
-/// differs from the base's (the contact mode) replaces it instead of merging.
+/// over its `"preset"`: a preset name, or itself such an object (parsed first, so fields
+/// can be layered over a scenario), so `{"preset": "gravel-0", "payload_kg": 500, "line":
+/// {"incline_deg": 10}}` changes just those fields. An object whose `mode` tag differs
+/// from the base's (the contact mode) replaces it instead of merging.
 pub fn parse_scenario(text: &str) -> Result<Scenario, ErrorReply> {
     let t = text.trim();
     if t.is_empty() {
@@ -221,9 +222,10 @@ pub fn parse_scenario(text: &str) -> Result<Scenario, ErrorReply> {
         Some(serde_json::Value::String(name)) => {
             Scenario::preset(&name).map_err(|e| bad(e.to_string()))?
         }
+        Some(inner @ serde_json::Value::Object(_)) => parse_scenario(&inner.to_string())?,
         Some(other) => {
             return Err(bad(format!(
-                "scenario JSON: `preset` must be a preset name, got {other}"
+                "scenario JSON: `preset` must be a preset name or a scenario object, got {other}"
             )))
         }
     };

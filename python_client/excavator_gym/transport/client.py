@@ -1,0 +1,346 @@
+"""A zenoh client of ``excavator serve``.
+
+One :class:`Connection` is one zenoh session (peer mode, multicast scouting off, no
+listener, connected to the given endpoints, or configured by a zenoh JSON5 file). It
+discovers servers through their liveliness tokens ``excavator/v1/<id>/alive`` and hands out
+:class:`Server` handles, which send one query per request to ``excavator/v1/<id>/rpc`` and
+read its single reply.
+
+A ``Connection`` survives ``fork``: zenoh's runtime threads do not come along into a
+forked child, and zenoh calls there hang. A process forked from one that had started
+zenoh therefore reaches zenoh through a helper process (:mod:`excavator_gym.transport.proxy`), and
+a connection inherited across a fork reopens itself that way on first use (a pid check).
+So ``AsyncVectorEnv`` and SB3's ``SubprocVecEnv`` work with the default ``fork`` start
+method.
+
+Every query is read to its end (the reply, then the query's final message), so no query
+is left open (zenoh issue #1409). A server that does not answer within ``timeout`` raises
+:class:`~excavator_gym.errors.RequestTimeout` (a
+:class:`~excavator_gym.errors.ServerUnavailable` naming the server); an error reply raises
+the :class:`~excavator_gym.errors.ServerError` subclass of its kind.
+
+Exactly-once steps: the client counts each session's applied steps and resets (its
+sequence number, ``protocol/WIRE.md``) and sends the count with each step and reset. A step
+or reset that times out is sent again with the same number (``retries`` times, all within
+``timeout``): the server applies it once and answers a repeat from its cache. If every try
+times out, the session is marked uncertain, and its next request first finds out from the
+server whether the lost one was applied (by its sequence number), without applying it late.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from dataclasses import dataclass
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import zenoh
+
+from ..errors import ProtocolError, RequestTimeout, SequenceMismatch, ServerError, ServerUnavailable, server_error
+from . import wire
+from .config import ALIVE_KEYS, DEFAULT_ENDPOINT, DEFAULT_TIMEOUT_S, rpc_key, zenoh_config
+from .fast import decode_step, encode_step
+from .proxy import ProxySession
+
+
+@dataclass(frozen=True)
+class Field:
+    """One element of the observation or action layout."""
+
+    name: str
+    unit: str
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A server's spec reply (see ``protocol/WIRE.md``)."""
+
+    protocol_version: int
+    server_id: str
+    dt: float
+    observation: tuple[Field, ...]
+    action: tuple[Field, ...]
+    residual: tuple[Field, ...]
+    max_sessions: int
+    max_batch: int
+    max_message_bytes: int
+    session_ttl_s: float
+    admission: dict
+
+    @classmethod
+    def from_wire(cls, d: dict) -> "Spec":
+        return cls(
+            d["protocol_version"], d["server_id"], d["dt"],
+            tuple(Field(**f) for f in d["observation"]), tuple(Field(**f) for f in d["action"]),
+            tuple(Field(**f) for f in d["residual"]), d["max_sessions"], d["max_batch"], d["max_message_bytes"], d["session_ttl_s"],
+            dict(d["admission"]),
+        )
+
+
+# The process that started zenoh's runtime (the first session opened). A process with
+# another pid was forked from it and has inherited a runtime without its threads.
+_RUNTIME_PID: int | None = None
+
+
+def _open(endpoint, config):
+    """A zenoh session, or in a process forked from one that had started zenoh, a
+    :class:`~excavator_gym.transport.proxy.ProxySession` (see the module's docstring)."""
+    global _RUNTIME_PID
+    if _runtime_inherited():
+        return ProxySession(endpoint, config)
+    if _RUNTIME_PID is None:
+        _RUNTIME_PID = os.getpid()
+    return zenoh.open(zenoh_config(endpoint, config))
+
+
+def _runtime_inherited() -> bool:
+    """Whether this process was forked from one that had started zenoh's runtime."""
+    return _RUNTIME_PID is not None and _RUNTIME_PID != os.getpid()
+
+
+class Connection:
+    """A zenoh session to one or more servers.
+
+    Arguments:
+        endpoint: zenoh endpoint(s) to connect to, e.g. ``"tcp/127.0.0.1:7447"`` (the
+            default when neither this nor ``config`` is given).
+        config: path of a zenoh JSON5 config (routers, TLS, user/password).
+        timeout: seconds to wait for a server's reply (a step or reset with its retries
+            included).
+        retries: how many times a timed-out step or reset is sent again (same sequence
+            number, so it is applied once); each try waits ``timeout / (retries + 1)``.
+    """
+
+    def __init__(self, endpoint: str | Sequence[str] | None = None, config: str | None = None, timeout: float = DEFAULT_TIMEOUT_S, retries: int = 1):
+        self.timeout = float(timeout)
+        self.retries = max(0, int(retries))
+        self._endpoint, self._config_path = endpoint, config
+        #: Where this connection looks for servers, for error messages.
+        self.target = f"config {config}" if config is not None else ", ".join([endpoint] if isinstance(endpoint, str) else list(endpoint or [DEFAULT_ENDPOINT]))
+        self._session = _open(endpoint, config)
+        self._pid = os.getpid()
+        self._ids = itertools.count(1)
+        self._closed = False
+
+    @property
+    def session(self):
+        """The zenoh session; in a forked child, a new one opened on first use."""
+        if self._pid != os.getpid():
+            # The parent's session did not survive the fork: abandon it (never close it
+            # here) and open one for this process.
+            self._session = _open(self._endpoint, self._config_path)
+            self._pid = os.getpid()
+        return self._session
+
+    def next_id(self) -> int:
+        return next(self._ids)
+
+    def discover(self, timeout: float | None = None) -> list[str]:
+        """Server ids seen through liveliness tokens, sorted; waits up to ``timeout`` for
+        the first one (an empty list if there is none)."""
+        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        while True:
+            ids = set()
+            for reply in self.session.liveliness().get(ALIVE_KEYS, timeout=min(1.0, self.timeout)):
+                if reply.ok is not None:
+                    parts = str(reply.ok.key_expr).split("/")
+                    if len(parts) == 4:
+                        ids.add(parts[2])
+            if ids or time.monotonic() >= deadline:
+                return sorted(ids)
+            time.sleep(0.05)
+
+    def server(self, server_id: str | None = None) -> "Server":
+        """A handle to ``server_id``, or to the first discovered server; waits until it
+        answers a spec request (at most ``timeout``)."""
+        if server_id is None:
+            ids = self.discover()
+            if not ids:
+                raise ServerUnavailable(f"no excavator server found ({ALIVE_KEYS}) at {self.target} within {self.timeout:g} s")
+            server_id = ids[0]
+        return Server(self, server_id)
+
+    def servers(self, server_ids: Iterable[str] | None = None) -> list["Server"]:
+        """Handles to the given servers, or to every discovered one."""
+        if server_ids is None:
+            server_ids = self.discover()
+            if not server_ids:
+                raise ServerUnavailable(f"no excavator server found ({ALIVE_KEYS}) at {self.target} within {self.timeout:g} s")
+        return [Server(self, sid) for sid in server_ids]
+
+    def close(self) -> None:
+        """Closes the zenoh session (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            if self._pid == os.getpid():
+                self._session.close()
+            # Else: the parent's session, inherited across a fork; it is not this
+            # process's to close.
+
+
+class Server:
+    """Requests to one server. Created by :meth:`Connection.server`.
+
+    Attributes:
+        seq: each session's sequence number as the client counts it (the steps and resets
+            applied since it was created).
+        uncertain: sessions whose last step or reset timed out on every try.
+    """
+
+    def __init__(self, conn: Connection, server_id: str):
+        self.conn = conn
+        self.server_id = server_id
+        self.key = rpc_key(server_id)
+        self.seq: dict[bytes, int] = {}
+        self.uncertain: set[bytes] = set()
+        self.spec = self._wait_for_spec()
+
+    # -- transport -----------------------------------------------------------------------
+
+    def send(self, payload: bytes, timeout: float | None = None):
+        """Sends a query; returns the handle that :meth:`receive` reads."""
+        return self.conn.session.get(self.key, payload=payload, timeout=self.conn.timeout if timeout is None else timeout)
+
+    def timeout_error(self, timeout: float | None = None) -> RequestTimeout:
+        t = self.conn.timeout if timeout is None else timeout
+        return RequestTimeout(f"no reply from server `{self.server_id}` ({self.key}) within {t:g} s (is it running and reachable?)", self.server_id, self.key, t)
+
+    def receive(self, handle, timeout: float | None = None) -> bytes:
+        """The reply's payload (the query is read to its end)."""
+        out = None
+        err = None
+        for reply in handle:
+            if out is not None or err is not None:
+                continue
+            if reply.ok is not None:
+                out = reply.ok.payload.to_bytes()
+            else:
+                err = reply.err.payload.to_bytes()
+        if out is None:
+            if err is None or err == b"Timeout":
+                # zenoh reports a query that timed out as an error reply `Timeout`.
+                raise self.timeout_error(timeout)
+            raise ProtocolError(f"error reply from {self.key}: {err!r}")
+        return out
+
+    def _wait_for_spec(self) -> Spec:
+        deadline = time.monotonic() + self.conn.timeout
+        while True:
+            try:
+                return Spec.from_wire(self.request("Spec")["Spec"])
+            except ServerUnavailable:
+                if time.monotonic() >= deadline:
+                    raise ServerUnavailable(f"server `{self.server_id}` did not answer on {self.key} at {self.conn.target} within {self.conn.timeout:g} s", self.server_id) from None
+                time.sleep(0.02)
+
+    # -- requests ------------------------------------------------------------------------
+
+    def request(self, body: Any) -> Any:
+        """Sends one request body (JSON-shaped, see :mod:`excavator_gym.wire`) and returns
+        the response body; error replies raise."""
+        return self.finish_request(self.start_request(body))
+
+    def start_request(self, body: Any) -> tuple[int, Any]:
+        """Sends a request without waiting: ``finish_request`` reads its reply, so several
+        can be in flight at once."""
+        rid = self.conn.next_id()
+        return rid, self.send(wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": body}))
+
+    def finish_request(self, pending: tuple[int, Any]) -> Any:
+        """The response body of a started request; error replies raise."""
+        rid, handle = pending
+        return self._body(self.receive(handle), rid)
+
+    @staticmethod
+    def _body(reply: bytes, rid: int) -> Any:
+        """The response body of reply bytes to request ``rid``; error replies raise."""
+        resp = wire.decode_response(reply)
+        body = resp["body"]
+        if isinstance(body, dict) and "Error" in body:
+            raise server_error(body["Error"]["kind"], body["Error"]["message"])
+        if resp["id"] != rid:
+            raise ProtocolError(f"reply id {resp['id']} does not answer request {rid}")
+        return body
+
+    def sequenced(self, session: bytes, call):
+        """Runs ``call(seq, timeout)`` (one try of a step or reset with sequence number
+        ``seq``) exactly once on the server: a try that times out is repeated with the same
+        number; a session left uncertain by an earlier timeout is resolved first. Returns
+        ``call``'s result; the session's number goes up by one."""
+        n = self.seq[session]
+        per_try = self.conn.timeout / (self.conn.retries + 1)
+        if session in self.uncertain:
+            # The lost request may or may not have been applied. Try this one as if it had
+            # been: the server refuses it (SequenceMismatch) if not, and it is sent with the
+            # old number. Never re-sends the lost request itself.
+            try:
+                out = call(n + 1, per_try)
+                self.seq[session] = n + 2
+                self.uncertain.discard(session)
+                return out
+            except SequenceMismatch:
+                self.uncertain.discard(session)
+            except ServerError:
+                # Any other refusal passed the sequence check: the lost one was applied.
+                self.seq[session] = n + 1
+                self.uncertain.discard(session)
+                raise
+            n = self.seq[session]
+        for attempt in range(self.conn.retries + 1):
+            try:
+                out = call(n, per_try)
+                self.seq[session] = n + 1
+                return out
+            except RequestTimeout:
+                if attempt == self.conn.retries:
+                    self.uncertain.add(session)
+                    raise self.timeout_error(self.conn.timeout) from None
+
+    @staticmethod
+    def create_body(scenario: str, mode: str, seed: int) -> dict:
+        """The body of a `CreateSession` request."""
+        return {"CreateSession": {"scenario_json": scenario, "mode": mode, "seed": int(seed)}}
+
+    def created(self, body: Any) -> tuple[bytes, np.ndarray, dict]:
+        """The session, first observation and task of a ``Created`` reply (its sequence
+        number starts at 0)."""
+        b = body["Created"]
+        sid = bytes(b["session"])
+        self.seq[sid] = 0
+        self.uncertain.discard(sid)
+        return sid, np.asarray(b["episode"]["obs"]), b["episode"]["task"]
+
+    def create(self, scenario: str, mode: str, seed: int) -> tuple[bytes, np.ndarray, dict]:
+        return self.created(self.request(self.create_body(scenario, mode, seed)))
+
+    def reset(self, session: bytes, seed: int | None, scenario: str | None) -> tuple[np.ndarray, dict]:
+        def call(seq: int, timeout: float):
+            rid = self.conn.next_id()
+            msg = wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": {"Reset": {"session": list(session), "seq": seq, "seed": seed, "scenario_json": scenario}}})
+            return self._body(self.receive(self.send(msg, timeout), timeout), rid)["Reset"]
+
+        b = self.sequenced(session, call)
+        return np.asarray(b["obs"]), b["task"]
+
+    def step(self, session: bytes, action: np.ndarray) -> dict:
+        """One step: the ``StepReply`` as a dict (fast path, no generic decoding)."""
+        def call(seq: int, timeout: float):
+            rid = self.conn.next_id()
+            return decode_step(self.receive(self.send(encode_step(rid, session, seq, action), timeout), timeout), rid)
+
+        return self.sequenced(session, call)
+
+    def close_session(self, session: bytes) -> None:
+        self.seq.pop(session, None)
+        self.uncertain.discard(session)
+        self.request({"Close": {"session": list(session)}})
+
+    def list_sessions(self) -> list[dict]:
+        return self.request("ListSessions")["Sessions"]
+
+
+__all__ = ["ALIVE_KEYS", "Connection", "DEFAULT_ENDPOINT", "DEFAULT_TIMEOUT_S", "Field", "Server", "Spec", "rpc_key", "zenoh_config"]
