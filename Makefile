@@ -15,7 +15,7 @@ build:
 # over zenoh, compare it with the baseline on training and held-out scenarios, write
 # out/compare.{svg,csv}, out/residual_policy.npz and out/demo_frame.png, stop the server.
 demo: build $(VENV)/.installed
-	$(VENV)/bin/python -m excavator_gym.demo --bin ./target/release/excavator --out $(OUT)
+	$(VENV)/bin/python -m excavator_gym.rl.demo --bin ./target/release/excavator --out $(OUT)
 
 # Open-loop plant demo: a boom/arm/bucket command sequence through the full hydraulic
 # plant, written as CSV and SVG and summarised on the terminal.
@@ -76,7 +76,7 @@ bench: build
 bench-python: build $(VENV)/.installed
 	@mkdir -p $(OUT)
 	./target/release/excavator serve --listen tcp/127.0.0.1:7449 --server-id bench 2>$(OUT)/bench-server.log & pid=$$!; sleep 1; \
-	$(VENV)/bin/python -m excavator_gym.bench --endpoint tcp/127.0.0.1:7449 --server-id bench; rc=$$?; kill $$pid; exit $$rc
+	$(VENV)/bin/python -m excavator_gym.tools.bench --endpoint tcp/127.0.0.1:7449 --server-id bench; rc=$$?; kill $$pid; exit $$rc
 
 clean:
 	$(CARGO) clean

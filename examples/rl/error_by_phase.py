@@ -19,9 +19,9 @@ import argparse
 import numpy as np
 
 from excavator_gym import scenarios as sc
-from excavator_gym.cli import add_connection_args, connection_kwargs
-from excavator_gym.compare import paired_episodes
-from excavator_gym.policy import load_policy
+from excavator_gym.tools.cli import add_connection_args, connection_kwargs
+from excavator_gym.rl.compare import paired_episodes
+from excavator_gym.rl.policy import load_policy
 
 PHASES = ((0, 200), (200, 800), (800, 900))  # control steps of 10 ms
 BANDS = ((0.0, 0.5), (0.5, 1.5), (1.5, 3.0), (3.0, 6.0), (6.0, 51.0))  # Hz

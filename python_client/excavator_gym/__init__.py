@@ -1,10 +1,18 @@
 """Python client of the excavator simulation server: Gymnasium environments over zenoh.
 
-- :class:`ExcavatorEnv` (``gymnasium.make("excavator_gym/StraightLine-v0", ...)``) and
-  :class:`ExcavatorVectorEnv` (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``);
-- ``python -m excavator_gym.compare``, ``python -m excavator_gym.train_residual`` and
-  ``python -m excavator_gym.bench``;
-- the wire codec of ``protocol/WIRE.md`` (:mod:`excavator_gym.wire`).
+What users import:
+
+- :class:`ExcavatorEnv` (:mod:`excavator_gym.env`; ``gymnasium.make("excavator_gym/StraightLine-v0", ...)``)
+  and :class:`ExcavatorVectorEnv` (:mod:`excavator_gym.vector`; ``gymnasium.make_vec(...,
+  vectorization_mode="vector_entry_point")``);
+- :mod:`excavator_gym.sb3` (a stable-baselines3 ``VecEnv``), :mod:`excavator_gym.spaces`
+  (the spaces and the action check), :mod:`excavator_gym.scenarios` (the scenario sets)
+  and :mod:`excavator_gym.errors` (the typed exceptions).
+
+Below them: :mod:`excavator_gym.transport` (the wire format of ``protocol/WIRE.md``, its
+fast paths and the zenoh client). Above them: :mod:`excavator_gym.rl` (the commands
+``excavator-train-residual``, ``excavator-train-sb3``, ``excavator-compare``,
+``excavator-demo``) and :mod:`excavator_gym.tools` (``excavator-bench``, a local server).
 """
 
 import gymnasium
@@ -17,7 +25,7 @@ from .errors import (
     ServerError,
     ServerUnavailable,
 )
-from .wire import (
+from .transport.wire import (
     MAX_MESSAGE_BYTES,
     PROTOCOL_VERSION,
     WireError,

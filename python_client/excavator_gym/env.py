@@ -3,54 +3,18 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from . import scenarios as sc
-from .client import DEFAULT_TIMEOUT_S, Connection, Server
-from .errors import InvalidAction, UnknownSession
+from .errors import UnknownSession
 from .render import draw
+from .spaces import REWARD_TERMS, WIRE_MODE, action_space, check_action, check_mode, observation_space, to_obs
+from .transport.client import DEFAULT_TIMEOUT_S, Connection
 
-MODES = ("direct", "residual")
-
-#: Order of ``info["reward_terms"]``: the costs that the reward subtracts from 1.
-REWARD_TERMS = ("vertical", "joint", "command_rate")
-_WIRE_MODE = {"direct": "Direct", "residual": "Residual"}
-
-
-def observation_space(server: Server) -> spaces.Box:
-    """The observation space declared by the server's spec (float32)."""
-    lo = np.array([f.low for f in server.spec.observation], dtype=np.float32)
-    hi = np.array([f.high for f in server.spec.observation], dtype=np.float32)
-    return spaces.Box(lo, hi, dtype=np.float32)
-
-
-def action_space(server: Server) -> spaces.Box:
-    """The normalised action space declared by the server's spec (float32, [-1, 1])."""
-    lo = np.array([f.low for f in server.spec.action], dtype=np.float32)
-    hi = np.array([f.high for f in server.spec.action], dtype=np.float32)
-    return spaces.Box(lo, hi, dtype=np.float32)
-
-
-def to_obs(x: np.ndarray) -> np.ndarray:
-    """float32 observations. The server clips them into the spec's bounds in float64, and
-    rounding to float32 is monotonic, so they stay within the space's float32 bounds."""
-    return np.asarray(x, dtype=np.float32)
-
-
-def check_action(action: Any, n: int = 3) -> np.ndarray:
-    """The action as float64 values; a wrong shape raises :class:`InvalidAction`. NaN and
-    out-of-range values are the server's to refuse (typed errors with its message)."""
-    try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise InvalidAction(f"action must be {n} numbers, got {action!r}: {e}") from None
-    if a.shape != (n,):
-        raise InvalidAction(f"action must have shape ({n},), got shape {a.shape}")
-    return a
+__all__ = ["ExcavatorEnv", "REWARD_TERMS"]
 
 
 class ExcavatorEnv(gym.Env):
@@ -124,8 +88,9 @@ class ExcavatorEnv(gym.Env):
     - ``render_mode``: ``None`` or ``"rgb_array"``.
 
     ``reset(seed=..., options=...)``: ``options={"scenario": ...}`` replaces the scenario;
-    any other keys are scenario fields merged over the current one, e.g.
-    ``options={"payload_kg": 500, "line": {"incline_deg": 10}}``.
+    any other keys are scenario fields merged over the current one (by the server: the
+    client sends ``{"preset": <current>, **options}``), e.g.
+    ``options={"payload_kg": 500, "line": {"incline_deg": 10}}``, for that reset only.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -140,8 +105,7 @@ class ExcavatorEnv(gym.Env):
         timeout: float = DEFAULT_TIMEOUT_S,
         render_mode: str | None = None,
     ):
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        check_mode(mode)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.mode = mode
@@ -154,8 +118,8 @@ class ExcavatorEnv(gym.Env):
             self._conn.close()
             raise
         self.spec_reply = self.server.spec
-        self.observation_space = observation_space(self.server)
-        self.action_space = action_space(self.server)
+        self.observation_space = observation_space(self.spec_reply)
+        self.action_space = action_space(self.spec_reply)
         self._session: bytes | None = None
         self._task: dict | None = None
         self._pins: np.ndarray | None = None
@@ -167,7 +131,8 @@ class ExcavatorEnv(gym.Env):
         options = dict(options or {})
         if "scenario" in options:
             self.scenario = options.pop("scenario")
-        scenario = sc.merge(self.scenario, options) if options else self.scenario
+        # Fields over the current scenario: the server merges them (``"preset"``).
+        scenario = sc.with_overrides(self.scenario, options) if options else self.scenario
         # The episode seed: the given one, else drawn from the env's generator (seeded by
         # the first reset's seed), so a seeded sequence of resets is reproducible.
         ep_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63 - 1))
@@ -180,7 +145,7 @@ class ExcavatorEnv(gym.Env):
                 # Reclaimed, or the server restarted: start a new session.
                 self._session = None
         if self._session is None:
-            self._session, obs, task = self.server.create(text, _WIRE_MODE[self.mode], ep_seed)
+            self._session, obs, task = self.server.create(text, WIRE_MODE[self.mode], ep_seed)
         self._task = task
         self._pins = np.asarray(task["pins_m"])
         self._trace = [tuple(self._pins[4:6])]
@@ -189,7 +154,7 @@ class ExcavatorEnv(gym.Env):
     def step(self, action):
         if self._session is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        a = check_action(action)
+        a = check_action(action, self.action_space)
         r = self.server.step(self._session, a)
         self._pins = r["pins_m"]
         self._trace.append((float(r["pins_m"][4]), float(r["pins_m"][5])))

@@ -3,13 +3,13 @@
 A scenario is a preset name (``free-m30``, ``free-0``, ``free-p30``, ``gravel-m30``,
 ``gravel-0``, ``gravel-p30``), or a dict of ``Scenario`` fields (see
 ``excavator_env::task::Scenario``) merged by the server over the default scenario or over
-the preset named by its ``"preset"`` key, e.g.
-``{"preset": "gravel-0", "payload_kg": 500, "line": {"incline_deg": 10}}``.
+its ``"preset"`` (a preset name, or itself a scenario dict), e.g.
+``{"preset": "gravel-0", "payload_kg": 500, "line": {"incline_deg": 10}}``. The client never
+merges scenarios itself (:func:`with_overrides` only nests them).
 """
 
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 from typing import Any, Union
@@ -87,35 +87,32 @@ def to_json(s: Scenario | None) -> str:
     return json.dumps(s)
 
 
-def merge(base: Scenario | None, overrides: dict) -> dict:
-    """``overrides`` merged field by field over ``base`` (the server completes the rest)."""
-    if base is None:
-        out: dict = {}
-    elif isinstance(base, str):
-        if base.strip().startswith("{"):
-            out = json.loads(base)
-        else:
-            out = {"preset": base} if base else {}
-    else:
-        out = copy.deepcopy(base)
-
-    def rec(a: dict, b: dict) -> None:
-        for k, v in b.items():
-            if isinstance(v, dict) and isinstance(a.get(k), dict) and a[k].get("mode", v.get("mode")) == v.get("mode", a[k].get("mode")):
-                rec(a[k], v)
-            else:
-                a[k] = copy.deepcopy(v)
-
-    rec(out, overrides)
-    return out
+def with_overrides(base: Scenario | None, overrides: dict) -> dict:
+    """A scenario that is ``base`` with ``overrides`` merged over it, for the server to
+    merge: ``{"preset": base, **overrides}`` (``base`` a preset name, a scenario dict or its
+    JSON text; no ``"preset"`` over the default scenario). The merge itself (field by field,
+    a contact ``mode`` change replacing the contact) is the server's, written once in
+    ``parse_scenario``; nothing is merged here."""
+    if isinstance(base, str):
+        base = json.loads(base) if base.strip().startswith("{") else base.strip()
+    if base is None or base == "":
+        return dict(overrides)
+    return {"preset": base, **overrides}
 
 
 def name_of(s: Scenario | None) -> str:
+    """The name a scenario's episodes report (as the server names it): its ``"name"``,
+    else its preset's, else ``"free-0"`` (the default scenario's) for no scenario and
+    ``"custom"`` for fields over the default."""
     if s is None or s == "":
         return "free-0"
     if isinstance(s, str):
-        return s if not s.strip().startswith("{") else json.loads(s).get("name", "custom")
-    return s.get("name") or s.get("preset") or "custom"
+        if not s.strip().startswith("{"):
+            return s.strip()
+        s = json.loads(s)
+    if s.get("name"):
+        return s["name"]
+    return name_of(s["preset"]) if s.get("preset") else "custom"
 
 
 def load_file(path: str) -> list[tuple[Scenario, bool]]:

@@ -11,9 +11,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import scenarios as sc
-from .client import DEFAULT_TIMEOUT_S, BatchReply, Connection, Server, decode_batch, encode_batch
-from .env import _WIRE_MODE, MODES, action_space, observation_space, to_obs
-from .errors import ActionOutOfRange, InvalidAction, NonFiniteAction, RequestTimeout, SequenceMismatch, ServerError, Unavailable, UnknownSession
+from .errors import RequestTimeout, SequenceMismatch, ServerError, Unavailable, UnknownSession
+from .spaces import WIRE_MODE, action_space, check_action, check_mode, observation_space, to_obs
+from .transport.client import DEFAULT_TIMEOUT_S, Connection, Server
+from .transport.fast import FAILED, STEPPED, WAS_RESET, BatchReply, decode_batch, encode_batch
+
+__all__ = ["ExcavatorVectorEnv"]
 
 
 class ExcavatorVectorEnv(VectorEnv):
@@ -47,7 +50,10 @@ class ExcavatorVectorEnv(VectorEnv):
       (default) leaves it to the server. ``gymnasium.make_vec`` passes the registered 900.
     - ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP``.
 
-    ``reset(seed=s)`` gives sub-environment ``i`` the episode seed ``s + i`` (or ``s[i]``
+    ``reset(seed=..., options=...)``: as :class:`~excavator_gym.env.ExcavatorEnv`'s
+    (``options={"scenario": ...}`` replaces the scenarios, one or a list; other keys are
+    fields merged over each scenario for that reset and its sub-environments' automatic
+    resets). ``reset(seed=s)`` gives sub-environment ``i`` the episode seed ``s + i`` (or ``s[i]``
     for a list); later automatic resets draw their seeds from the vector env's generator.
     ``infos`` holds ``time_s``, ``vertical_error_m``, ``joint_error_rad``, ``command`` and
     ``reward_terms`` (``(N, 3)``: the costs of :data:`~excavator_gym.env.REWARD_TERMS`),
@@ -81,8 +87,7 @@ class ExcavatorVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
     ):
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        check_mode(mode)
         autoreset_mode = AutoresetMode(autoreset_mode)
         if autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode}")
@@ -113,8 +118,8 @@ class ExcavatorVectorEnv(VectorEnv):
         for s in self.servers[1:]:
             if s.spec.observation != first.spec.observation or s.spec.action != first.spec.action:
                 raise ValueError(f"servers {first.server_id} and {s.server_id} declare different spaces")
-        self.single_observation_space = observation_space(first)
-        self.single_action_space = action_space(first)
+        self.single_observation_space = observation_space(first.spec)
+        self.single_action_space = action_space(first.spec)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         # Sub-environment i lives on server i % S.
@@ -148,7 +153,7 @@ class ExcavatorVectorEnv(VectorEnv):
             if group:
                 jobs.append((server, group))
         out = BatchReply.empty(self.num_envs, d)
-        out.kind[:] = 1
+        out.kind[:] = FAILED
         failed = []
         per_try = self._conn.timeout / (self._conn.retries + 1)
 
@@ -207,7 +212,7 @@ class ExcavatorVectorEnv(VectorEnv):
                 break
         return out, failed
 
-    _ROW_FIELDS = ("kind", "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m", "reward_terms")
+    _ROW_FIELDS = ("kind",) + BatchReply.ROW_FIELDS
 
     @classmethod
     def _take_rows(cls, out: BatchReply, r: BatchReply, group: list[int]) -> None:
@@ -254,7 +259,7 @@ class ExcavatorVectorEnv(VectorEnv):
         deadline = time.monotonic() + self._conn.timeout
         while todo and first_error is None:
             wave, todo = todo[: self.CREATES_IN_FLIGHT], todo[self.CREATES_IN_FLIGHT:]
-            pending = [(i, server, server.start_request(Server.create_body(texts[i], _WIRE_MODE[self.mode], seeds[i]))) for i, server in wave]
+            pending = [(i, server, server.start_request(Server.create_body(texts[i], WIRE_MODE[self.mode], seeds[i]))) for i, server in wave]
             busy = []
             for i, server, started in pending:
                 try:
@@ -313,9 +318,9 @@ class ExcavatorVectorEnv(VectorEnv):
         if "scenario" in options:
             s = options.pop("scenario")
             self.scenarios = list(s) if isinstance(s, (list, tuple)) else [s] * self.num_envs
-        if options:
-            self.scenarios = [sc.merge(s, options) for s in self.scenarios]
-        texts = [sc.to_json(s) for s in self.scenarios]
+        # Other options: fields over each scenario for this reset (and the automatic resets
+        # after it, which keep a session's scenario), merged by the server (``"preset"``).
+        texts = [sc.to_json(sc.with_overrides(s, options) if options else s) for s in self.scenarios]
         existing = {i: (seeds[i], texts[i]) for i in range(self.num_envs) if self._sessions[i] is not None}
         if existing:
             r, failed = self._batch(existing, None)
@@ -339,20 +344,9 @@ class ExcavatorVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 3):
-            raise InvalidAction(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
         # Checked for the whole batch before anything is sent, so a bad row changes no
         # sub-environment (the server would refuse just that row and step the others).
-        live = ~self._needs_reset
-        bad = ~np.isfinite(a) & live[:, None]
-        if bad.any():
-            i, j = map(int, np.argwhere(bad)[0])
-            raise NonFiniteAction(f"sub-environment {i}: action element {j} is {a[i, j]} (must be finite)")
-        bad = (np.abs(a) > 1.0) & live[:, None]
-        if bad.any():
-            i, j = map(int, np.argwhere(bad)[0])
-            raise ActionOutOfRange(f"sub-environment {i}: action element {j} = {a[i, j]} is outside [-1, 1]")
+        a = check_action(actions, self.action_space, live=~self._needs_reset)
         resets = {}
         if self._needs_reset.any():
             draws = self.np_random.integers(0, 2**63 - 1, size=int(self._needs_reset.sum()))
@@ -362,18 +356,18 @@ class ExcavatorVectorEnv(VectorEnv):
         down = np.array([self.servers[self._server_of[i]].server_id in self.servers_down for i in range(self.num_envs)])
         for _, group, _ in failed:
             down[group] = True
-        stepped = r.kind == 0
+        stepped = r.kind == STEPPED
         obs = np.where(stepped[:, None], r.obs, self._obs)
         for i, (o, _) in r.resets.items():
             obs[i] = o
         terminated = r.terminated & stepped
         self._elapsed[stepped] += 1
-        self._elapsed[r.kind == 2] = 0
+        self._elapsed[r.kind == WAS_RESET] = 0
         truncated = r.truncated & stepped
         if self.max_episode_steps is not None:
             truncated |= stepped & ~terminated & (self._elapsed >= self.max_episode_steps)
         rewards = np.where(stepped, r.reward, 0.0)
-        ok = r.kind != 1
+        ok = r.kind != FAILED
         self._obs[ok] = to_obs(obs[ok])
         ended = (terminated | truncated) & ok
         final_obs = None

@@ -3,6 +3,7 @@ test, where a test kills it)."""
 
 from __future__ import annotations
 
+import functools
 import os
 import pathlib
 import subprocess
@@ -11,21 +12,28 @@ import uuid
 
 import pytest
 
-from excavator_gym.local_server import LocalServer, free_port  # noqa: F401 (free_port: used by the tests)
+from excavator_gym.tools.local_server import LocalServer, free_port  # noqa: F401 (free_port: used by the tests)
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
+@functools.lru_cache(maxsize=None)
 def excavator_bin() -> pathlib.Path:
-    """The server binary: $EXCAVATOR_BIN, else target/release/excavator (built by `make
-    test`'s cargo step; built here if missing)."""
+    """The server binary: $EXCAVATOR_BIN as given, else target/release/excavator brought up
+    to date by ``cargo build --release`` (the Makefile's ``build``) once per test session:
+    a no-op when it is (cargo, which knows what the binary depends on, decides), so the
+    tests never run a binary older than the sources."""
     env = os.environ.get("EXCAVATOR_BIN")
     if env:
         return pathlib.Path(env)
-    path = ROOT / "target" / "release" / "excavator"
-    if not path.exists():
-        subprocess.run(["cargo", "build", "--release", "--bin", "excavator"], cwd=ROOT, check=True)
-    return path
+    cmd = [os.environ.get("CARGO", "cargo"), "build", "--release"]
+    try:
+        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    except FileNotFoundError:
+        pytest.exit(f"cargo is not on PATH: build the server with `{' '.join(cmd)}` elsewhere and set EXCAVATOR_BIN to it", returncode=4)
+    if done.returncode != 0:
+        pytest.exit(f"`{' '.join(cmd)}` failed (rc {done.returncode}), so there is no up-to-date server to test:\n{done.stderr[-4000:]}", returncode=4)
+    return ROOT / "target" / "release" / "excavator"
 
 
 class ServerProcess(LocalServer):

@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 import excavator_gym
 from excavator_gym import ExcavatorEnv, ServerUnavailable
 from excavator_gym import errors as E
-from excavator_gym.client import Connection
+from excavator_gym.transport.client import Connection
 
 from conftest import ServerProcess, excavator_bin, free_port, reset_until_reconnected
 
@@ -169,6 +169,31 @@ def test_reset_options_override_scenario_fields(server):
     _, info = env.reset(options={"scenario": "gravel-p30"})
     assert info["task"]["contact"] and info["task"]["scenario"] == "gravel-p30"
     env.close()
+
+
+def test_reset_options_are_layered_over_a_scenario_dict_by_the_server(server):
+    """Options over a scenario that is itself fields over a preset: the client nests them
+    (``{"preset": <scenario>, **options}``) and the server merges, field by field, giving
+    the episode of the scenario written out whole."""
+    from excavator_gym import scenarios as sc
+
+    base = {"preset": "gravel-0", "name": "g10", "line": {"incline_deg": 10.0}}
+    layered = make(server, mode="direct", scenario=base)
+    whole = make(server, mode="direct", scenario={"preset": "gravel-0", "name": "g10", "payload_kg": 300.0, "line": {"incline_deg": 10.0, "length_m": 3.0}})
+    _, a = layered.reset(seed=0, options={"payload_kg": 300.0, "line": {"length_m": 3.0}})
+    _, b = whole.reset(seed=0)
+    assert a["task"] == b["task"] and a["task"]["scenario"] == "g10" and a["task"]["contact"]
+    length = np.hypot(*np.subtract(a["task"]["line_end_m"], a["task"]["line_start_m"]))
+    assert length == pytest.approx(3.0, abs=1e-9)
+    act = np.float32([0.3, -0.2, 0.1])
+    for _ in range(50):
+        oa, ra, *_ = layered.step(act)
+        ob, rb, *_ = whole.step(act)
+        assert np.array_equal(oa, ob) and ra == rb
+    # What was sent: the scenario nested as the preset, the options beside it.
+    assert sc.with_overrides(base, {"payload_kg": 1.0}) == {"preset": base, "payload_kg": 1.0}
+    layered.close()
+    whole.close()
 
 
 def test_render_draws_the_arm_the_line_and_the_soil(server):

@@ -87,24 +87,33 @@ def test_subproc_vec_env_with_the_default_and_the_fork_start_method(server, star
     parent.close()
 
 
-def test_throughput_against_the_vector_env_at_64(server):
-    """A bench figure (printed, not asserted): env steps/s of the SB3 adapter and of
-    ExcavatorVectorEnv at N = 64, same server, same run."""
-
-    def rate(step, n, seconds=3.0):
-        k, t0 = 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            step()
-            k += n
-        return k / (time.perf_counter() - t0)
-
-    a = np.zeros((64, 3), np.float32)
+def test_one_batched_request_per_step_with_the_vector_envs_results_at_64(server):
+    """The adapter's claim: one Batch request per step for all 64 sub-environments (none
+    on steps without episode ends beyond it), and the vector env's results unchanged. Its
+    throughput against ExcavatorVectorEnv's, same server and run, is printed (a bench
+    figure, not asserted)."""
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-0.5, 0.5, size=(40, 64, 3)).astype(np.float32)
     v = ExcavatorVectorEnv(64, **kw(server))
-    v.reset(seed=0)
-    rv = rate(lambda: v.step(a), 64)
-    v.close()
     s = ExcavatorSB3VecEnv(64, **kw(server))
+    v.reset(seed=0)
+    s.seed(0)
     s.reset()
-    rs = rate(lambda: s.step(a), 64)
+    sent = []
+    server_handle = s.venv.servers[0]
+    plain_send = server_handle.send
+    server_handle.send = lambda payload, timeout=None: (sent.append(payload), plain_send(payload, timeout))[1]
+    t = {"v": 0.0, "s": 0.0}
+    for a in acts:
+        t0 = time.perf_counter()
+        ov, rv, *_ = v.step(a)
+        t1 = time.perf_counter()
+        os_, rs, ds, _ = s.step(a)
+        t["v"] += t1 - t0
+        t["s"] += time.perf_counter() - t1
+        assert np.array_equal(os_, ov) and np.array_equal(rs, rv.astype(np.float32)) and not ds.any()
+    assert len(sent) == len(acts), f"{len(sent)} requests for {len(acts)} steps"
+    v.close()
     s.close()
-    print(f"\nN=64: ExcavatorVectorEnv {rv:,.0f} env steps/s, ExcavatorSB3VecEnv {rs:,.0f} ({100 * rs / rv:.0f} %)")
+    rate_v, rate_s = 64 * len(acts) / t["v"], 64 * len(acts) / t["s"]
+    print(f"\nN=64: ExcavatorVectorEnv {rate_v:,.0f} env steps/s, ExcavatorSB3VecEnv {rate_s:,.0f} ({100 * rate_s / rate_v:.0f} %)")

@@ -14,8 +14,8 @@ import pytest
 
 from excavator_gym import ExcavatorVectorEnv, RequestTimeout
 from excavator_gym import errors as E
-from excavator_gym.client import Connection
-from excavator_gym.local_server import free_port
+from excavator_gym.transport.client import Connection
+from excavator_gym.tools.local_server import free_port
 
 from conftest import ServerProcess, excavator_bin
 

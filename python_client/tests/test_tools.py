@@ -9,9 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from excavator_gym import compare as cmp
-from excavator_gym import train_residual
-from excavator_gym.policy import LinearPolicy, load_policy
+from excavator_gym.rl import compare as cmp
+from excavator_gym.rl import train_residual
+from excavator_gym.rl.policy import LinearPolicy, load_policy
 
 
 def test_zero_policy_equals_the_baseline_row_for_row(server):
@@ -164,7 +164,7 @@ def test_train_residual_channels_and_inputs_restrict_the_weights(server, tmp_pat
 def test_compare_cli_json_and_plot(server, tmp_path):
     svg, csvp = tmp_path / "c.svg", tmp_path / "c.csv"
     out = subprocess.run(
-        [sys.executable, "-m", "excavator_gym.compare", "--endpoint", server.endpoint, "--server-id", server.server_id, "--policy", "zero",
+        [sys.executable, "-m", "excavator_gym.rl.compare", "--endpoint", server.endpoint, "--server-id", server.server_id, "--policy", "zero",
          "--scenarios", str(_write(tmp_path / "s.json", ["free-p30"])), "--seeds", "1", "--json", "--plot", str(svg), "--csv", str(csvp)],
         capture_output=True, text=True, check=True,
     )
@@ -222,7 +222,7 @@ def test_train_residual_with_one_cell_per_direction(server, tmp_path):
 
 
 def test_highpass_inputs_keep_the_swing_and_drop_the_level(tmp_path):
-    from excavator_gym.policy import HighPass
+    from excavator_gym.rl.policy import HighPass
 
     hp = HighPass([26], tau_s=0.5)
     t = np.arange(900) * 0.01
@@ -250,3 +250,20 @@ def test_highpass_inputs_keep_the_swing_and_drop_the_level(tmp_path):
     assert q.highpass == (26,) and q.highpass_tau_s == 0.5 and q.obs_dim == 37
     a = np.array([q(o[k])[:, 0] for k in range(900)])
     assert np.allclose(a, np.clip(out, -1, 1), atol=1e-6)
+
+
+def test_scenario_overrides_are_nested_for_the_server_and_never_merged_here():
+    from excavator_gym import scenarios as sc
+
+    over = {"line": {"incline_deg": 5.0}}
+    assert sc.with_overrides(None, over) == over and sc.with_overrides("", over) == over
+    assert sc.with_overrides("gravel-0", over) == {"preset": "gravel-0", **over}
+    base = {"preset": "free-0", "line": {"length_m": 3.0}}
+    assert sc.with_overrides(base, over) == {"preset": base, **over}
+    assert sc.with_overrides(json.dumps(base), over) == {"preset": base, **over}
+    assert base == {"preset": "free-0", "line": {"length_m": 3.0}}  # the base is not changed
+    assert not hasattr(sc, "merge")
+    # Names: the innermost name given, else the preset's.
+    assert sc.name_of(sc.with_overrides(base, over)) == "free-0"
+    assert sc.name_of(sc.with_overrides({"preset": "gravel-0", "name": "g"}, over)) == "g"
+    assert sc.name_of({"line": {}}) == "custom" and sc.name_of(None) == "free-0"

@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode
 import excavator_gym
 from excavator_gym import ExcavatorEnv, ExcavatorVectorEnv
 from excavator_gym import errors as E
-from excavator_gym.client import Connection
+from excavator_gym.transport.client import Connection
 
 from conftest import ServerProcess, reset_until_reconnected
 

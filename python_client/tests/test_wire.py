@@ -79,7 +79,7 @@ def _step_reply(k, termination=""):
 def test_fast_batch_encoder_matches_the_schema_codec():
     import numpy as np
 
-    from excavator_gym.client import encode_batch
+    from excavator_gym.transport.fast import encode_batch
 
     sessions = [bytes([k] * 16) for k in range(5)]
     actions = np.arange(15, dtype=float).reshape(5, 3) / 10
@@ -98,7 +98,8 @@ def test_fast_batch_decoder_matches_the_schema_codec():
     import numpy as np
 
     from excavator_gym import errors
-    from excavator_gym.client import decode_batch, decode_step
+    from excavator_gym.transport import fast
+    from excavator_gym.transport.fast import decode_batch, decode_step
 
     uniform = [{"Step": _step_reply(k)} for k in range(4)]
     task = {"scenario": "free-0", "contact": False, "line_start_m": [1.0, 2.0], "line_end_m": [3.0, 4.0], "pins_m": [0.0] * 6, "duration_s": 9.0}
@@ -109,15 +110,15 @@ def test_fast_batch_decoder_matches_the_schema_codec():
         for k, res in enumerate(results):
             (kind, v), = res.items()
             if kind == "Step":
-                assert r.kind[k] == 0
+                assert r.kind[k] == fast.STEPPED
                 assert np.array_equal(r.obs[k], v["obs"]) and r.reward[k] == v["reward"] and r.truncated[k] == v["truncated"]
                 assert np.array_equal(r.command[k], v["command"]) and np.array_equal(r.pins_m[k], v["pins_m"])
                 assert np.array_equal(r.reward_terms[k], v["reward_terms"])
                 assert r.termination.get(k, "") == v["termination"]
             elif kind == "Err":
-                assert r.kind[k] == 1 and isinstance(r.errors[k], errors.UnknownSession) and r.errors[k].message == "gone"
+                assert r.kind[k] == fast.FAILED and isinstance(r.errors[k], errors.UnknownSession) and r.errors[k].message == "gone"
             else:
-                assert r.kind[k] == 2 and np.array_equal(r.resets[k][0], v["obs"]) and r.resets[k][1] == task
+                assert r.kind[k] == fast.WAS_RESET and np.array_equal(r.resets[k][0], v["obs"]) and r.resets[k][1] == task
         with pytest.raises(errors.ProtocolError):
             decode_batch(raw + b"\x00", 5, len(results))
         with pytest.raises(errors.ProtocolError):
@@ -130,3 +131,45 @@ def test_fast_batch_decoder_matches_the_schema_codec():
     err = encode_response({"version": 2, "id": 3, "body": {"Error": {"kind": "NonFiniteAction", "message": "nan"}}})
     with pytest.raises(errors.NonFiniteAction, match="nan"):
         decode_step(err, 3)
+
+
+def test_fast_step_codec_is_the_schema_codec_byte_for_byte():
+    import numpy as np
+
+    from excavator_gym.transport.fast import decode_step, encode_step
+
+    action = np.array([0.25, -1.0, 1e-300])
+    want = encode_request({"version": 2, "id": 11, "body": {"Step": {"session": list(range(16)), "seq": 2**64 - 1, "action": list(action)}}})
+    assert encode_step(11, bytes(range(16)), 2**64 - 1, action) == want
+    for termination in ("", "tip 1.2 m from its reference"):
+        reply = _step_reply(3, termination)
+        got = decode_step(encode_response({"version": 2, "id": 4, "body": {"Step": reply}}), 4)
+        assert set(got) == set(reply)
+        for name, v in reply.items():
+            assert (np.array_equal(got[name], v) if isinstance(v, list) else got[name] == v and type(got[name]) is type(v)), name
+
+
+def test_fast_path_variant_indices_are_the_schemas():
+    from excavator_gym.transport import wire
+
+    # The header's variant index of a generically encoded message is the named constant.
+    def variant(raw):
+        return struct.unpack_from("<I", raw, 12)[0]
+
+    sid = [0] * 16
+    assert variant(encode_request({"version": 2, "id": 1, "body": {"Step": {"session": sid, "seq": 0, "action": []}}})) == wire.REQUEST_STEP
+    assert variant(encode_request({"version": 2, "id": 1, "body": {"Batch": {"ops": []}}})) == wire.REQUEST_BATCH
+    assert variant(encode_response({"version": 2, "id": 1, "body": {"Batch": []}})) == wire.RESPONSE_BATCH
+    assert variant(encode_response({"version": 2, "id": 1, "body": {"Step": _step_reply(0)}})) == wire.RESPONSE_STEP
+    assert variant(encode_response({"version": 2, "id": 1, "body": {"Error": {"kind": "Internal", "message": ""}}})) == wire.RESPONSE_ERROR
+    ops = [{"Step": {"session": sid, "seq": 0, "action": []}}, {"Reset": {"session": sid, "seq": 0, "seed": None, "scenario_json": None}}]
+    raw = encode_request({"version": 2, "id": 1, "body": {"Batch": {"ops": ops}}})
+    assert struct.unpack_from("<I", raw, 24)[0] == wire.BATCH_OP_STEP and struct.unpack_from("<I", raw, 24 + 4 + 16 + 8 + 8)[0] == wire.BATCH_OP_RESET
+    # No literal variant number in the fast paths: every index there is a named constant.
+    import inspect
+    import re
+
+    from excavator_gym.transport import fast
+
+    src = inspect.getsource(fast)
+    assert not re.search(r"(variant|tag)\s*[!=]=\s*\d", src) and not re.search(r"\btag\s+in\s*\(\s*\d", src)

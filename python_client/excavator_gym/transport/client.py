@@ -240,7 +240,7 @@ class Server:
     # -- requests ------------------------------------------------------------------------
 
     def request(self, body: Any) -> Any:
-        """Sends one request body (JSON-shaped, see :mod:`excavator_gym.wire`) and returns
+        """Sends one request body (JSON-shaped, see :mod:`excavator_gym.transport.wire`) and returns
         the response body; error replies raise."""
         return self.finish_request(self.start_request(body))
 

@@ -1,0 +1,339 @@
+"""Hand-packed codecs of the hot requests, ``Step`` and ``Batch``, and their replies.
+
+They exist for throughput: the generic codec of :mod:`~excavator_gym.transport.wire` walks
+the schema value by value, which is most of a large batch's time. These write and read the
+same bytes with ``struct`` formats and numpy structured arrays, and nothing of the format
+is written here a second time: the variant indices are the schema's
+(``wire.REQUEST_STEP``, ...), and the formats and dtypes are compiled from the schema's
+field lists when this module is imported (``protocol/WIRE.md``'s layout, once). A schema
+change that these cannot express fails at import (``TypeError``), and ``test_wire.py``
+checks them byte for byte against the generic codec.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import ClassVar, Sequence
+
+import numpy as np
+
+from ..errors import ProtocolError, ServerError, server_error
+from . import wire
+from .wire import BATCH_OP, BATCH_RESULT, F64, FIXED_FORMAT, REQUEST_BODY, SID, STEP_REPLY, STR
+
+# -- layouts compiled from the schema ------------------------------------------------------
+
+
+def _fixed_format(t) -> str:
+    if t in FIXED_FORMAT:
+        return FIXED_FORMAT[t]
+    if t == SID:
+        return "16s"
+    raise TypeError(f"the fast path cannot pack {t!r} as a fixed-size field")
+
+
+def _header_format(schema) -> str:
+    """``version``, ``id`` and the body's ``u32`` variant index of a ``Request`` or
+    ``Response``."""
+    *head, (_, body) = wire.fields(schema)
+    if body[0] != "enum":
+        raise TypeError("the message body must be an enum")
+    return "<" + "".join(_fixed_format(t) for _, t in head) + FIXED_FORMAT[wire.U32]
+
+
+if _header_format(wire.REQUEST) != _header_format(wire.RESPONSE):
+    raise TypeError("the fast paths read requests and responses with one header")
+_HDR = struct.Struct(_header_format(wire.REQUEST))
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+
+
+def _step_request_format() -> str:
+    """A ``Step`` request up to its action's values: the header, then the fixed-size fields
+    and the length of the action, the last field (a ``vec<f64>``)."""
+    *fixed, (_, last) = wire.variant_fields(REQUEST_BODY, "Step")
+    if last != wire.vec(F64):
+        raise TypeError("the fast Step path expects the action, a vec<f64>, last")
+    return _HDR.format + "".join(_fixed_format(t) for _, t in fixed) + FIXED_FORMAT[wire.U64]
+
+
+_STEP_REQUEST = struct.Struct(_step_request_format())
+
+#: Reading a ``StepReply``: runs of fixed-size fields (with the length prefix of a string
+#: that follows them) read with one ``struct``, and ``vec<f64>`` fields read as arrays.
+_VEC, _RUN = 0, 1
+
+
+def _reply_plan(fs) -> list[tuple]:
+    plan: list[tuple] = []
+    fmt, names = "", []
+    for name, t in fs:
+        if t == wire.vec(F64):
+            if fmt:
+                plan.append((_RUN, struct.Struct("<" + fmt), tuple(names), None))
+                fmt, names = "", []
+            plan.append((_VEC, name))
+        elif t == STR:
+            plan.append((_RUN, struct.Struct("<" + fmt + FIXED_FORMAT[wire.U64]), tuple(names), name))
+            fmt, names = "", []
+        else:
+            fmt += _fixed_format(t)
+            names.append(name)
+    if fmt:
+        plan.append((_RUN, struct.Struct("<" + fmt), tuple(names), None))
+    return plan
+
+
+_STEP_PLAN = _reply_plan(wire.fields(STEP_REPLY))
+
+#: The lengths of a step reply's vectors other than the observation (its length is the
+#: spec's): joint errors and commands per joint, the six pin coordinates, the reward terms.
+VECTOR_LENGTHS = {"joint_error_rad": 3, "command": 3, "pins_m": 6, "reward_terms": 3}
+
+
+def _record_fields(fs, lengths: dict[str, int]) -> list[tuple]:
+    """numpy structured-dtype fields of a struct whose vectors have the given lengths and
+    whose strings are empty (so the record has a fixed size)."""
+    out: list[tuple] = []
+    for name, t in fs:
+        if t == wire.vec(F64):
+            out += [("n_" + name, "<u8"), (name, "<f8", (lengths[name],))]
+        elif t == STR:
+            out.append(("n_" + name, "<u8"))
+        elif t == wire.BOOL:
+            out.append((name, "u1"))
+        elif t == SID:
+            out.append((name, "V16"))
+        else:
+            out.append((name, "<" + _fixed_format(t)))
+    return out
+
+
+_STEP_OP = np.dtype([("tag", "<u4")] + _record_fields(wire.variant_fields(BATCH_OP, "Step"), {"action": 3}))
+_VEC_FIELDS = tuple(name for name, t in wire.fields(STEP_REPLY) if t == wire.vec(F64))
+_STR_FIELDS = tuple(name for name, t in wire.fields(STEP_REPLY) if t == STR)
+_BOOL_FIELDS = tuple(name for name, t in wire.fields(STEP_REPLY) if t == wire.BOOL)
+
+
+def _uniform_dtype(obs_dim: int) -> np.dtype:
+    """The layout of a ``BatchResult::Step`` with empty strings: fixed size, so a whole
+    batch of them is read as one structured array."""
+    return np.dtype([("tag", "<u4")] + _record_fields(wire.fields(STEP_REPLY), {"obs": obs_dim, **VECTOR_LENGTHS}))
+
+
+_DTYPES: dict[int, np.dtype] = {}
+
+# -- Step -----------------------------------------------------------------------------------
+
+
+def encode_step(rid: int, session: bytes, seq: int, action: np.ndarray) -> bytes:
+    """A ``Step`` request."""
+    a = np.ascontiguousarray(action, dtype="<f8").ravel()
+    return _STEP_REQUEST.pack(wire.PROTOCOL_VERSION, rid, wire.REQUEST_STEP, session, seq, a.size) + a.tobytes()
+
+
+def _f64s(buf: bytes, pos: int) -> tuple[np.ndarray, int]:
+    n = _U64.unpack_from(buf, pos)[0]
+    if n > wire.MAX_MESSAGE_BYTES or pos + 8 + 8 * n > len(buf):
+        raise ProtocolError(f"bad vector length {n} at offset {pos}")
+    return np.frombuffer(buf, dtype="<f8", count=n, offset=pos + 8), pos + 8 + 8 * n
+
+
+def _step_reply(buf: bytes, pos: int) -> tuple[dict, int]:
+    out: dict = {}
+    for op in _STEP_PLAN:
+        if op[0] == _VEC:
+            out[op[1]], pos = _f64s(buf, pos)
+        else:
+            _, st, names, text = op
+            vals = st.unpack_from(buf, pos)
+            pos += st.size
+            if text is None:
+                out.update(zip(names, vals))
+            else:
+                out.update(zip(names, vals[:-1]))
+                n = vals[-1]
+                out[text] = buf[pos:pos + n].decode("utf-8")
+                pos += n
+    return out, pos
+
+
+def _header(buf: bytes, rid: int) -> tuple[int, int]:
+    """The body variant and its offset; error replies raise."""
+    try:
+        _, got, variant = _HDR.unpack_from(buf, 0)
+    except struct.error:
+        raise ProtocolError(f"reply of {len(buf)} bytes is too short") from None
+    if variant == wire.RESPONSE_ERROR:
+        body = wire.decode_response(buf)["body"]["Error"]
+        raise server_error(body["kind"], body["message"])
+    if got != rid:
+        raise ProtocolError(f"reply id {got} does not answer request {rid}")
+    return variant, _HDR.size
+
+
+def decode_step(buf: bytes, rid: int) -> dict:
+    """The ``StepReply`` of a ``Step`` response."""
+    variant, pos = _header(buf, rid)
+    if variant != wire.RESPONSE_STEP:
+        raise ProtocolError(f"expected a Step reply, got variant {variant}")
+    try:
+        r, pos = _step_reply(buf, pos)
+    except (struct.error, UnicodeDecodeError) as e:
+        raise ProtocolError(f"malformed Step reply: {e}") from None
+    if pos != len(buf):
+        raise ProtocolError(f"{len(buf) - pos} trailing bytes after the Step reply")
+    return r
+
+
+# -- Batch ----------------------------------------------------------------------------------
+
+
+def encode_batch(rid: int, sessions: Sequence[bytes], seqs: Sequence[int], actions: np.ndarray, resets: dict[int, tuple[int | None, str | None]] | None = None) -> bytes:
+    """A ``Batch`` request: op ``k`` resets ``sessions[k]`` (sequence number ``seqs[k]``)
+    with ``resets[k] = (seed, scenario_json)`` if ``k`` is in ``resets``, else steps it with
+    ``actions[k]`` (``actions`` is ``(len(sessions), 3)``)."""
+    a = np.ascontiguousarray(actions, dtype="<f8")
+    n = len(sessions)
+    head = _HDR.pack(wire.PROTOCOL_VERSION, rid, wire.REQUEST_BATCH) + _U64.pack(n)
+    # The step ops: fixed-size records, written as one structured array.
+    rec = np.empty(n, dtype=_STEP_OP)
+    rec["tag"] = wire.BATCH_OP_STEP
+    rec["session"] = np.frombuffer(b"".join(sessions), dtype="V16")
+    rec["seq"] = np.asarray(seqs, dtype="<u8")
+    rec["n_action"] = 3
+    rec["action"] = a
+    body = rec.tobytes()
+    if not resets:
+        return head + body
+    # Resets are rare (an episode's end): those ops go through the generic encoder.
+    parts, size = [head], _STEP_OP.itemsize
+    for k in range(n):
+        if k in resets:
+            seed, scenario = resets[k]
+            op = bytearray()
+            wire.encode_value(BATCH_OP, {"Reset": {"session": sessions[k], "seq": int(seqs[k]), "seed": None if seed is None else int(seed), "scenario_json": scenario}}, op)
+            parts.append(bytes(op))
+        else:
+            parts.append(body[k * size:(k + 1) * size])
+    return b"".join(parts)
+
+
+@dataclass
+class BatchReply:
+    """Results of a ``Batch`` request as arrays, one row per op. ``kind[k]`` is
+    :data:`STEPPED` for a step (its row of the arrays is filled), :data:`FAILED` for an
+    error (``errors[k]``) and :data:`WAS_RESET` for a reset (``resets[k] = (obs, task)``)."""
+
+    kind: np.ndarray
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    time_s: np.ndarray
+    vertical_error_m: np.ndarray
+    joint_error_rad: np.ndarray
+    command: np.ndarray
+    pins_m: np.ndarray
+    reward_terms: np.ndarray
+    termination: dict[int, str]
+    errors: dict[int, ServerError]
+    resets: dict[int, tuple[np.ndarray, dict]]
+
+    #: The per-row array fields that a step fills.
+    ROW_FIELDS: ClassVar[tuple[str, ...]] = (
+        "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m", "reward_terms",
+    )
+
+    @classmethod
+    def empty(cls, n: int, obs_dim: int) -> "BatchReply":
+        """``n`` rows of zeros, to be filled."""
+        z, L = np.zeros, VECTOR_LENGTHS
+        return cls(z(n, dtype=np.int8), z((n, obs_dim)), z(n), z(n, dtype=bool), z(n, dtype=bool), z(n), z(n),
+                   z((n, L["joint_error_rad"])), z((n, L["command"])), z((n, L["pins_m"])), z((n, L["reward_terms"])), {}, {}, {})
+
+
+#: ``BatchReply.kind`` values.
+STEPPED, FAILED, WAS_RESET = 0, 1, 2
+
+
+def _uniform(buf: bytes, pos: int, n: int, obs_dim: int) -> BatchReply | None:
+    """A batch of plain steps (the common case) in one vectorised pass, or ``None`` if the
+    reply is not one."""
+    dt = _DTYPES.get(obs_dim)
+    if dt is None:
+        dt = _DTYPES[obs_dim] = _uniform_dtype(obs_dim)
+    if len(buf) - pos != n * dt.itemsize:
+        return None
+    a = np.frombuffer(buf, dtype=dt, count=n, offset=pos)
+    lengths = {"obs": obs_dim, **VECTOR_LENGTHS}
+    if not (
+        (a["tag"] == wire.BATCH_RESULT_STEP).all()
+        and all((a["n_" + f] == lengths[f]).all() for f in _VEC_FIELDS)
+        and all((a["n_" + f] == 0).all() for f in _STR_FIELDS)
+        and all((a[f] <= 1).all() for f in _BOOL_FIELDS)
+    ):
+        return None
+    return BatchReply(
+        np.full(n, STEPPED, dtype=np.int8), a["obs"], a["reward"], a["terminated"].astype(bool), a["truncated"].astype(bool),
+        a["time_s"], a["vertical_error_m"], a["joint_error_rad"], a["command"], a["pins_m"], a["reward_terms"], {}, {}, {},
+    )
+
+
+_ERROR_REPLY = BATCH_RESULT[1][wire.BATCH_RESULT_ERR][1][1]
+_RESET_REPLY = BATCH_RESULT[1][wire.BATCH_RESULT_RESET][1][1]
+
+
+def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 37) -> BatchReply:
+    """The results of a ``Batch`` response with ``n`` ops. A batch of plain steps (the
+    common case) is read in one vectorised pass; anything else item by item."""
+    variant, pos = _header(buf, rid)
+    if variant != wire.RESPONSE_BATCH:
+        raise ProtocolError(f"expected a Batch reply, got variant {variant}")
+    try:
+        count = _U64.unpack_from(buf, pos)[0]
+    except struct.error:
+        raise ProtocolError("malformed Batch reply: no count") from None
+    pos += 8
+    if count != n:
+        raise ProtocolError(f"batch reply has {count} results for {n} ops")
+    fast = _uniform(buf, pos, n, obs_dim)
+    if fast is not None:
+        return fast
+    out = BatchReply.empty(n, obs_dim)
+    lengths = {"obs": obs_dim, **VECTOR_LENGTHS}
+    try:
+        for k in range(n):
+            tag = _U32.unpack_from(buf, pos)[0]
+            pos += 4
+            if tag == wire.BATCH_RESULT_STEP:
+                r, pos = _step_reply(buf, pos)
+                if any(r[f].size != lengths[f] for f in _VEC_FIELDS):
+                    raise ProtocolError(f"batch item {k}: unexpected vector lengths")
+                for f in BatchReply.ROW_FIELDS:
+                    getattr(out, f)[k] = r[f]
+                if r["termination"]:
+                    out.termination[k] = r["termination"]
+            elif tag in (wire.BATCH_RESULT_RESET, wire.BATCH_RESULT_ERR):
+                rd = wire.Reader(buf)
+                rd.pos = pos
+                if tag == wire.BATCH_RESULT_ERR:
+                    e = wire.decode_value(_ERROR_REPLY, rd)
+                    out.errors[k] = server_error(e["kind"], e["message"])
+                    out.kind[k] = FAILED
+                else:
+                    r = wire.decode_value(_RESET_REPLY, rd)
+                    out.resets[k] = (np.asarray(r["obs"]), r["task"])
+                    out.kind[k] = WAS_RESET
+                pos = rd.pos
+            else:
+                raise ProtocolError(f"unknown batch result variant {tag}")
+    except (struct.error, UnicodeDecodeError, wire.WireError) as e:
+        raise ProtocolError(f"malformed Batch reply: {e}") from None
+    if pos != len(buf):
+        raise ProtocolError(f"{len(buf) - pos} trailing bytes after the Batch reply")
+    return out
+
+
+__all__ = ["BatchReply", "FAILED", "STEPPED", "VECTOR_LENGTHS", "WAS_RESET", "decode_batch", "decode_step", "encode_batch", "encode_step"]
