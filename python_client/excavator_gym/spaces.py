@@ -76,6 +76,10 @@ def check_action(action: Any, space: spaces.Box, live: np.ndarray | None = None)
         what = "actions" if live is not None else "action"
         raise InvalidAction(f"{what} must have shape {shape}, got shape {a.shape}")
     low, high = space.low, space.high
+    if live is None and a.ndim == 1:
+        # One action: three Python comparisons are faster than numpy's small-array calls.
+        if all(lo <= v <= hi for v, lo, hi in zip(a.tolist(), low.tolist(), high.tolist())):
+            return a
     bad = ~((a >= low) & (a <= high))  # NaN compares false: bad
     if live is not None:
         bad &= live[:, None]

@@ -60,32 +60,44 @@ def _step_request_format() -> str:
 
 _STEP_REQUEST = struct.Struct(_step_request_format())
 
-#: Reading a ``StepReply``: runs of fixed-size fields (with the length prefix of a string
-#: that follows them) read with one ``struct``, and ``vec<f64>`` fields read as arrays.
-_VEC, _RUN = 0, 1
 
+def _reader_source(fs) -> tuple[str, dict]:
+    """The source of ``_step_reply(buf, pos) -> (dict, pos)`` for struct fields ``fs``, and
+    the ``struct``s it uses: runs of fixed-size fields (with the length prefix of a string
+    that follows them) read with one ``struct``, ``vec<f64>`` fields as arrays. Generated
+    from the schema (as ``collections.namedtuple`` generates its class) so that it runs
+    as fast as a hand-written reader without a second copy of the layout."""
+    lines, structs, run, k = [], {}, [], 0
 
-def _reply_plan(fs) -> list[tuple]:
-    plan: list[tuple] = []
-    fmt, names = "", []
+    def flush(text: str | None) -> None:
+        nonlocal run, k
+        fmt = "".join(_fixed_format(t) for _, t in run) + (FIXED_FORMAT[wire.U64] if text else "")
+        if fmt:
+            name = f"_S{k}"
+            k += 1
+            structs[name] = struct.Struct("<" + fmt)
+            targets = [f"v_{n}" for n, _ in run] + (["n_"] if text else [])
+            lines.append(f"    ({', '.join(targets)},) = {name}.unpack_from(buf, pos)")
+            lines.append(f"    pos += {structs[name].size}")
+        if text:
+            lines.append(f"    v_{text} = buf[pos:pos + n_].decode('utf-8')")
+            lines.append("    pos += n_")
+        run = []
+
     for name, t in fs:
         if t == wire.vec(F64):
-            if fmt:
-                plan.append((_RUN, struct.Struct("<" + fmt), tuple(names), None))
-                fmt, names = "", []
-            plan.append((_VEC, name))
+            flush(None)
+            lines.append(f"    v_{name}, pos = _f64s(buf, pos)")
         elif t == STR:
-            plan.append((_RUN, struct.Struct("<" + fmt + FIXED_FORMAT[wire.U64]), tuple(names), name))
-            fmt, names = "", []
+            flush(name)
         else:
-            fmt += _fixed_format(t)
-            names.append(name)
-    if fmt:
-        plan.append((_RUN, struct.Struct("<" + fmt), tuple(names), None))
-    return plan
+            _fixed_format(t)  # a type the reader cannot read raises here
+            run.append((name, t))
+    flush(None)
+    result = ", ".join(f"{n!r}: v_{n}" for n, _ in fs)
+    src = "def _step_reply(buf, pos):\n" + "\n".join(lines) + f"\n    return {{{result}}}, pos\n"
+    return src, structs
 
-
-_STEP_PLAN = _reply_plan(wire.fields(STEP_REPLY))
 
 #: The lengths of a step reply's vectors other than the observation (its length is the
 #: spec's): joint errors and commands per joint, the six pin coordinates, the reward terms.
@@ -122,8 +134,6 @@ def _uniform_dtype(obs_dim: int) -> np.dtype:
     return np.dtype([("tag", "<u4")] + _record_fields(wire.fields(STEP_REPLY), {"obs": obs_dim, **VECTOR_LENGTHS}))
 
 
-_DTYPES: dict[int, np.dtype] = {}
-
 # -- Step -----------------------------------------------------------------------------------
 
 
@@ -140,23 +150,11 @@ def _f64s(buf: bytes, pos: int) -> tuple[np.ndarray, int]:
     return np.frombuffer(buf, dtype="<f8", count=n, offset=pos + 8), pos + 8 + 8 * n
 
 
-def _step_reply(buf: bytes, pos: int) -> tuple[dict, int]:
-    out: dict = {}
-    for op in _STEP_PLAN:
-        if op[0] == _VEC:
-            out[op[1]], pos = _f64s(buf, pos)
-        else:
-            _, st, names, text = op
-            vals = st.unpack_from(buf, pos)
-            pos += st.size
-            if text is None:
-                out.update(zip(names, vals))
-            else:
-                out.update(zip(names, vals[:-1]))
-                n = vals[-1]
-                out[text] = buf[pos:pos + n].decode("utf-8")
-                pos += n
-    return out, pos
+_SRC, _STRUCTS = _reader_source(wire.fields(STEP_REPLY))
+_namespace = {"_f64s": _f64s, **_STRUCTS}
+exec(compile(_SRC, f"<{__name__}: StepReply reader>", "exec"), _namespace)
+#: ``_step_reply(buf, pos) -> (dict of a StepReply's fields, pos after it)``.
+_step_reply = _namespace["_step_reply"]
 
 
 def _header(buf: bytes, rid: int) -> tuple[int, int]:
@@ -258,27 +256,40 @@ class BatchReply:
 STEPPED, FAILED, WAS_RESET = 0, 1, 2
 
 
-def _uniform(buf: bytes, pos: int, n: int, obs_dim: int) -> BatchReply | None:
-    """A batch of plain steps (the common case) in one vectorised pass, or ``None`` if the
-    reply is not one."""
-    dt = _DTYPES.get(obs_dim)
-    if dt is None:
-        dt = _DTYPES[obs_dim] = _uniform_dtype(obs_dim)
-    if len(buf) - pos != n * dt.itemsize:
-        return None
-    a = np.frombuffer(buf, dtype=dt, count=n, offset=pos)
-    lengths = {"obs": obs_dim, **VECTOR_LENGTHS}
-    if not (
-        (a["tag"] == wire.BATCH_RESULT_STEP).all()
-        and all((a["n_" + f] == lengths[f]).all() for f in _VEC_FIELDS)
-        and all((a["n_" + f] == 0).all() for f in _STR_FIELDS)
-        and all((a[f] <= 1).all() for f in _BOOL_FIELDS)
-    ):
-        return None
-    return BatchReply(
-        np.full(n, STEPPED, dtype=np.int8), a["obs"], a["reward"], a["terminated"].astype(bool), a["truncated"].astype(bool),
-        a["time_s"], a["vertical_error_m"], a["joint_error_rad"], a["command"], a["pins_m"], a["reward_terms"], {}, {}, {},
-    )
+class _Uniform:
+    """The fixed-size layout of a batch of plain steps for one observation length, and how
+    to recognise one: every record's tag and length prefixes (its vectors' lengths, its
+    strings empty) are the expected bytes, and its bools are 0 or 1 (checked as byte
+    columns, two numpy operations for the whole batch)."""
+
+    def __init__(self, obs_dim: int):
+        self.dtype = _uniform_dtype(obs_dim)
+        lengths = {"obs": obs_dim, **VECTOR_LENGTHS}
+        want = np.zeros(1, dtype=self.dtype)
+        want["tag"] = wire.BATCH_RESULT_STEP
+        for f in _VEC_FIELDS:
+            want["n_" + f] = lengths[f]
+        fixed = ["tag"] + ["n_" + f for f in _VEC_FIELDS + _STR_FIELDS]
+        self.fixed = np.concatenate([np.arange(self.dtype.fields[f][1], self.dtype.fields[f][1] + self.dtype[f].itemsize) for f in fixed])
+        self.expected = np.frombuffer(want.tobytes(), dtype=np.uint8)[self.fixed]
+        self.bools = np.array([self.dtype.fields[f][1] for f in _BOOL_FIELDS])
+
+    def read(self, buf: bytes, pos: int, n: int) -> BatchReply | None:
+        """The batch, or ``None`` if the reply is not one of plain steps."""
+        size = self.dtype.itemsize
+        if len(buf) - pos != n * size:
+            return None
+        b = np.frombuffer(buf, dtype=np.uint8, count=n * size, offset=pos).reshape(n, size)
+        if not ((b[:, self.fixed] == self.expected).all() and (b[:, self.bools] <= 1).all()):
+            return None
+        a = np.frombuffer(buf, dtype=self.dtype, count=n, offset=pos)
+        return BatchReply(
+            np.full(n, STEPPED, dtype=np.int8), a["obs"], a["reward"], a["terminated"].astype(bool), a["truncated"].astype(bool),
+            a["time_s"], a["vertical_error_m"], a["joint_error_rad"], a["command"], a["pins_m"], a["reward_terms"], {}, {}, {},
+        )
+
+
+_UNIFORM: dict[int, _Uniform] = {}
 
 
 _ERROR_REPLY = BATCH_RESULT[1][wire.BATCH_RESULT_ERR][1][1]
@@ -298,7 +309,10 @@ def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 37) -> BatchReply:
     pos += 8
     if count != n:
         raise ProtocolError(f"batch reply has {count} results for {n} ops")
-    fast = _uniform(buf, pos, n, obs_dim)
+    u = _UNIFORM.get(obs_dim)
+    if u is None:
+        u = _UNIFORM[obs_dim] = _Uniform(obs_dim)
+    fast = u.read(buf, pos, n)
     if fast is not None:
         return fast
     out = BatchReply.empty(n, obs_dim)
