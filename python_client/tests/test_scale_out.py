@@ -72,22 +72,28 @@ def test_a_dead_server_is_a_typed_error_and_the_others_keep_stepping(router_and_
     for _ in range(10):
         venv.step(zero)
     servers[b].kill()
+    # The requests sent to b, counted (no wall-clock race on a loaded machine).
+    to_b = []
+    handle_b = next(s for s in venv.servers if s.server_id == b)
+    plain_send = handle_b.send
+    handle_b.send = lambda payload, timeout=None: (to_b.append(timeout), plain_send(payload, timeout))[1]
     t0 = time.monotonic()
     with pytest.raises(RequestTimeout) as e:
         venv.step(zero)
     took = time.monotonic() - t0
     assert e.value.server_id == b and b in str(e.value)
-    assert took < timeout + 0.5, f"the error came within the {timeout} s timeout ({took:.2f} s)"
+    # Within the timeout by construction: the try and its retry, each given half of it.
+    assert to_b == [timeout / 2, timeout / 2], to_b
+    assert took < timeout + 5.0, f"the error came within about the {timeout} s timeout ({took:.2f} s)"
     # Sub-environments 0 and 2 live on a, 1 and 3 on b (round-robin).
     before = venv._obs.copy()
-    t1 = time.monotonic()
     for k in range(20):
         obs, rew, term, trunc, info = venv.step(np.full((4, 3), 0.3, np.float32))
         assert not np.array_equal(obs[[0, 2]], before[[0, 2]]), "a's sessions step"
         before = obs
         assert info["server_unavailable"].tolist() == [False, True, False, True]
         assert trunc[1] and trunc[3] and rew[1] == 0 and rew[3] == 0
-    assert time.monotonic() - t1 < 5.0, "the dead server is skipped, not waited for at every step"
+    assert len(to_b) == 2, "the dead server is skipped, not asked again at every step"
     # a's sessions are consistent with the client: their sequence numbers agree.
     seqs = sorted(s["seq"] for s in venv.servers[0].list_sessions())
     assert seqs == sorted(venv.servers[0].seq[venv._sessions[i]] for i in (0, 2)) == [10 + 1 + 20] * 2
