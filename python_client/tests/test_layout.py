@@ -82,6 +82,11 @@ def test_layers_import_one_way():
     assert all(d.startswith("excavator_gym.transport") or d == "excavator_gym.errors" for m, ds in g.items() if layer(m) == 0 for d in ds)
 
 
+def test_no_module_over_800_lines():
+    long = {_module_name(p): n for p in PKG.rglob("*.py") if (n := len(p.read_text().splitlines())) > 800}
+    assert long == {}
+
+
 if __name__ == "__main__":
     for m, ds in sorted(import_graph().items()):
         print(f"{m} -> {', '.join(sorted(ds)) or '(nothing)'}")
