@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import scenarios as sc
-from .errors import RequestTimeout, SequenceMismatch, ServerError, Unavailable, UnknownSession
+from .errors import RequestTimeout, SequenceMismatch, Unavailable, UnknownSession
 from .spaces import WIRE_MODE, action_space, check_action, check_mode, observation_space, to_obs
 from .transport.client import DEFAULT_TIMEOUT_S, Connection, Server
 from .transport.fast import FAILED, STEPPED, WAS_RESET, BatchReply, decode_batch, encode_batch

@@ -15,8 +15,6 @@ import pytest
 from excavator_gym import ExcavatorEnv, RequestTimeout, ServerUnavailable
 from excavator_gym import errors as E
 
-from conftest import ServerProcess
-
 
 def _stop(proc) -> None:
     """SIGSTOP the server and wait until every one of its threads has stopped (the signal
