@@ -248,7 +248,7 @@ impl Scenario {
 
     /// A scenario from a parsed document (a JSON object, or a TOML table converted to
     /// one). It is merged field by field (recursively) over the default scenario, or over
-    /// the preset named by its `"preset"` key, so `{"preset": "gravel-0", "payload_kg":
+    /// its `"preset"`: a preset name, or itself such a document (read first), so `{"preset": "gravel-0", "payload_kg":
     /// 500, "line": {"incline_deg": 10}}` changes just those fields. An object whose `mode`
     /// tag differs from the base's (the contact mode) replaces it instead of merging.
     /// Unknown keys are refused.
@@ -257,9 +257,13 @@ impl Scenario {
         let base = match doc.as_object_mut().and_then(|o| o.remove("preset")) {
             None => Scenario::default(),
             Some(serde_json::Value::String(name)) => Scenario::preset(&name)?,
+            // A scenario object as the base: fields layered over a scenario (what the
+            // Python client sends for `reset(options=...)` over a scenario of its own).
+            // Its depth is bounded by the parser's recursion limit (serde_json: 128).
+            Some(inner @ serde_json::Value::Object(_)) => Self::from_document(inner)?,
             Some(other) => {
                 return Err(ScenarioError::Json(format!(
-                    "`preset` must be a preset name, got {other}"
+                    "`preset` must be a preset name or a scenario object, got {other}"
                 )))
             }
         };

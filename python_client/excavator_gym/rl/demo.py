@@ -2,7 +2,7 @@
 TDCSA-ISS, compare it with the baseline on training and held-out scenarios, write the
 plots, stop the server.
 
-    python -m excavator_gym.demo [--bin target/release/excavator] [--out out] [--iterations 20]
+    excavator-demo [--bin target/release/excavator] [--out out] [--iterations 20]
 """
 
 from __future__ import annotations
@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from . import compare, train_residual
-from .env import ExcavatorEnv
-from .local_server import LocalServer
+from ..env import ExcavatorEnv
+from ..tools.local_server import LocalServer
 from .policy import load_policy
-from .render import write_png
+from ..render import write_png
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m excavator_gym.demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="excavator-demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--bin", default="target/release/excavator", help="the excavator binary")
     p.add_argument("--out", default="out", help="output folder")
     p.add_argument("--iterations", type=int, default=20, help="ARS iterations")

@@ -1,7 +1,7 @@
 """Trains a residual policy on top of TDCSA-ISS with stable-baselines3 PPO or SAC
 (``pip install 'excavator-gym[sb3]'``; torch on CPU is enough, see the README).
 
-    python -m excavator_gym.train_sb3 --algo ppo [--budget-s 1200] [--num-envs 64] [--out out/ppo_policy.zip]
+    excavator-train-sb3 --algo ppo [--budget-s 1200] [--num-envs 64] [--out out/ppo_policy.zip]
 
 The environment is :class:`~excavator_gym.sb3.ExcavatorSB3VecEnv` (one batched request
 per step) in residual mode over ``scenarios.TRAIN_SCENARIOS`` (the sub-environments
@@ -35,14 +35,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import scenarios as sc
-from .cli import add_connection_args, connection_kwargs
+from .. import scenarios as sc
+from ..tools.cli import add_connection_args, connection_kwargs
 from .rollout import episode_cost, run_episodes
-from .vector import ExcavatorVectorEnv
+from ..vector import ExcavatorVectorEnv
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m excavator_gym.train_sb3", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="excavator-train-sb3", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_connection_args(p)
     p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
     p.add_argument("--out", default=None, help="policy file (default out/<algo>_policy.zip)")
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from .sb3 import ExcavatorSB3VecEnv
+    from ..sb3 import ExcavatorSB3VecEnv
 
     torch.set_num_threads(1)
     out = Path(a.out or f"out/{a.algo}_policy.zip")

@@ -1,12 +1,12 @@
 """Trains a linear residual policy on top of TDCSA-ISS with augmented random search.
 
-    python -m excavator_gym.train_residual [--budget-s 600] [--iterations N] [--out out/residual_policy.npz]
+    excavator-train-residual [--budget-s 600] [--iterations N] [--out out/residual_policy.npz]
 
 Augmented random search (ARS V2-t, Mania, Guy & Recht 2018) with numpy only: each
 iteration draws ``--directions`` random perturbations of the weights, runs every training
 scenario with ``W + nu * delta`` and ``W - nu * delta`` in one ``ExcavatorVectorEnv`` (all
 rollouts are sub-environments of one batched request per step), and moves ``W`` along
-the best ``--top`` directions. The policy (:class:`~excavator_gym.policy.LinearPolicy`)
+the best ``--top`` directions. The policy (:class:`~excavator_gym.rl.policy.LinearPolicy`)
 is linear in the observations and, with ``--phase-basis N``, in N Gaussian bumps of the
 stroke's progress and a bias, and (``--highpass``, by default the joint velocities and
 pressures) observations less their 0.5 s moving average, all normalised by running
@@ -50,11 +50,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import scenarios as sc
-from .cli import add_connection_args, connection_kwargs
+from .. import scenarios as sc
+from ..tools.cli import add_connection_args, connection_kwargs
 from .policy import DERIVED, LinearPolicy, input_dim
 from .rollout import episode_cost, run_episodes
-from .vector import ExcavatorVectorEnv
+from ..vector import ExcavatorVectorEnv
 
 
 #: The default ``--highpass`` inputs: joint velocities and pressures, whose swing a damping
@@ -117,7 +117,7 @@ def _save(policy: LinearPolicy, out: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m excavator_gym.train_residual", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="excavator-train-residual", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_connection_args(p)
     p.add_argument("--out", default="out/residual_policy.npz", help="policy file to write (loaded by compare); rewritten on every improvement")
     p.add_argument("--iterations", type=int, default=None, help="most ARS iterations")

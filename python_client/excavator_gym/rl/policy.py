@@ -190,7 +190,7 @@ class LinearPolicy:
 
 
 class SB3Policy:
-    """A stable-baselines3 model saved by ``excavator_gym.train_sb3`` (``.zip``), used
+    """A stable-baselines3 model saved by ``excavator-train-sb3`` (``.zip``), used
     deterministically (the mean action). Needs the ``[sb3]`` extra."""
 
     def __init__(self, path: str | Path):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .client import DEFAULT_TIMEOUT_S
+from ..transport.config import DEFAULT_TIMEOUT_S
 
 
 def add_connection_args(p: argparse.ArgumentParser) -> None:

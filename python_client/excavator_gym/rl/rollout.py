@@ -7,7 +7,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .vector import ExcavatorVectorEnv
+from ..vector import ExcavatorVectorEnv
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Compares a residual policy with the TDCSA-ISS baseline on the same seeds and scenarios.
 
-    python -m excavator_gym.compare --policy out/residual_policy.npz [--scenarios default|FILE]
-                                    [--seeds 2] [--json] [--plot out/compare.svg] [--csv out/compare.csv]
+    excavator-compare --policy out/residual_policy.npz [--scenarios default|FILE]
+                      [--seeds 2] [--json] [--plot out/compare.svg] [--csv out/compare.csv]
 
 ``--policy`` is a ``.npz`` saved by ``train_residual``, ``MODULE:CALLABLE`` or
 ``path/file.py:CALLABLE`` (a callable from ``(N, 37)`` float32 observations to ``(N, 3)``
@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import scenarios as sc
-from .cli import add_connection_args, connection_kwargs
+from .. import scenarios as sc
+from ..tools.cli import add_connection_args, connection_kwargs
 from .policy import load_policy
 from .rollout import Episode, run_episodes
-from .vector import ExcavatorVectorEnv
+from ..vector import ExcavatorVectorEnv
 
 METRICS = ("max_abs_vertical_error_cm", "rms_vertical_error_cm", "mean_vertical_error_cm")
 
@@ -161,7 +161,7 @@ def write_csv(rows: list[dict], path: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m excavator_gym.compare", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="excavator-compare", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_connection_args(p)
     p.add_argument("--policy", required=True, help="PATH.npz, MODULE:CALLABLE, file.py:CALLABLE or 'zero'")
     p.add_argument("--scenarios", default="default", help="'default', 'validation' (excavator_gym.scenarios.VALIDATION_SCENARIOS: for developing a recipe without the held-out set) or a JSON file (a list of scenarios; a dict may carry \"held_out\": true)")

@@ -4,7 +4,7 @@ zenoh's runtime threads do not survive ``fork``: a process forked from one that 
 started zenoh (an ``AsyncVectorEnv`` or ``SubprocVecEnv`` worker under the default start
 method) inherits the runtime without its threads, and zenoh calls there hang. Such a
 process talks to zenoh through a helper, a fresh interpreter started with ``subprocess``
-(``python -m excavator_gym._proxy``, so also from daemonic workers), that holds the
+(``python -m excavator_gym.transport.proxy``, so also from daemonic workers), that holds the
 zenoh session and answers the few calls the client makes (``get``, liveliness ``get``)
 over its stdin and stdout, in order. :class:`ProxySession` offers those calls with the
 shapes of zenoh's own objects, so the client's code is the same either way.
@@ -17,6 +17,10 @@ import pickle
 import struct
 import subprocess
 import sys
+
+import zenoh
+
+from .config import zenoh_config
 
 _LEN = struct.Struct("<I")
 
@@ -78,7 +82,7 @@ class ProxySession:
     """The subset of ``zenoh.Session`` the client uses, served by a helper process."""
 
     def __init__(self, endpoint, config):
-        self._proc = subprocess.Popen([sys.executable, "-m", "excavator_gym._proxy", json.dumps([endpoint, config])], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self._proc = subprocess.Popen([sys.executable, "-m", "excavator_gym.transport.proxy", json.dumps([endpoint, config])], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
 
     def get(self, key: str, payload: bytes | None = None, timeout: float | None = None):
         _write(self._proc.stdin, ("get", key, payload, timeout))
@@ -96,10 +100,6 @@ class ProxySession:
 
 
 def _serve(endpoint, config) -> None:
-    import zenoh
-
-    from .client import zenoh_config
-
     session = zenoh.open(zenoh_config(endpoint, config))
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     try:

@@ -110,10 +110,56 @@ RESPONSE_BODY = enum(
 )
 RESPONSE = struct_(("version", U32), ("id", U64), ("body", RESPONSE_BODY))
 
+
+def variant_index(schema, name: str) -> int:
+    """The ``u32`` index that encodes variant ``name`` of an ``enum`` schema (its position
+    in the schema's variant list)."""
+    kind, variants = schema
+    if kind != "enum":
+        raise TypeError(f"not an enum schema: {schema!r}")
+    for i, (n, _) in enumerate(variants):
+        if n == name:
+            return i
+    raise KeyError(f"no variant {name!r} in {[n for n, _ in variants]}")
+
+
+def fields(schema) -> tuple[tuple[str, Any], ...]:
+    """The ``(name, type)`` fields of a ``struct`` schema, in wire order."""
+    kind, fs = schema
+    if kind != "struct":
+        raise TypeError(f"not a struct schema: {schema!r}")
+    return fs
+
+
+def variant_fields(schema, name: str) -> tuple[tuple[str, Any], ...]:
+    """The fields of variant ``name`` of an ``enum`` schema (a struct variant, or a newtype
+    variant wrapping a struct)."""
+    vt = schema[1][variant_index(schema, name)][1]
+    return fields(vt[1] if vt[0] == "newtype" else vt)
+
+
+# The variant indices that the hand-packed fast paths (``transport.fast``) write and read,
+# taken from the schema above (never written as numbers elsewhere).
+REQUEST_STEP = variant_index(REQUEST_BODY, "Step")
+REQUEST_BATCH = variant_index(REQUEST_BODY, "Batch")
+RESPONSE_STEP = variant_index(RESPONSE_BODY, "Step")
+RESPONSE_BATCH = variant_index(RESPONSE_BODY, "Batch")
+RESPONSE_ERROR = variant_index(RESPONSE_BODY, "Error")
+BATCH_OP_STEP = variant_index(BATCH_OP, "Step")
+BATCH_OP_RESET = variant_index(BATCH_OP, "Reset")
+BATCH_RESULT_STEP = variant_index(BATCH_RESULT, "Step")
+BATCH_RESULT_RESET = variant_index(BATCH_RESULT, "Reset")
+BATCH_RESULT_ERR = variant_index(BATCH_RESULT, "Err")
+
+#: ``struct`` format characters of the fixed-size primitives (little-endian in a ``<``
+#: format); a string's or vector's ``u64`` length prefix is ``Q``.
+FIXED_FORMAT = {U8: "B", BOOL: "?", U32: "I", U64: "Q", F64: "d"}
+
 _FMT = {U8: "<B", U32: "<I", U64: "<Q", F64: "<d"}
 
 
-def _encode(t, v, out: bytearray) -> None:
+def encode_value(t, v, out: bytearray) -> None:
+    """Appends the encoding of value ``v`` of schema ``t`` to ``out``."""
     if t in _FMT:
         out += struct.pack(_FMT[t], v)
     elif t == BOOL:
@@ -128,30 +174,32 @@ def _encode(t, v, out: bytearray) -> None:
     elif t[0] == "vec":
         out += struct.pack("<Q", len(v))
         for x in v:
-            _encode(t[1], x, out)
+            encode_value(t[1], x, out)
     elif t[0] == "opt":
         if v is None:
             out.append(0)
         else:
             out.append(1)
-            _encode(t[1], v, out)
+            encode_value(t[1], v, out)
     elif t[0] == "struct":
         for name, ft in t[1]:
-            _encode(ft, v[name], out)
+            encode_value(ft, v[name], out)
     elif t[0] == "enum":
         name, payload = (v, None) if isinstance(v, str) else next(iter(v.items()))
         for i, (vn, vt) in enumerate(t[1]):
             if vn == name:
                 out += struct.pack("<I", i)
                 if vt is not None:
-                    _encode(vt[1] if vt[0] == "newtype" else vt, payload, out)
+                    encode_value(vt[1] if vt[0] == "newtype" else vt, payload, out)
                 return
         raise WireError(f"unknown variant {name!r}")
     else:
         raise TypeError(t)
 
 
-class _Reader:
+class Reader:
+    """A cursor over a message's bytes (``pos``: the next byte to read)."""
+
     def __init__(self, b: bytes):
         self.b, self.pos = b, 0
 
@@ -163,7 +211,8 @@ class _Reader:
         return s
 
 
-def _decode(t, r: _Reader) -> Any:
+def decode_value(t, r: Reader) -> Any:
+    """Reads one value of schema ``t`` at ``r.pos`` (advancing it)."""
     if t in _FMT:
         return struct.unpack(_FMT[t], r.take(struct.calcsize(_FMT[t])))[0]
     if t == BOOL:
@@ -172,7 +221,7 @@ def _decode(t, r: _Reader) -> Any:
             raise WireError(f"invalid bool {x}")
         return x == 1
     if t == STR:
-        n = _decode(U64, r)
+        n = decode_value(U64, r)
         try:
             return r.take(_length(n)).decode("utf-8")
         except UnicodeDecodeError as e:
@@ -181,25 +230,25 @@ def _decode(t, r: _Reader) -> Any:
         return list(r.take(16))
     kind = t[0]
     if kind == "vec":
-        n = _length(_decode(U64, r))
-        return [_decode(t[1], r) for _ in range(n)]
+        n = _length(decode_value(U64, r))
+        return [decode_value(t[1], r) for _ in range(n)]
     if kind == "opt":
         tag = r.take(1)[0]
         if tag == 0:
             return None
         if tag == 1:
-            return _decode(t[1], r)
+            return decode_value(t[1], r)
         raise WireError(f"invalid option tag {tag}")
     if kind == "struct":
-        return {name: _decode(ft, r) for name, ft in t[1]}
+        return {name: decode_value(ft, r) for name, ft in t[1]}
     if kind == "enum":
-        i = _decode(U32, r)
+        i = decode_value(U32, r)
         if i >= len(t[1]):
             raise WireError(f"unknown variant index {i}")
         name, vt = t[1][i]
         if vt is None:
             return name
-        return {name: _decode(vt[1] if vt[0] == "newtype" else vt, r)}
+        return {name: decode_value(vt[1] if vt[0] == "newtype" else vt, r)}
     raise TypeError(t)
 
 
@@ -211,7 +260,7 @@ def _length(n: int) -> int:
 
 def _encode_msg(schema, msg) -> bytes:
     out = bytearray()
-    _encode(schema, msg, out)
+    encode_value(schema, msg, out)
     if len(out) > MAX_MESSAGE_BYTES:
         raise WireError(f"message of {len(out)} bytes exceeds the limit")
     return bytes(out)
@@ -220,8 +269,8 @@ def _encode_msg(schema, msg) -> bytes:
 def _decode_msg(schema, b: bytes):
     if len(b) > MAX_MESSAGE_BYTES:
         raise WireError(f"message of {len(b)} bytes exceeds the {MAX_MESSAGE_BYTES}-byte limit")
-    r = _Reader(bytes(b))
-    v = _decode(schema, r)
+    r = Reader(bytes(b))
+    v = decode_value(schema, r)
     if r.pos != len(b):
         raise WireError(f"{len(b) - r.pos} trailing bytes after the message")
     return v

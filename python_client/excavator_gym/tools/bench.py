@@ -1,6 +1,6 @@
 """Steps per second of the client, side by side with Gymnasium's in-process environments.
 
-    python -m excavator_gym.bench [--seconds 3] [--json] [--sizes 1 16 64 256]
+    excavator-bench [--seconds 3] [--json] [--sizes 1 16 64 256]
 
 Measures, in one run on this machine: a single ``ExcavatorEnv`` (direct and residual
 mode), ``ExcavatorVectorEnv`` with N sessions (one batched request per step), and
@@ -20,8 +20,8 @@ import gymnasium as gym
 import numpy as np
 
 from .cli import add_connection_args, connection_kwargs
-from .env import ExcavatorEnv
-from .vector import ExcavatorVectorEnv
+from ..env import ExcavatorEnv
+from ..vector import ExcavatorVectorEnv
 
 
 def _timed(step, seconds: float) -> tuple[int, float]:
@@ -68,7 +68,7 @@ def bench_vector(venv, seconds: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m excavator_gym.bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="excavator-bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_connection_args(p)
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per row")
     p.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64, 256])
