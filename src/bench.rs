@@ -43,8 +43,8 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
     let sps = steps as f64 / secs;
     let realtime = sps * dt;
     // The most substeps a control period needs (the stiffest state) and the mean taken:
-    // each substep is chosen from the state (`Plant::substeps`).
-    let sub = plant.substeps();
+    // each substep is chosen from the state (`Plant::substep_ceiling`).
+    let sub = plant.substep_ceiling();
     let substep_ms = dt / sub as f64 * 1e3;
     let mean = (plant.substeps_taken() - taken) as f64 / steps as f64;
     if json {
@@ -57,7 +57,7 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
         println!("  wall time            {secs:.3} s");
         println!("  control steps / s    {sps:.0}");
         println!("  real-time factor     {realtime:.0}x");
-        println!("  substeps per step    {mean:.2} on average, at most {sub} ({substep_ms:.3} ms)");
+        println!("  substeps per step    {mean:.2} on average, ceiling {sub} ({substep_ms:.3} ms)");
     }
     Ok(())
 }

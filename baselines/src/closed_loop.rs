@@ -29,7 +29,7 @@
 
 use crate::{ControlInput, Controller, Diagnostics};
 use excavator_env::task::{Episode, Observation, Scenario, StepResult, TaskError};
-use excavator_env::Plant;
+use excavator_env::{Command, Plant};
 use serde::{Deserialize, Serialize};
 
 /// How a residual action acts on the loop; the physical size of an action of +/-1.
@@ -224,12 +224,12 @@ impl ClosedLoop {
             });
         }
         let a = [action[0], action[1], action[2]];
-        Plant::check_command(&a)?;
+        let command = Command::new(a)?;
         if self.episode.ended() {
             return Err(TaskError::EpisodeOver);
         }
         let Some(c) = &mut self.controller else {
-            let result = self.episode.step(&a)?;
+            let result = self.episode.step_command(&command)?;
             return Ok(LoopStep {
                 result,
                 command: a,

@@ -14,7 +14,7 @@ fn main() {
         let plant = Plant::new(params.clone()).unwrap();
         println!(
             "{variant:?}: {} substeps, rest pump pressures {:?} bar",
-            plant.substeps(),
+            plant.substep_ceiling(),
             plant.standby_pressure().map(|p| (p * 1e-4).round() / 10.0)
         );
         for (name, lam) in plant.stiffness_report() {

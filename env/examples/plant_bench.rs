@@ -64,7 +64,9 @@ fn main() {
         .nth(1)
         .map(|s| s.parse().unwrap())
         .unwrap_or(60.0);
-    let n = Plant::new(PlantParams::default()).unwrap().substeps();
+    let n = Plant::new(PlantParams::default())
+        .unwrap()
+        .substep_ceiling();
     if seconds > 0.0 {
         let (sps, mean) = bench(seconds);
         println!("control steps / s {sps:.0}  (substeps {n}, mean {mean:.2} per step)");

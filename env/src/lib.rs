@@ -14,6 +14,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod command;
 pub mod config_file;
 pub mod csvfmt;
 pub mod error;
@@ -29,6 +30,7 @@ pub mod randomize;
 pub mod soil;
 pub mod task;
 
+pub use command::Command;
 pub use error::{CommandError, ParamError, StepError};
 pub use params::PlantParams;
 pub use plant::{Measurement, Outputs, Plant, PlantState};

@@ -66,7 +66,7 @@ fn operating_points() -> Vec<(PlantState, [f64; 3])> {
 /// The largest RK4 amplification over the decaying modes of the plant linearised at `s`
 /// (friction modes held) for the substep the plant chooses there, and that `|lambda dt|`.
 fn gain_at(plant: &Plant, s: &PlantState, u: &[f64; 3], stretch: f64) -> (f64, f64) {
-    let dt = stretch * plant.control_period() / plant.substeps_at(s, u) as f64;
+    let dt = stretch * plant.control_period() / plant.equal_substeps_at(s, u) as f64;
     let x0 = s.to_vector();
     let f0 = plant.state_derivative(s, u);
     let mut jac = SMatrix::<f64, N_STATES, N_STATES>::zeros();
@@ -165,7 +165,7 @@ fn substep_is_inside_the_rk4_stability_region() {
     let mut fastest_z: f64 = 0.0;
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     for (s, u) in operating_points() {
-        let dt = plant.control_period() / plant.substeps_at(&s, &u) as f64;
+        let dt = plant.control_period() / plant.equal_substeps_at(&s, &u) as f64;
         dt_min = dt_min.min(dt);
         dt_max = dt_max.max(dt);
         let x0 = s.to_vector();
@@ -241,7 +241,9 @@ fn solution_converges_with_the_chosen_substep() {
         }
         out
     };
-    let n = Plant::new(PlantParams::default()).unwrap().substeps();
+    let n = Plant::new(PlantParams::default())
+        .unwrap()
+        .substep_ceiling();
     let coarse = run(0);
     let fine = run(4 * n);
     let err = coarse
@@ -264,10 +266,12 @@ fn solution_converges_with_the_chosen_substep() {
 #[test]
 fn substep_follows_the_stiffest_mode() {
     // A stiffer oil (higher bulk modulus) must get more substeps.
-    let base = Plant::new(PlantParams::default()).unwrap().substeps();
+    let base = Plant::new(PlantParams::default())
+        .unwrap()
+        .substep_ceiling();
     let mut p = PlantParams::default();
     p.hydraulics.bulk_modulus_pa *= 2.0;
-    let stiff = Plant::new(p).unwrap().substeps();
+    let stiff = Plant::new(p).unwrap().substep_ceiling();
     assert!(
         stiff > base,
         "{stiff} substeps for 2x bulk modulus vs {base}"

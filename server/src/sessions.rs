@@ -46,7 +46,7 @@ pub struct AdmissionLimits {
     /// the metrics one `f64` per step.
     pub max_episode_s: f64,
     /// Most plant substeps per control period, whether the plant chose them from its
-    /// stiffest mode (`Plant::stable_substeps`) or the scenario set
+    /// stiffest mode (`Plant::worst_case_substeps`) or the scenario set
     /// `plant.integrator.substeps`. Default 200 (the default plant's ceiling is 43; it takes
     /// ~7 on average): bounds the cost of a step at about 5x the default's ceiling. It is what bounds stiffness (bulk
     /// modulus, soil and end-stop stiffness, ...) without naming each parameter.
@@ -375,7 +375,7 @@ impl AdmissionLimits {
     /// Checks the built episode's plant (its substeps follow from every stiffness,
     /// randomised with the seed).
     fn check_episode(&self, e: &Episode) -> Result<(), ErrorReply> {
-        let n = e.plant().substeps();
+        let n = e.plant().substep_ceiling();
         if n > self.max_substeps {
             return Err(error_reply(
                 ErrorKind::LimitExceeded,

@@ -5,6 +5,7 @@
 use super::metrics::{EpisodeMetrics, MetricsAccumulator};
 use super::reference::{RefPoint, Reference, ReferenceError};
 use super::scenario::{Contact, Scenario, ScenarioError};
+use crate::command::Command;
 use crate::error::{CommandError, ParamError};
 use crate::params::SoilParams;
 use crate::plant::{Measurement, Plant};
@@ -245,13 +246,19 @@ impl Episode {
                 got: u.len(),
             });
         }
-        let u = [u[0], u[1], u[2]];
-        Plant::check_command(&u)?;
+        let command = Command::new([u[0], u[1], u[2]])?;
+        self.step_command(&command)
+    }
+
+    /// Applies a validated command for one control period: [`Self::step`] after its
+    /// checks of the action. An ended episode returns an error and changes nothing.
+    pub fn step_command(&mut self, command: &Command) -> Result<StepResult, TaskError> {
+        let u = *command.values();
         if self.ended {
             return Err(TaskError::EpisodeOver);
         }
         let mut termination = None;
-        match self.plant.step(&u) {
+        match self.plant.step_command(command) {
             Ok(()) => {
                 self.k += 1;
                 self.prev_meas_q = self.meas.q;

@@ -1,0 +1,88 @@
+//! The valve command, validated once.
+//!
+//! A [`Command`] is three valve commands (boom, arm, bucket), each finite and within
+//! [-1, 1]. [`Command::new`] is the one place an action is checked: the plant
+//! ([`crate::Plant::step`]), the task ([`crate::task::Episode::step`]), the closed loop
+//! of the baselines and, through them, the server build one and pass it on, so nothing
+//! is checked twice on the way to the plant.
+
+use crate::error::CommandError;
+use crate::params::LINK_NAMES;
+
+/// Valve commands (boom, arm, bucket), each finite and within [-1, 1]: positive extends
+/// the cylinder, 1 is the full pilot pressure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command([f64; 3]);
+
+impl Command {
+    /// All three valves at neutral.
+    pub const NEUTRAL: Self = Self([0.0; 3]);
+
+    /// Checks the valve commands `u` (boom, arm, bucket) in order: the first that is not
+    /// finite ([`CommandError::NonFinite`]) or outside [-1, 1]
+    /// ([`CommandError::OutOfRange`]) is the error.
+    pub fn new(u: [f64; 3]) -> Result<Self, CommandError> {
+        for (i, &v) in u.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(CommandError::NonFinite {
+                    link: LINK_NAMES[i],
+                    value: v,
+                });
+            }
+            if v.abs() > 1.0 {
+                return Err(CommandError::OutOfRange {
+                    link: LINK_NAMES[i],
+                    value: v,
+                });
+            }
+        }
+        Ok(Self(u))
+    }
+
+    /// The valve commands (boom, arm, bucket).
+    pub fn values(&self) -> &[f64; 3] {
+        &self.0
+    }
+}
+
+impl TryFrom<[f64; 3]> for Command {
+    type Error = CommandError;
+
+    fn try_from(u: [f64; 3]) -> Result<Self, CommandError> {
+        Self::new(u)
+    }
+}
+
+impl From<Command> for [f64; 3] {
+    fn from(c: Command) -> Self {
+        c.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn accepts_the_closed_range_and_keeps_the_values() {
+        let u = [1.0, -1.0, 0.25];
+        assert_eq!(Command::new(u).unwrap().values(), &u);
+        assert_eq!(<[f64; 3]>::from(Command::NEUTRAL), [0.0; 3]);
+    }
+
+    #[test]
+    fn names_the_first_bad_link_with_the_messages_of_the_wire() {
+        let e = Command::new([0.0, 1.5, f64::NAN]).unwrap_err();
+        assert_eq!(e.to_string(), "command for arm is 1.5, outside [-1, 1]");
+        let e = Command::new([f64::INFINITY, 2.0, 0.0]).unwrap_err();
+        assert_eq!(e.to_string(), "command for boom is not finite (inf)");
+        let e = Command::try_from([0.0, 0.0, -1.000001]).unwrap_err();
+        assert_eq!(
+            e,
+            CommandError::OutOfRange {
+                link: "bucket",
+                value: -1.000001
+            }
+        );
+    }
+}

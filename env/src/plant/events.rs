@@ -1,0 +1,223 @@
+//! Stick-slip events: one substep with the arrests and releases of the cylinders'
+//! static friction located inside it ([`Plant::substep`]), and the holding forces the
+//! derivative reports for the stuck cylinders ([`Holding`]).
+
+use super::index::JOINT_RATE;
+use super::stages::Outputs;
+use super::state::N_STATES;
+use super::Plant;
+use crate::friction::{self, Mode};
+use crate::mechanics::absolute_sin_cos;
+#[cfg(doc)]
+use crate::mechanics::RigidFront;
+
+/// Stick-slip events located inside one substep at most ([`Plant::step`]); further
+/// events in the same substep are applied at its end.
+pub(crate) const MAX_EVENTS: usize = 6;
+
+/// The integrator's state within a control step: the packed state, the sines and
+/// cosines of its joint angles, the derivative there and its holding forces.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Substep {
+    pub(crate) x: [f64; N_STATES],
+    pub(crate) sq: [(f64, f64); 3],
+    pub(crate) k1: [f64; N_STATES],
+    pub(crate) holding: Holding,
+}
+
+/// Holding forces of the stuck cylinders at one evaluation of the derivative.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Holding {
+    /// Friction force that holds each stuck cylinder at rest (opposing extension
+    /// positive), N; 0 for sliding cylinders.
+    pub(crate) force: [f64; 3],
+    /// Breakaway force of each cylinder at its present load, N.
+    pub(crate) breakaway: [f64; 3],
+    /// Which cylinders were held.
+    pub(crate) held: [bool; 3],
+}
+
+impl Holding {
+    /// How far cylinder `i`'s holding force exceeds its breakaway force (> 0: it slips),
+    /// N; `None` if it is not held.
+    pub(crate) fn excess(&self, i: usize) -> Option<f64> {
+        self.held[i].then(|| self.force[i].abs() - self.breakaway[i])
+    }
+
+    /// For each held cylinder whose holding force exceeds breakaway, the direction it
+    /// slides in (+1 or -1), else 0.
+    pub(crate) fn release(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| {
+            if self.held[i] {
+                friction::release(Mode::Stuck, self.force[i], self.breakaway[i]).direction()
+            } else {
+                0.0
+            }
+        })
+    }
+}
+
+impl Plant {
+    /// One substep of length `dt` with the stick-slip events located inside it.
+    ///
+    /// The friction modes are held during each RK4 step. After a step, a sliding joint
+    /// whose rate changed sign (arrest) or a stuck joint whose holding force passed its
+    /// breakaway force (release) marks an event; its time inside the step is found by
+    /// linear interpolation (of the rate, or of the holding force's excess over
+    /// breakaway), the step is redone up to the earliest event, the event is applied (an
+    /// arrest with the impulse that zeroes the joint's rate,
+    /// [`RigidFront::arrest_impulse`]; a release into sliding towards the net force), and
+    /// the rest of the substep is integrated the same way. At most [`MAX_EVENTS`] are
+    /// located per substep; further ones are applied at its end. The derivative at the
+    /// end of an accepted step is the next step's `k1` and carries the holding forces, so
+    /// a substep without events costs the four evaluations of RK4.
+    pub(crate) fn substep(
+        &self,
+        sub: &mut Substep,
+        u: &[f64; 3],
+        modes: &mut [Mode; 3],
+        dt: f64,
+        scratch: &mut Outputs,
+    ) {
+        let Substep {
+            mut x,
+            mut sq,
+            mut k1,
+            mut holding,
+        } = *sub;
+        let sticks = self.model.params.switches.friction;
+        let mut rem = dt;
+        let mut events = 0;
+        loop {
+            // Releases due now (a command step can push a holding force past breakaway
+            // between substeps); one release changes the others' holding forces.
+            if sticks {
+                for _ in 0..3 {
+                    let rel = holding.release();
+                    if rel == [0.0; 3] {
+                        break;
+                    }
+                    for i in 0..3 {
+                        if rel[i] != 0.0 {
+                            modes[i] = Mode::sliding(rel[i]);
+                        }
+                    }
+                    (k1, holding) = self.derivative_cold(&x, &sq, u, modes, scratch);
+                }
+            }
+            let (x1, sq1) = self.rk4(&x, &sq, u, modes, &k1, rem, scratch);
+            let (k1n, holding_n) = self.model.derivative::<false>(&x1, &sq1, u, modes, scratch);
+            if !sticks {
+                {
+                    *sub = Substep {
+                        x: x1,
+                        sq: sq1,
+                        k1: k1n,
+                        holding: holding_n,
+                    };
+                    return;
+                }
+            }
+            // The earliest event in this step, as a fraction of it.
+            let mut first: Option<(f64, usize)> = None;
+            for i in 0..3 {
+                let theta = if modes[i].is_stuck() {
+                    match (holding.excess(i), holding_n.excess(i)) {
+                        (Some(e0), Some(e1)) if e1 > 0.0 => Some((-e0 / (e1 - e0)).clamp(0.0, 1.0)),
+                        _ => None,
+                    }
+                } else {
+                    let (v0, v1) = (x[JOINT_RATE + i], x1[JOINT_RATE + i]);
+                    let d = modes[i].direction();
+                    (d * v1 <= 0.0).then(|| if d * v0 > 0.0 { v0 / (v0 - v1) } else { 0.0 })
+                };
+                if let Some(th) = theta {
+                    if first.is_none_or(|(t, _)| th < t) {
+                        first = Some((th, i));
+                    }
+                }
+            }
+            let Some((theta, i)) = first else {
+                {
+                    *sub = Substep {
+                        x: x1,
+                        sq: sq1,
+                        k1: k1n,
+                        holding: holding_n,
+                    };
+                    return;
+                }
+            };
+            if events >= MAX_EVENTS {
+                // Apply what is left at the end of the substep.
+                let (mut x1, mut k1n, mut holding_n) = (x1, k1n, holding_n);
+                self.arrest_all(&mut x1, &sq1, modes);
+                if holding_n.held != modes.map(Mode::is_stuck) {
+                    (k1n, holding_n) = self.derivative_cold(&x1, &sq1, u, modes, scratch);
+                }
+                {
+                    *sub = Substep {
+                        x: x1,
+                        sq: sq1,
+                        k1: k1n,
+                        holding: holding_n,
+                    };
+                    return;
+                }
+            }
+            events += 1;
+            // Up to the event, then the event.
+            let h = theta * rem;
+            if h > 0.0 {
+                (x, sq) = self.rk4_cold(&x, &sq, u, modes, &k1, h, scratch);
+            }
+            rem -= h;
+            if modes[i].is_stuck() {
+                modes[i] = Mode::sliding(holding_n.force[i]);
+            } else {
+                modes[i] = Mode::Stuck;
+                let held = modes.map(Mode::is_stuck);
+                let qd = [x[JOINT_RATE], x[JOINT_RATE + 1], x[JOINT_RATE + 2]];
+                let v = self
+                    .model
+                    .front
+                    .arrest_impulse(&absolute_sin_cos(&sq), &qd, held)
+                    .unwrap_or([f64::NAN; 3]);
+                x[JOINT_RATE..JOINT_RATE + 3].copy_from_slice(&v);
+            }
+            (k1, holding) = self.derivative_cold(&x, &sq, u, modes, scratch);
+            if rem <= 0.0 {
+                {
+                    *sub = Substep { x, sq, k1, holding };
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Sticks every sliding joint whose rate has reached zero or reversed, with the
+    /// impulse that zeroes their rates.
+    pub(crate) fn arrest_all(
+        &self,
+        x: &mut [f64; N_STATES],
+        sq: &[(f64, f64); 3],
+        modes: &mut [Mode; 3],
+    ) {
+        let mut arrested = false;
+        for i in 0..3 {
+            let m = friction::arrest(modes[i], x[JOINT_RATE + i]);
+            arrested |= m != modes[i];
+            modes[i] = m;
+        }
+        if arrested {
+            let held = modes.map(Mode::is_stuck);
+            let qd = [x[JOINT_RATE], x[JOINT_RATE + 1], x[JOINT_RATE + 2]];
+            let v = self
+                .model
+                .front
+                .arrest_impulse(&absolute_sin_cos(sq), &qd, held)
+                .unwrap_or([f64::NAN; 3]);
+            x[JOINT_RATE..JOINT_RATE + 3].copy_from_slice(&v);
+        }
+    }
+}

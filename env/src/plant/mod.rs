@@ -1,0 +1,250 @@
+//! The plant: the model and its derivative as a short sequence of named stages, the RK4
+//! substep loop with zero-order hold, the substep rule, stick-slip events, divergence
+//! checks and sensing. One `impl Plant` spread over the files of this folder, as rapier's
+//! `pipeline/`:
+//!
+//! - [`model`](self) (`model.rs`): the [`Model`] the derivative reads (parameters, front,
+//!   linkage, circuit and prepared constants);
+//! - `stages/`: the derivative, one file per stage (pilot, kinematics, valves,
+//!   confluence, pumps, chambers, forces, contact, rigid body);
+//! - `state.rs`: [`PlantState`] and the named indices of the flat state ([`index`]);
+//! - `substep_rule/`: the length of each substep;
+//! - `rk4.rs`: one RK4 step; `events.rs`: a substep with its stick-slip events;
+//! - `rest.rs`: reset into the rest state; `sensing.rs`: [`Measurement`].
+//!
+//! The plant takes a validated [`Command`] ([`Plant::step_command`]); [`Plant::step`]
+//! validates a raw one first.
+
+mod events;
+mod model;
+mod rest;
+mod rk4;
+mod sensing;
+mod stages;
+mod state;
+mod substep_rule;
+#[cfg(test)]
+mod tests;
+
+pub use sensing::Measurement;
+pub use stages::Outputs;
+pub use state::{
+    index, HydState, MechState, PilotState, PlantState, SoilState, FLUSH_BELOW, N_STATES,
+};
+
+pub(crate) use model::Model;
+
+use crate::command::Command;
+use crate::error::{ParamError, StepError};
+use crate::linkage::Linkage;
+use crate::mechanics::RigidFront;
+use crate::params::{PlantParams, SoilParams, LINK_NAMES};
+use events::Substep;
+use index::{JOINT_ANGLE, JOINT_RATE, PILOT_PRESSURE, PRESSURES, SOIL_FLOOR, SPOOL_VELOCITY};
+use substep_rule::{largest_tip_mobility, smallest_piston_masses, SubstepRule};
+
+/// Upper bound on joint rates accepted as physical, rad/s.
+const MAX_JOINT_RATE: f64 = 60.0;
+/// How far a joint may pass its stroke range (into the end stop) before the state is
+/// declared non-physical, rad.
+const MAX_OVERTRAVEL: f64 = 0.35;
+
+/// The hydraulic excavator plant: the [`Model`], the state and the integrator (the RK4
+/// substep loop and its substep rule).
+#[derive(Debug, Clone)]
+pub struct Plant {
+    /// What the derivative reads.
+    model: Model,
+    /// Constants of the state-dependent substep rule.
+    rule: SubstepRule,
+    /// [`Plant::substep_ceiling`].
+    ceiling: u32,
+    /// [`Plant::substeps_taken`].
+    substeps_taken: u64,
+    /// The current state.
+    state: PlantState,
+}
+
+impl Plant {
+    /// Builds a plant from validated parameters, at the default posture
+    /// ([`Plant::DEFAULT_POSTURE_DEG`]) in hydrostatic equilibrium.
+    pub fn new(params: PlantParams) -> Result<Self, ParamError> {
+        let model = Model::new(params)?;
+        let m_eff = smallest_piston_masses(&model.front, &model.linkage);
+        let tip_mobility = largest_tip_mobility(&model.front, &model.linkage);
+        let mut plant = Self {
+            model,
+            rule: SubstepRule::unset(m_eff, tip_mobility),
+            ceiling: 1,
+            substeps_taken: 0,
+            state: PlantState::default(),
+        };
+        plant.init_substep_rule();
+        plant.ceiling = match plant.model.params.integrator.substeps {
+            0 => plant.worst_case_substeps(),
+            n => n,
+        };
+        plant.reset(Self::DEFAULT_POSTURE_DEG.map(f64::to_radians))?;
+        Ok(plant)
+    }
+
+    /// Overwrites the state (for tests and tools that restore a snapshot). The state is
+    /// checked like the result of a step; a cylinder marked stuck with a non-zero rate is
+    /// taken to be sliding in the direction of its rate.
+    pub fn set_state(&mut self, s: PlantState) -> Result<(), StepError> {
+        let x = s.pack();
+        self.check(&x, s.time_s)?;
+        self.state = PlantState {
+            friction: s.consistent_modes(),
+            ..s
+        };
+        Ok(())
+    }
+
+    /// Current state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// Parameters in use.
+    pub fn params(&self) -> &PlantParams {
+        &self.model.params
+    }
+
+    /// Rigid-body model.
+    pub fn front(&self) -> &RigidFront {
+        &self.model.front
+    }
+
+    /// Cylinder geometry.
+    pub fn linkage(&self) -> &Linkage {
+        &self.model.linkage
+    }
+
+    /// Control period, s.
+    pub fn control_period(&self) -> f64 {
+        self.model.params.integrator.control_period_s
+    }
+
+    /// Replaces the soil surface (`None` = free space) without touching the state.
+    pub fn set_soil(&mut self, soil: Option<SoilParams>) -> Result<(), ParamError> {
+        self.model.set_soil(soil)
+    }
+
+    /// Advances one control period with the command `u` (valve commands in [-1, 1], boom,
+    /// arm, bucket) held constant: [`Command::new`], then [`Self::step_command`]. On
+    /// error the state is unchanged.
+    pub fn step(&mut self, u: &[f64; 3]) -> Result<(), StepError> {
+        let command = Command::new(*u)?;
+        self.step_command(&command)
+    }
+
+    /// Advances one control period with the validated command held constant. On error
+    /// the state is unchanged.
+    ///
+    /// Classical RK4 with the substeps of the substep rule ([`Self::substep_ceiling`]).
+    /// The sines and cosines of the joint angles that the derivative needs are computed
+    /// with the library `sin_cos` once per control step and carried from there to each
+    /// RK4 stage and substep by rotation through the (small) angle increments
+    /// ([`crate::lanes`]): within a few ulps of `sin_cos` of the stage's angles, at a
+    /// fraction of the cost.
+    pub fn step_command(&mut self, command: &Command) -> Result<(), StepError> {
+        let u = command.values();
+        let x = self.state.pack();
+        let mut modes = self.state.friction;
+        let dt = self.control_period() / self.ceiling as f64;
+        let mut scratch = Outputs::default();
+        let sq = [
+            x[JOINT_ANGLE].sin_cos(),
+            x[JOINT_ANGLE + 1].sin_cos(),
+            x[JOINT_ANGLE + 2].sin_cos(),
+        ];
+        let (k1, holding) = self.derivative_cold(&x, &sq, u, &modes, &mut scratch);
+        let mut sub = Substep { x, sq, k1, holding };
+        if self.model.params.integrator.substeps == 0 {
+            // Each substep from the state: the remaining time split into equal substeps
+            // at the stiffness there, the first of them taken.
+            // No substep shorter than the control period over `2 x ceiling + 1` (the cost
+            // bound the server admits a plant by): a state stiffer than the ceiling (the
+            // air term at a few bar, an extreme soil contact) takes that substep.
+            let mut rem = self.control_period();
+            let h_min = rem / self.max_substeps_per_period() as f64;
+            loop {
+                let lam = self.stiffness_at(&sub.x, &sub.sq, &sub.k1, u);
+                let n = Self::equal_substeps(rem, lam);
+                self.substeps_taken += 1;
+                let h = (rem / n as f64).max(h_min);
+                if n == 1 || h >= rem * (1.0 - 1e-12) {
+                    self.substep(&mut sub, u, &mut modes, rem, &mut scratch);
+                    break;
+                }
+                self.substep(&mut sub, u, &mut modes, h, &mut scratch);
+                rem -= h;
+            }
+        } else {
+            for _ in 0..self.ceiling {
+                self.substep(&mut sub, u, &mut modes, dt, &mut scratch);
+            }
+            self.substeps_taken += self.ceiling as u64;
+        }
+        let mut x = sub.x;
+        // Decaying states never reach the subnormal range ([`FLUSH_BELOW`]).
+        for i in (PILOT_PRESSURE..SPOOL_VELOCITY + 3).chain([SOIL_FLOOR]) {
+            if x[i].abs() < FLUSH_BELOW {
+                x[i] = 0.0;
+            }
+        }
+        let t = self.state.time_s;
+        self.check(&x, t)?;
+        self.state = PlantState {
+            friction: modes,
+            ..PlantState::unpack(t + self.control_period(), &x)
+        };
+        Ok(())
+    }
+
+    /// Divergence check: every state finite and inside physical bounds.
+    fn check(&self, x: &[f64; N_STATES], t: f64) -> Result<(), StepError> {
+        let bad = |what: String| Err(StepError::Diverged { time_s: t, what });
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return bad(format!("state {i} is not finite"));
+        }
+        for i in 0..3 {
+            let [lo, hi] = self.model.linkage.joint_range(i);
+            let q = x[JOINT_ANGLE + i];
+            if self.model.params.switches.end_stops
+                && (q < lo - MAX_OVERTRAVEL || q > hi + MAX_OVERTRAVEL)
+            {
+                return bad(format!(
+                    "{} angle {:.2} deg far outside its range",
+                    LINK_NAMES[i],
+                    q.to_degrees()
+                ));
+            }
+            if x[JOINT_RATE + i].abs() > MAX_JOINT_RATE {
+                return bad(format!(
+                    "{} rate {:.2} rad/s",
+                    LINK_NAMES[i],
+                    x[JOINT_RATE + i]
+                ));
+            }
+        }
+        let p_max = 3.0
+            * self
+                .model
+                .params
+                .hydraulics
+                .port_relief
+                .cracking_pa
+                .max(self.model.params.hydraulics.main_relief.cracking_pa);
+        for (k, &p) in x[PRESSURES].iter().enumerate() {
+            if p > p_max {
+                return bad(format!(
+                    "pressure state {k} = {:.1} MPa above 3x relief",
+                    p * 1e-6
+                ));
+            }
+        }
+        Ok(())
+    }
+}

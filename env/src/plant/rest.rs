@@ -1,0 +1,118 @@
+//! The rest state: the default posture, a reset into hydrostatic equilibrium and the
+//! pumps' standby pressure.
+
+use super::state::{HydState, MechState, PilotState, PlantState, SoilState};
+use super::Plant;
+use crate::error::ParamError;
+use crate::friction::Mode;
+use crate::hydraulics::series_area;
+use crate::params::{LINK_NAMES, PUMP_OF_LINK};
+
+impl Plant {
+    /// Default start posture (boom, arm, bucket), deg: a raised, mid-range posture. The
+    /// tip is 7.58 m ahead of and 1.39 m below the boom foot pin (0.56 m above the default
+    /// ground); boom at 63 %, arm at 32 %, bucket at 40 % of their stroke ranges.
+    pub const DEFAULT_POSTURE_DEG: [f64; 3] = [20.0, 60.0, 50.0];
+
+    /// Puts the front at rest at joint angles `q` (rad) with chamber pressures that hold
+    /// it against gravity, pilot and spools at neutral and pumps at standby. Fails if a
+    /// joint angle is outside the range its stroke allows.
+    pub fn reset(&mut self, q: [f64; 3]) -> Result<(), ParamError> {
+        for (i, &qi) in q.iter().enumerate() {
+            let [lo, hi] = self.model.linkage.joint_range(i);
+            if !(qi.is_finite() && qi >= lo && qi <= hi) {
+                return Err(ParamError::Posture {
+                    link: LINK_NAMES[i],
+                    value_deg: qi.to_degrees(),
+                    min_deg: lo.to_degrees(),
+                    max_deg: hi.to_degrees(),
+                });
+            }
+        }
+        let h = &self.model.params.hydraulics;
+        let p_standby = self.standby_pressure();
+        let p_base = 0.25 * (p_standby[0] + p_standby[1]);
+        let tau = self.model.front.gravity_torques(&q);
+        let mut p_head = [0.0; 3];
+        let mut p_rod = [0.0; 3];
+        for i in 0..3 {
+            let (_, j) = self
+                .model
+                .linkage
+                .piston_geom(i, q[i])
+                .expect("inside range");
+            let f = if self.model.params.switches.hydraulics {
+                tau[i] / j
+            } else {
+                0.0
+            };
+            let [aa, ab] = self.model.areas[i];
+            if f >= 0.0 {
+                p_rod[i] = p_base;
+                p_head[i] = (f + p_base * ab) / aa;
+            } else {
+                p_head[i] = p_base;
+                p_rod[i] = (p_base * aa - f) / ab;
+            }
+        }
+        let standby = h.pump_standby_flow_m3ps / h.pump_max_flow_m3ps;
+        // A bucket that starts below the surface rests in a cut of its own depth.
+        let floor_m = self.model.params.soil.map_or(0.0, |soil| {
+            let (sa, ca) = self.model.prep.soil_frame;
+            let tip = self.model.front.pins(&q).tip;
+            (-(-sa * (tip[0] - soil.point_m[0]) + ca * (tip[1] - soil.point_m[1]))).max(0.0)
+        });
+        self.state = PlantState {
+            time_s: 0.0,
+            mech: MechState { q, qd: [0.0; 3] },
+            hyd: HydState {
+                p_head,
+                p_rod,
+                p_pump: p_standby,
+                displacement: [standby; 2],
+            },
+            pilot: PilotState::default(),
+            soil: SoilState {
+                floor_m,
+                carried_m3: 0.0,
+            },
+            friction: [Mode::Stuck; 3],
+        };
+        Ok(())
+    }
+
+    /// Pump line pressures at neutral (the rest state): standby flow through each pump's
+    /// open-centre chain in series with its negative-control orifice (bisection on the
+    /// orifice law), Pa. Pump 1's chain has the bypass lands of boom 1 and bucket (and
+    /// arm 2 in the production circuit), pump 2's that of arm 1 (and boom 2).
+    pub fn standby_pressure(&self) -> [f64; 2] {
+        let h = &self.model.params.hydraulics;
+        let mut p = [0.0; 2];
+        for (pump, pp) in p.iter_mut().enumerate() {
+            let mut a: Vec<f64> = (0..3)
+                .filter(|&i| PUMP_OF_LINK[i] == pump)
+                .map(|i| h.valves[i].bypass_area_m2)
+                .collect();
+            if h.circuit == crate::params::CircuitVariant::Production {
+                let c = &h.confluence;
+                a.push(if pump == 0 {
+                    c.arm.bypass_area_m2
+                } else {
+                    c.boom.bypass_area_m2
+                });
+            }
+            let a_bp = series_area(&a);
+            let (mut lo, mut hi) = (0.0, h.main_relief.cracking_pa);
+            for _ in 0..100 {
+                let m = 0.5 * (lo + hi);
+                if self.model.circuit.bypass(a_bp, m).0 < h.pump_standby_flow_m3ps {
+                    lo = m
+                } else {
+                    hi = m
+                }
+            }
+            *pp = 0.5 * (lo + hi);
+        }
+        p
+    }
+}

@@ -1,0 +1,111 @@
+//! Stage 3a, valves: flows through each main valve's metering notches (with land
+//! leakage, lines and return line in series), the port reliefs and make-up checks.
+
+use super::{ChamberFlows, Outputs};
+use crate::hydraulics::Circuit;
+use crate::lanes::root4_div2;
+use crate::params::{ARM, PUMP_OF_LINK};
+use crate::plant::index::{HEAD_PRESSURE, PUMP_PRESSURE, ROD_PRESSURE, SPOOL_POSITION};
+use crate::plant::model::Model;
+use crate::plant::state::N_STATES;
+
+impl Model {
+    /// The metering shape `s^n` of each main spool at the state `x`
+    /// ([`crate::hydraulics::ValveShape::opening`]), shared by the valves and the
+    /// confluence sections.
+    #[inline(always)]
+    pub(crate) fn openings(&self, x: &[f64; N_STATES]) -> [f64; 3] {
+        let shapes = &self.prep.valves;
+        [
+            shapes[0].opening(x[SPOOL_POSITION]),
+            shapes[1].opening(x[SPOOL_POSITION + 1]),
+            shapes[2].opening(x[SPOOL_POSITION + 2]),
+        ]
+    }
+
+    /// Stage 3a, valves: flows through each main valve's metering notches at the
+    /// openings `f` (with land leakage, lines and return line in series), the port
+    /// reliefs and make-up checks, into or out of each chamber; and the flow each pump
+    /// line delivers into the valves (pump 1, pump 2), m^3/s.
+    #[inline(always)]
+    pub(crate) fn valves_stage<const DIAG: bool>(
+        &self,
+        x: &[f64; N_STATES],
+        f: &[f64; 3],
+        out: &mut Outputs,
+    ) -> (ChamberFlows, [f64; 2]) {
+        let h = &self.params.hydraulics;
+        let c = &self.circuit;
+        let shapes = &self.prep.valves;
+        let paths = &self.prep.paths;
+        let p_pump = [x[PUMP_PRESSURE], x[PUMP_PRESSURE + 1]];
+        let xs = [
+            x[SPOOL_POSITION],
+            x[SPOOL_POSITION + 1],
+            x[SPOOL_POSITION + 2],
+        ];
+        let pa = [x[HEAD_PRESSURE], x[HEAD_PRESSURE + 1], x[HEAD_PRESSURE + 2]];
+        let pb = [x[ROD_PRESSURE], x[ROD_PRESSURE + 1], x[ROD_PRESSURE + 2]];
+        let mut supply = [0.0f64; 2];
+        let mut flows = ChamberFlows::default();
+        for i in 0..3 {
+            let v = &shapes[i].v;
+            let pump = PUMP_OF_LINK[i];
+            let pp = p_pump[pump];
+            // Metering (`metering_areas`): meter-in notch in series with the parallel
+            // feed and the line to the chamber, meter-out in series with the line from
+            // the chamber and the return line; P->A and B->T when extending.
+            let extend = xs[i] > 0.0;
+            let (p_in, p_out) = if extend {
+                (pa[i], pb[i])
+            } else {
+                (pb[i], pa[i])
+            };
+            let mut a_out = v.meter_out_area_m2 * f[i];
+            if extend {
+                // Restricted return notch when extending (the arm's arm in); in the
+                // production circuit the arm regeneration cut valve opens it with the
+                // head pressure.
+                let r = v.extend_meter_out_fraction;
+                a_out *= if paths.production && i == ARM {
+                    let open = ((pa[i] - h.regeneration.arm_cut_pa) * paths.inv_arm_cut_span)
+                        .clamp(0.0, 1.0);
+                    r + (1.0 - r) * open
+                } else {
+                    r
+                };
+            }
+            let (n_in, d_in) = c.series_orifice_split(
+                v.meter_in_area_m2 * f[i],
+                paths.meter_in[i][extend as usize],
+                pp - p_in,
+            );
+            let (n_out, d_out) =
+                c.series_orifice_split(a_out, paths.meter_out[i][extend as usize], p_out);
+            let [q_in, q_out] = root4_div2([n_in, n_out], [d_in, d_out]);
+            // Load-check valve: no back-flow from the cylinder into the pump line.
+            let q_in = q_in.max(0.0);
+            let (q_pa, q_pb, q_at, q_bt) = if extend {
+                (q_in, 0.0, 0.0, q_out)
+            } else {
+                (0.0, q_in, q_out, 0.0)
+            };
+            let leak = v.leakage_m3pspa;
+            let q_pa = q_pa + leak * (pp - pa[i]);
+            let q_pb = q_pb + leak * (pp - pb[i]);
+            let q_at = q_at + leak * pa[i];
+            let q_bt = q_bt + leak * pb[i];
+            let relief_a =
+                Circuit::relief(&h.port_relief, pa[i]) - Circuit::relief(&h.makeup, -pa[i]);
+            let relief_b =
+                Circuit::relief(&h.port_relief, pb[i]) - Circuit::relief(&h.makeup, -pb[i]);
+            flows.head[i] = q_pa - q_at - relief_a;
+            flows.rod[i] = q_pb - q_bt - relief_b;
+            supply[pump] += q_pa + q_pb;
+            if DIAG {
+                out.valve_supply_flow[i] = q_pa + q_pb;
+            }
+        }
+        (flows, supply)
+    }
+}

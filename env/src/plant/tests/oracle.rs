@@ -1,0 +1,760 @@
+//! The derivative against a plain transcription of the model: its own transcriptions
+//! of the element laws ([`laws`]: orifice, pressure rate, relief, pump regulator,
+//! negative-control bypass, metering and bypass areas), the cylinder geometry
+//! (`Linkage::piston_geom_sc`), Kane's sums for the rigid body.
+use super::super::index::{
+    CARRIED_SOIL, HEAD_PRESSURE, JOINT_ANGLE, JOINT_RATE, PILOT_PRESSURE, PRESSURES,
+    PUMP_DISPLACEMENT, PUMP_PRESSURE, ROD_PRESSURE, SOIL_FLOOR, SPOOL_POSITION, SPOOL_VELOCITY,
+};
+use super::super::stages::SOIL_DAMPING_ONSET_M;
+use super::super::state::joint_sin_cos;
+use super::super::{Outputs, Plant, N_STATES};
+use crate::friction::Mode;
+use crate::params::{
+    CircuitVariant, PlantParams, SoilParams, ValveParams, ARM, BOOM, BUCKET, PUMP_OF_LINK,
+};
+use laws::{bypass_area, metering_areas, opening, relief, series_area};
+use rand::{Rng, SeedableRng};
+
+/// The element laws of the circuit, written plainly from their formulas (the
+/// production code, [`crate::hydraulics`], folds constants into reciprocals and splits
+/// the laws for batched roots and divisions; this is the other way to write them).
+mod laws {
+    use crate::params::{HydraulicParams, ReliefParams, ValveParams, P_ATM};
+
+    /// Orifice flow through area `a` (m^2) under the pressure drop `dp` (Pa), m^3/s:
+    /// `Cd a sqrt(2 / rho) dp / (dp^2 + p_lam^2)^(1/4)` (turbulent `Cd a sqrt(2 dp /
+    /// rho)` for large drops, laminar near zero); no flow through a closed passage.
+    pub fn orifice(h: &HydraulicParams, a: f64, dp: f64) -> f64 {
+        if a <= 0.0 {
+            return 0.0;
+        }
+        let cd = h.discharge_coefficient;
+        let rho = h.density_kgpm3;
+        let p_lam = h.laminar_pressure_pa;
+        cd * a * (2.0 / rho).sqrt() * dp / (dp.powi(2) + p_lam.powi(2)).powf(0.25)
+    }
+
+    /// Pressure rate of a volume `v` (m^3) at gauge pressure `p` (Pa) with net inflow `q`
+    /// (m^3/s), Pa/s: `beta_eff q / v` with oil (and hoses) in series with isothermal
+    /// free air, `1 / beta_eff = 1 / beta_oil + x_air p_atm / p_abs^2`, the absolute
+    /// pressure never below the vapour pressure.
+    pub fn pressure_rate(h: &HydraulicParams, p: f64, v: f64, q: f64) -> f64 {
+        let p_abs = (p + P_ATM).max(P_ATM + h.vapour_pressure_pa);
+        let beta = 1.0 / (1.0 / h.bulk_modulus_pa + h.air_fraction * P_ATM / (p_abs * p_abs));
+        beta * q / v
+    }
+
+    /// Relief flow at pressure `p`, m^3/s: linear in the pressure above cracking.
+    pub fn relief(r: &ReliefParams, p: f64) -> f64 {
+        if p > r.cracking_pa {
+            r.gain_m3pspa * (p - r.cracking_pa)
+        } else {
+            0.0
+        }
+    }
+
+    /// The pump regulator's displacement target: negative flow control, full
+    /// displacement at `p_full` falling linearly to none at `p_destroke` of the
+    /// negative-control pressure `p_nc`; at most the total horsepower limit
+    /// `P_total / ((p1 + p2) Q_max)` at the pump pressures' sum `p_sum`; between standby
+    /// and full displacement.
+    pub fn pump_target(h: &HydraulicParams, p_nc: f64, p_sum: f64) -> f64 {
+        let p_full = h.negative_control_full_pa;
+        let p_destroke = h.negative_control_destroke_pa;
+        let nfc = 1.0 - (p_nc - p_full) / (p_destroke - p_full);
+        let power = h.pump_total_power_w / (p_sum.max(1.0) * h.pump_max_flow_m3ps);
+        let standby = h.pump_standby_flow_m3ps / h.pump_max_flow_m3ps;
+        nfc.min(power).max(standby).min(1.0)
+    }
+
+    /// Centre-bypass flow (m^3/s) and negative-control pressure (Pa) of a pump line at
+    /// `p_pump` whose open-centre lands in series have area `a_bypass`: the lands in
+    /// series with the negative-control orifice (turbulent: `p_nc = (Q / (Cd A_nc
+    /// sqrt(2 / rho)))^2`); once `p_nc` reaches the negative-control relief's setting
+    /// the node sits there, and the lands pass what `p_pump - p_relief` drives through
+    /// them, but never less than the orifice alone passes at the setting.
+    pub fn bypass(h: &HydraulicParams, a_bypass: f64, p_pump: f64) -> (f64, f64) {
+        if a_bypass <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let a_nc = h.negative_control_orifice_m2;
+        let k_nc = h.discharge_coefficient * a_nc * (2.0 / h.density_kgpm3).sqrt();
+        let q = orifice(h, series_area(&[a_bypass, a_nc]), p_pump);
+        let p_nc = (q / k_nc) * (q / k_nc).abs();
+        let p_relief = h.negative_control_relief_pa;
+        if p_nc > p_relief {
+            let q_floor = k_nc * p_relief.sqrt();
+            (
+                orifice(h, a_bypass, p_pump - p_relief).max(q_floor),
+                p_relief,
+            )
+        } else {
+            (q, p_nc)
+        }
+    }
+
+    /// The metering shape `s^n` of a spool at `x`: `s` the opening past the overlap over
+    /// the stroke that remains, in [0, 1].
+    pub fn opening(v: &ValveParams, x: f64) -> f64 {
+        let s = ((x.abs() - v.overlap) / (1.0 - v.overlap)).clamp(0.0, 1.0);
+        if s == 0.0 {
+            0.0
+        } else {
+            s.powf(v.area_exponent)
+        }
+    }
+
+    /// Metering areas of a 4-way valve at `x`, `[P->A, A->T, P->B, B->T]`, m^2: the
+    /// meter-in notch `A_in s^n` in series with the parallel feed, the meter-out notch
+    /// `A_out s^n` (restricted to its extend fraction when extending).
+    pub fn metering_areas(v: &ValveParams, x: f64) -> [f64; 4] {
+        let f = opening(v, x);
+        if f == 0.0 {
+            return [0.0; 4];
+        }
+        let a_in = series_area(&[v.meter_in_area_m2 * f, v.parallel_feed_area_m2]);
+        let a_out = v.meter_out_area_m2 * f;
+        if x > 0.0 {
+            [a_in, 0.0, 0.0, v.extend_meter_out_fraction * a_out]
+        } else {
+            [0.0, a_out, a_in, 0.0]
+        }
+    }
+
+    /// Open-centre bypass land of a valve at `x`, m^2: the full area at neutral, closing
+    /// as `(1 - |x| / overlap)^2` to its residual fraction at the overlap edge, then
+    /// linearly to nothing at full stroke.
+    pub fn bypass_area(v: &ValveParams, x: f64) -> f64 {
+        let ax = x.abs();
+        let r = v.bypass_residual;
+        let a = v.bypass_area_m2;
+        if ax < v.overlap {
+            a * (r + (1.0 - r) * (1.0 - ax / v.overlap).powi(2))
+        } else {
+            a * r * (1.0 - (ax - v.overlap) / (1.0 - v.overlap)).max(0.0)
+        }
+    }
+
+    /// Passages in series, m^2: `1 / A^2 = sum 1 / A_i^2`; closed if one is.
+    pub fn series_area(areas: &[f64]) -> f64 {
+        if areas.iter().any(|&a| a <= 0.0) {
+            return 0.0;
+        }
+        (areas.iter().map(|a| a.powi(-2)).sum::<f64>()).powf(-0.5)
+    }
+}
+
+fn derivative_reference(
+    p: &Plant,
+    x: &[f64; N_STATES],
+    u: &[f64; 3],
+    modes: &[Mode; 3],
+    out: &mut Outputs,
+) -> ([f64; N_STATES], [f64; 3]) {
+    const DIAG: bool = true;
+    let this = p;
+    let mut dx = [0.0; N_STATES];
+    let q = [x[JOINT_ANGLE], x[JOINT_ANGLE + 1], x[JOINT_ANGLE + 2]];
+    let qd = [x[JOINT_RATE], x[JOINT_RATE + 1], x[JOINT_RATE + 2]];
+
+    // Stage 1: pilot stage (EPPR pressure lag, spring-centred spool).
+    let pil = &this.params().pilot;
+    let w = pil.spool_natural_frequency_radps;
+    for i in 0..3 {
+        let p = x[PILOT_PRESSURE + i];
+        dx[PILOT_PRESSURE + i] = (u[i] - p) / pil.eppr_time_constant_s;
+        let xs = x[SPOOL_POSITION + i];
+        let vs = x[SPOOL_VELOCITY + i];
+        dx[SPOOL_POSITION + i] = vs;
+        dx[SPOOL_VELOCITY + i] = w * w * (p - xs) - 2.0 * pil.spool_damping_ratio * w * vs;
+    }
+
+    // Stage 2: cylinder kinematics.
+    let sq = [q[0].sin_cos(), q[1].sin_cos(), q[2].sin_cos()];
+    let mut l = [0.0; 3];
+    let mut jac = [0.0; 3];
+    for i in 0..3 {
+        let (li, ji) = this
+            .linkage()
+            .piston_geom_sc(i, sq[i])
+            .unwrap_or((0.0, 1e-3));
+        l[i] = li;
+        jac[i] = ji;
+    }
+    let ld = [jac[0] * qd[0], jac[1] * qd[1], jac[2] * qd[2]];
+
+    // Stage 3: hydraulic circuit (valves, chambers, pumps).
+    let mut force = [0.0; 3];
+    if this.params().switches.hydraulics {
+        force = hydraulics_reference(this, x, &l, &ld, &mut dx, out);
+    }
+
+    // Stage 4: friction and end stops, as piston forces.
+    let act = &this.params().actuators;
+    let fric_on = this.params().switches.friction;
+    let mut f_piston = [0.0; 3];
+    let mut breakaway = [0.0; 3];
+    let mut stuck = [false; 3];
+    for (i, cyl) in act.cylinders().iter().enumerate() {
+        let mut f = force[i];
+        if fric_on {
+            // Pins: Coulomb torque mu r n |F| of the pins carrying the cylinder force.
+            let pin_torque = act.pin_friction_coefficient
+                * act.pin_radius_m[i]
+                * act.pin_rotation_per_joint[i]
+                * force[i].abs();
+            let pin = pin_torque / jac[i].abs();
+            breakaway[i] = cyl.static_friction_n + pin;
+            out.breakaway_force[i] = breakaway[i];
+            stuck[i] = modes[i] == Mode::Stuck;
+            if !stuck[i] {
+                let dir = if modes[i] == Mode::Extending {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let v = ld[i];
+                let seal = cyl.coulomb_friction_n
+                    + (cyl.static_friction_n - cyl.coulomb_friction_n)
+                        / (1.0 + (v / cyl.stribeck_velocity_mps).powi(2));
+                let ff = dir * (seal + pin) + cyl.viscous_friction_nspm * v;
+                f -= ff;
+                out.friction_force[i] = ff;
+            }
+        }
+        if this.params().switches.end_stops {
+            // One-sided spring-damper on the penetration past either stroke end.
+            let (pen, pen_rate, outward) = if l[i] < 0.0 {
+                (-l[i], -ld[i], 1.0)
+            } else if l[i] > cyl.stroke_m {
+                (l[i] - cyl.stroke_m, ld[i], -1.0)
+            } else {
+                (0.0, 0.0, 0.0)
+            };
+            let fs = outward
+                * (act.end_stop_stiffness_npm * pen + act.end_stop_damping_nspm * pen_rate)
+                    .max(0.0);
+            f += fs;
+            out.end_stop_force[i] = fs;
+        }
+        f_piston[i] = f;
+    }
+    let tau_joint = [
+        jac[0] * f_piston[0],
+        jac[1] * f_piston[1],
+        jac[2] * f_piston[2],
+    ];
+
+    // Stage 5: soil, as generalised forces in joint space from the tip's and the
+    // payload point's partial derivatives with respect to the joint angles.
+    let phi = crate::mechanics::absolute_angles(&q);
+    let t_mat = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 1.0, -1.0, 0.0, 1.0, -1.0, -1.0);
+    let len = this.front().lengths();
+    // d tip / d phi_j and d (payload point) / d phi_j.
+    let e_perp = |a: f64| [-a.sin(), a.cos()];
+    let mut dtip_dq = [[0.0; 2]; 3];
+    let mut dpay_dq = [[0.0; 2]; 3];
+    let [px, py] = this.params().mechanics.payload_com_m;
+    let dpay_dphi2 = [
+        -phi[2].sin() * px - phi[2].cos() * py,
+        phi[2].cos() * px - phi[2].sin() * py,
+    ];
+    for k in 0..3 {
+        for j in 0..3 {
+            let ep = e_perp(phi[j]);
+            for c in 0..2 {
+                dtip_dq[k][c] += len[j] * ep[c] * t_mat[(j, k)];
+                let dp = if j < 2 { len[j] * ep[c] } else { dpay_dphi2[c] };
+                dpay_dq[k][c] += dp * t_mat[(j, k)];
+            }
+        }
+    }
+    let mut q_soil = [0.0; 3];
+    let pins = this.front().pins(&q);
+    out.tip = pins.tip;
+    if let Some(soil) = &this.params().soil {
+        let tip = pins.tip;
+        let tipd = [0, 1].map(|c| (0..3).map(|k| dtip_dq[k][c] * qd[k]).sum::<f64>());
+        let (sa, ca) = soil.incline_rad.sin_cos();
+        let n = [-sa, ca];
+        let t = [ca, sa];
+        let depth = (soil.point_m[0] - tip[0]) * n[0] + (soil.point_m[1] - tip[1]) * n[1];
+        let vn = tipd[0] * n[0] + tipd[1] * n[1];
+        let vt = tipd[0] * t[0] + tipd[1] * t[1];
+        let floor = x[SOIL_FLOOR];
+        let direction = vt / (vt * vt + soil.friction_smoothing_mps.powi(2)).sqrt();
+        let mut fx = [0.0; 2];
+        if depth > floor {
+            let pen = depth - floor;
+            let damping = soil.damping_nspm * (pen / (pen + SOIL_DAMPING_ONSET_M));
+            let normal = (soil.stiffness_npm * pen - damping * vn).max(0.0);
+            let tangential = -soil.friction_coefficient * normal * direction;
+            fx = [
+                normal * n[0] + tangential * t[0],
+                normal * n[1] + tangential * t[1],
+            ];
+        }
+        if depth > 0.0 && soil.unit_weight_npm3 > 0.0 {
+            // Rake angle of the face from the tip to the bucket pin against the surface
+            // behind the cut, measured in the frame (cutting direction, normal).
+            let face = [pins.bucket_pin[0] - tip[0], pins.bucket_pin[1] - tip[1]];
+            let travel = [t[0] * vt.signum(), t[1] * vt.signum()];
+            let beta = (face[0] * n[0] + face[1] * n[1])
+                .atan2(-(face[0] * travel[0] + face[1] * travel[1]));
+            let table = crate::soil::CuttingTable::new(
+                soil.friction_angle_rad,
+                soil.friction_coefficient.atan(),
+            );
+            let (h, v) = table.force(
+                beta,
+                depth,
+                soil.cutting_width_m,
+                soil.unit_weight_npm3,
+                soil.surcharge_pa,
+            );
+            let cut = [
+                -h * direction * t[0] - v * direction.abs() * n[0],
+                -h * direction * t[1] - v * direction.abs() * n[1],
+            ];
+            fx = [fx[0] + cut[0], fx[1] + cut[1]];
+            out.cutting_force = cut;
+        }
+        out.contact_force = fx;
+        out.penetration = depth.max(0.0);
+        let carried = x[CARRIED_SOIL];
+        let weight = if carried > 0.0 {
+            soil.unit_weight_npm3 * carried
+        } else {
+            0.0
+        };
+        for k in 0..3 {
+            q_soil[k] = fx[0] * dtip_dq[k][0] + fx[1] * dtip_dq[k][1] - weight * dpay_dq[k][1];
+        }
+        if soil.unit_weight_npm3 > 0.0 {
+            dx[SOIL_FLOOR] = (depth.max(0.0) - floor) * vt.abs() / soil.cut_length_m;
+            // The opening is on the bucket's side away from the bowl (the payload
+            // point's side of the tip-pin chord): moving that way fills the bucket.
+            let chord = [
+                pins.tip[0] - pins.bucket_pin[0],
+                pins.tip[1] - pins.bucket_pin[1],
+            ];
+            let bowl_side = [-chord[1], chord[0]];
+            let into_opening = -vt * (t[0] * bowl_side[0] + t[1] * bowl_side[1]) > 0.0;
+            if into_opening && carried * soil.swell_factor < soil.bucket_capacity_m3 {
+                dx[CARRIED_SOIL] = soil.cutting_width_m * depth.max(0.0) * vt.abs();
+            }
+        }
+    }
+
+    // Stage 6: rigid-body accelerations in joint space (Kane's sums, `T^T M T`), the
+    // stuck joints removed from the system and their holding forces from their rows.
+    let sc = crate::mechanics::absolute_sin_cos(&sq);
+    let d = this
+        .front()
+        .dynamics_kane(&sc, &crate::mechanics::absolute_rates(&qd));
+    let mq = t_mat.transpose() * d.mass * t_mat;
+    let bias = t_mat.transpose() * (d.velocity_product + d.gravity);
+    let rhs = nalgebra::Vector3::from_fn(|k, _| tau_joint[k] + q_soil[k] - bias[k]);
+    let free: Vec<usize> = (0..3).filter(|&k| !stuck[k]).collect();
+    let mut qdd = [0.0; 3];
+    if !free.is_empty() {
+        let m = nalgebra::DMatrix::from_fn(free.len(), free.len(), |a, b| mq[(free[a], free[b])]);
+        let r = nalgebra::DVector::from_fn(free.len(), |a, _| rhs[free[a]]);
+        let sol = m.lu().solve(&r).expect("SPD");
+        for (a, &k) in free.iter().enumerate() {
+            qdd[k] = sol[a];
+        }
+    }
+    let mut release = [0.0; 3];
+    for k in 0..3 {
+        dx[JOINT_ANGLE + k] = qd[k];
+        dx[JOINT_RATE + k] = qdd[k];
+        if stuck[k] {
+            // Friction force (opposing extension) that keeps joint k at rest.
+            let needed: f64 = (0..3).map(|j| mq[(k, j)] * qdd[j]).sum::<f64>() - rhs[k];
+            let f_hold = -needed / jac[k];
+            out.friction_force[k] = f_hold;
+            if f_hold.abs() > breakaway[k] {
+                release[k] = f_hold.signum();
+            }
+        }
+    }
+    out.piston = l;
+    out.piston_rate = ld;
+    out.cylinder_force = force;
+    let _ = DIAG;
+    (dx, release)
+}
+
+// Hydraulic stage: pressure derivatives written to `dx`; returns the net pressure
+// force on each piston (extending positive), N.
+fn hydraulics_reference(
+    p: &Plant,
+    x: &[f64; N_STATES],
+    l: &[f64; 3],
+    ld: &[f64; 3],
+    dx: &mut [f64; N_STATES],
+    out: &mut Outputs,
+) -> [f64; 3] {
+    const DIAG: bool = true;
+    let this = p;
+    let h = &this.params().hydraulics;
+    let prod = h.circuit == crate::params::CircuitVariant::Production;
+    let ln = &h.lines;
+    let p_pump = [x[PUMP_PRESSURE], x[PUMP_PRESSURE + 1]];
+    let mut supply = [0.0f64; 2];
+    let mut bypass_inv = [0.0f64; 2];
+    let mut bypass_closed = [false; 2];
+    let mut land = |pump: usize, abp: f64| {
+        if abp <= 0.0 {
+            bypass_closed[pump] = true;
+        } else {
+            bypass_inv[pump] += 1.0 / (abp * abp);
+        }
+    };
+    // Metering shape s^n of a spool at x.
+    let shape = opening;
+    let mut q_valve = [[0.0f64; 2]; 3];
+    for i in 0..3 {
+        let v = &h.valves[i];
+        let pump = PUMP_OF_LINK[i];
+        let pp = p_pump[pump];
+        let pa = x[HEAD_PRESSURE + i];
+        let pb = x[ROD_PRESSURE + i];
+        let xs = x[SPOOL_POSITION + i];
+        let [a_pa, a_at, a_pb, mut a_bt] = metering_areas(v, xs);
+        if prod && i == ARM && xs > 0.0 {
+            // Arm-in regeneration cut: the restricted rod-to-tank notch opens with the
+            // head pressure.
+            let r = &h.regeneration;
+            let open = ((pa - r.arm_cut_pa) / r.arm_cut_span_pa).clamp(0.0, 1.0);
+            let frac = v.extend_meter_out_fraction;
+            a_bt *= (frac + (1.0 - frac) * open) / frac;
+        }
+        // The head line carries main and confluence flow together in the production
+        // circuit (boom, arm): each path sees it at half its area.
+        let head_line = if prod && i != BUCKET {
+            0.5 * ln.head_area_m2[i]
+        } else {
+            ln.head_area_m2[i]
+        };
+        let a_pa = series_area(&[a_pa, head_line]);
+        let a_pb = series_area(&[a_pb, ln.rod_area_m2[i]]);
+        let a_at = series_area(&[a_at, ln.head_area_m2[i], ln.return_area_m2]);
+        let a_bt = series_area(&[a_bt, ln.rod_area_m2[i], ln.return_area_m2]);
+        let leak = v.leakage_m3pspa;
+        // Load-check valve: no back-flow from the cylinder into the pump line.
+        let q_pa = laws::orifice(h, a_pa, pp - pa).max(0.0) + leak * (pp - pa);
+        let q_pb = laws::orifice(h, a_pb, pp - pb).max(0.0) + leak * (pp - pb);
+        let q_at = laws::orifice(h, a_at, pa) + leak * pa;
+        let q_bt = laws::orifice(h, a_bt, pb) + leak * pb;
+        let relief_a = relief(&h.port_relief, pa) - relief(&h.makeup, -pa);
+        let relief_b = relief(&h.port_relief, pb) - relief(&h.makeup, -pb);
+        q_valve[i] = [q_pa - q_at - relief_a, q_pb - q_bt - relief_b];
+        supply[pump] += q_pa + q_pb;
+        land(pump, bypass_area(v, xs));
+        if DIAG {
+            out.valve_supply_flow[i] = q_pa + q_pb;
+        }
+    }
+    if prod {
+        let cf = &h.confluence;
+        let rg = &h.regeneration;
+        let section =
+            |main: &ValveParams, s: &crate::params::ConfluenceSection, scale: f64| ValveParams {
+                meter_in_area_m2: s.meter_in_area_m2 * scale,
+                parallel_feed_area_m2: s.parallel_feed_area_m2,
+                bypass_area_m2: s.bypass_area_m2,
+                bypass_residual: s.bypass_residual,
+                ..*main
+            };
+        let (xb, xa) = (x[SPOOL_POSITION + BOOM], x[SPOOL_POSITION + ARM]);
+        let (pab, pbb, paa, pba) = (
+            x[HEAD_PRESSURE + BOOM],
+            x[ROD_PRESSURE + BOOM],
+            x[HEAD_PRESSURE + ARM],
+            x[ROD_PRESSURE + ARM],
+        );
+        // Boom 2 on pump 2, boom up only.
+        let b2 = section(&h.valves[BOOM], &cf.boom, 1.0);
+        let a = series_area(&[
+            metering_areas(&b2, xb.max(0.0))[0],
+            0.5 * ln.head_area_m2[BOOM],
+        ]);
+        let q = laws::orifice(h, a, p_pump[1] - pab).max(0.0);
+        q_valve[BOOM][0] += q;
+        supply[1] += q;
+        out.valve_supply_flow[BOOM] += q;
+        land(1, bypass_area(&b2, xb.max(0.0)));
+        // Arm 2 on pump 1, arm in only, closed by boom-up pilot (boom priority).
+        let boom_up = if xb > 0.0 {
+            shape(&h.valves[BOOM], xb)
+        } else {
+            0.0
+        };
+        let a2 = section(&h.valves[ARM], &cf.arm, 1.0 - cf.boom_priority * boom_up);
+        let a = series_area(&[
+            metering_areas(&a2, xa.max(0.0))[0],
+            0.5 * ln.head_area_m2[ARM],
+        ]);
+        let q = laws::orifice(h, a, p_pump[0] - paa).max(0.0);
+        q_valve[ARM][0] += q;
+        supply[0] += q;
+        out.valve_supply_flow[ARM] += q;
+        land(
+            0,
+            bypass_area(&section(&h.valves[ARM], &cf.arm, 1.0), xa.max(0.0)),
+        );
+        // Regeneration: boom down head to rod, arm in rod to head (check valves).
+        if xb < 0.0 {
+            let a = series_area(&[
+                rg.boom_area_m2 * shape(&h.valves[BOOM], xb),
+                ln.head_area_m2[BOOM],
+                ln.rod_area_m2[BOOM],
+            ]);
+            let q = laws::orifice(h, a, pab - pbb).max(0.0);
+            q_valve[BOOM][0] -= q;
+            q_valve[BOOM][1] += q;
+        }
+        if xa > 0.0 {
+            let a = series_area(&[
+                rg.arm_area_m2 * shape(&h.valves[ARM], xa),
+                ln.head_area_m2[ARM],
+                ln.rod_area_m2[ARM],
+            ]);
+            let q = laws::orifice(h, a, pba - paa).max(0.0);
+            q_valve[ARM][0] += q;
+            q_valve[ARM][1] -= q;
+        }
+    }
+    let mut force = [0.0; 3];
+    for (i, cyl) in this.params().actuators.cylinders().iter().enumerate() {
+        let pa = x[HEAD_PRESSURE + i];
+        let pb = x[ROD_PRESSURE + i];
+        let [aa, ab] = [cyl.head_area(), cyl.rod_area()];
+        let stroke = cyl.stroke_m;
+        let lc = l[i].clamp(0.0, stroke);
+        let va = cyl.head_dead_volume_m3 + aa * lc;
+        let vb = cyl.rod_dead_volume_m3 + ab * (stroke - lc);
+        dx[HEAD_PRESSURE + i] = laws::pressure_rate(h, pa, va, q_valve[i][0] - aa * ld[i]);
+        dx[ROD_PRESSURE + i] = laws::pressure_rate(h, pb, vb, q_valve[i][1] + ab * ld[i]);
+        force[i] = pa * aa - pb * ab;
+    }
+    let p_sum = p_pump[0] + p_pump[1];
+    for j in 0..2 {
+        let pp = p_pump[j];
+        let a_bp = if bypass_closed[j] {
+            0.0
+        } else {
+            1.0 / bypass_inv[j].sqrt()
+        };
+        let (q_bp, p_nc) = laws::bypass(h, a_bp, pp);
+        let eps = x[PUMP_DISPLACEMENT + j];
+        let q_pump = eps * h.pump_max_flow_m3ps;
+        let q_relief = relief(&h.main_relief, pp);
+        dx[PUMP_PRESSURE + j] = laws::pressure_rate(
+            h,
+            pp,
+            h.pump_line_volume_m3,
+            q_pump - q_bp - supply[j] - q_relief,
+        );
+        dx[PUMP_DISPLACEMENT + j] =
+            (laws::pump_target(h, p_nc, p_sum) - eps) / h.pump_time_constant_s;
+        if DIAG {
+            out.pump_flow[j] = q_pump;
+            out.bypass_flow[j] = q_bp;
+            out.relief_flow[j] = q_relief;
+            out.negative_control_pressure[j] = p_nc;
+        }
+    }
+    force
+}
+
+/// The groups of states whose worst disagreement is guarded, with the worst relative
+/// disagreement measured over the whole test (seed 7, the six plants; measured on
+/// x86-64, rounded up: 1.378e-10, 3.320e-15, 2.220e-14): the regression band is [`BAND`]
+/// times it, on top of the requirement (1e-9 for the accelerations, 1e-11 for the
+/// rest), which for the accelerations is the tighter of the two.
+const MEASURED: [(&str, f64); 3] = [
+    ("joint accelerations", 1.4e-10),
+    ("pressure rates", 3.4e-15),
+    ("other states", 2.3e-14),
+];
+
+/// How far above its measured value a group's worst disagreement may rise.
+const BAND: f64 = 10.0;
+
+/// The group of [`MEASURED`] that state `i`'s rate belongs to.
+fn group(i: usize) -> usize {
+    if (JOINT_RATE..JOINT_RATE + 3).contains(&i) {
+        0
+    } else if PRESSURES.contains(&i) {
+        1
+    } else {
+        2
+    }
+}
+
+#[test]
+fn derivative_matches_the_reference_transcription() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut overall = [0.0f64; 3];
+    for (circuit, soil) in [CircuitVariant::Production, CircuitVariant::Paper]
+        .into_iter()
+        .flat_map(|c| {
+            [
+                None,
+                Some(SoilParams::default()),
+                Some(SoilParams {
+                    incline_rad: 0.3,
+                    point_m: [6.0, -1.0],
+                    ..SoilParams::hard()
+                }),
+            ]
+            .map(|soil| (c, soil))
+        })
+    {
+        let mut params = PlantParams {
+            soil,
+            ..Default::default()
+        };
+        params.hydraulics.circuit = circuit;
+        let mut plant = Plant::new(params).unwrap();
+        let mut worst = [0.0f64; N_STATES];
+        for k in 0..4000 {
+            // Random commands, stepped, with random perturbations of the states.
+            if k % 50 == 0 {
+                let q = [0, 1, 2].map(|i| {
+                    let [lo, hi] = plant.linkage().joint_range(i);
+                    lo + (hi - lo) * rng.random_range(0.02..0.98)
+                });
+                plant.reset(q).unwrap();
+            }
+            let u = [0, 1, 2].map(|_| {
+                if rng.random_bool(0.2) {
+                    0.0
+                } else {
+                    rng.random_range(-1.0..1.0)
+                }
+            });
+            if plant.step(&u).is_err() {
+                continue;
+            }
+            let mut x = plant.state().to_vector();
+            for (i, v) in x.iter_mut().enumerate() {
+                let scale = if PRESSURES.contains(&i) { 1e6 } else { 0.05 };
+                if rng.random_bool(0.3) {
+                    *v += scale * rng.random_range(-1.0..1.0);
+                }
+            }
+            // Random friction modes; a stuck joint is at rest.
+            let modes = [0, 1, 2]
+                .map(|_| [Mode::Stuck, Mode::Extending, Mode::Retracting][rng.random_range(0..3)]);
+            for i in 0..3 {
+                if modes[i].is_stuck() {
+                    x[JOINT_RATE + i] = 0.0;
+                }
+            }
+            let mut o_ref = Outputs::default();
+            let (f_ref, rel_ref) = derivative_reference(&plant, &x, &u, &modes, &mut o_ref);
+            let mut o = Outputs::default();
+            let (f, holding) =
+                plant
+                    .model
+                    .derivative::<true>(&x, &joint_sin_cos(&x), &u, &modes, &mut o);
+            let rel_prod = holding.release();
+            let force_close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1e4);
+            for i in 0..3 {
+                assert!(
+                    force_close(o.friction_force[i], o_ref.friction_force[i]),
+                    "friction {i}: {o:?} vs {o_ref:?}"
+                );
+                assert!(
+                    force_close(o.breakaway_force[i], o_ref.breakaway_force[i]),
+                    "breakaway {i}: {o:?} vs {o_ref:?}"
+                );
+                assert!(
+                    force_close(o.end_stop_force[i], o_ref.end_stop_force[i]),
+                    "stop {i}: {o:?} vs {o_ref:?}"
+                );
+                let margin = (o_ref.friction_force[i].abs() - o_ref.breakaway_force[i]).abs();
+                assert!(
+                    rel_prod[i] == rel_ref[i] || margin < 1e-6 * o_ref.breakaway_force[i],
+                    "release {i}: {rel_prod:?} vs {rel_ref:?}"
+                );
+            }
+            for c in 0..2 {
+                assert!(
+                    force_close(o.contact_force[c], o_ref.contact_force[c])
+                        && force_close(o.cutting_force[c], o_ref.cutting_force[c]),
+                    "soil: {o:?} vs {o_ref:?}"
+                );
+            }
+            for i in 0..N_STATES {
+                // Relative, with a floor of the size of the terms a rate is the
+                // difference of (pressure rates: `beta Q_pump / V` ~ 1e9 Pa/s).
+                // Joint accelerations: relative to the largest of the three (they are
+                // solved together; stuck joints' rows are removed in different ways).
+                let acc_scale = (0..3)
+                    .map(|k| f_ref[JOINT_RATE + k].abs())
+                    .fold(1.0, f64::max);
+                let floor = if PRESSURES.contains(&i) {
+                    1e9
+                } else if (JOINT_RATE..JOINT_RATE + 3).contains(&i) {
+                    acc_scale
+                } else {
+                    1.0
+                };
+                let err = (f[i] - f_ref[i]).abs() / f_ref[i].abs().max(floor);
+                worst[i] = worst[i].max(err);
+            }
+            let rel = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-9);
+            // A piston displacement is a difference of pin distances of 2-3 m: its
+            // rounding is relative to a metre, not to itself near the stroke ends.
+            let rel_m = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1.0);
+            for i in 0..3 {
+                assert!(
+                    rel_m(o.piston[i], o_ref.piston[i])
+                        && rel(o.piston_rate[i], o_ref.piston_rate[i]),
+                    "{o:?} vs {o_ref:?}"
+                );
+                assert!(
+                    rel(o.valve_supply_flow[i], o_ref.valve_supply_flow[i]),
+                    "{o:?} vs {o_ref:?}"
+                );
+            }
+            for j in 0..2 {
+                assert!(
+                    rel(o.bypass_flow[j], o_ref.bypass_flow[j])
+                        && rel(
+                            o.negative_control_pressure[j],
+                            o_ref.negative_control_pressure[j]
+                        ),
+                    "{o:?} vs {o_ref:?}"
+                );
+            }
+        }
+        eprintln!("worst relative derivative differences: {worst:?}");
+        for (i, w) in worst.iter().enumerate() {
+            // The joint accelerations come from two different solves (adjugate of the
+            // closed-form joint-space matrix with held rows replaced; LU of Kane's
+            // `T^T M T` restricted to the free joints): rounding amplified by the
+            // matrix's condition number, ~1e-10 on hard ground.
+            let bound = if (JOINT_RATE..JOINT_RATE + 3).contains(&i) {
+                1e-9
+            } else {
+                1e-11
+            };
+            assert!(*w < bound, "state {i}: relative difference {w:e}");
+            overall[group(i)] = overall[group(i)].max(*w);
+        }
+    }
+    for ((name, measured), worst) in MEASURED.iter().zip(overall) {
+        eprintln!("{name}: worst relative difference {worst:.3e} (measured {measured:.3e})");
+        assert!(
+            worst <= BAND * measured,
+            "{name}: worst relative difference {worst:e}, more than {BAND}x the {measured:e} measured"
+        );
+    }
+}
