@@ -11,7 +11,7 @@ use crate::mechanics::absolute_sin_cos;
 #[cfg(doc)]
 use crate::mechanics::RigidFront;
 
-/// Stick-slip events located inside one substep at most ([`Plant::step`]); further
+/// Stick-slip events located inside one substep at most ([`Plant::substep`]); further
 /// events in the same substep are applied at its end.
 pub(crate) const MAX_EVENTS: usize = 6;
 

@@ -3,8 +3,8 @@
 //! checks and sensing. One `impl Plant` spread over the files of this folder, as rapier's
 //! `pipeline/`:
 //!
-//! - [`model`](self) (`model.rs`): the [`Model`] the derivative reads (parameters, front,
-//!   linkage, circuit and prepared constants);
+//! - `model.rs`: the `Model` the derivative reads (parameters, front, linkage, circuit
+//!   and prepared constants);
 //! - `stages/`: the derivative, one file per stage (pilot, kinematics, valves,
 //!   confluence, pumps, chambers, forces, contact, rigid body);
 //! - `state.rs`: [`PlantState`] and the named indices of the flat state ([`index`]);

@@ -89,6 +89,7 @@ pub(crate) struct Prepared {
 }
 
 impl Prepared {
+    /// Prepares the constants of the parameters `p`.
     pub(crate) fn new(p: &PlantParams) -> Self {
         let pil = &p.pilot;
         let w = pil.spool_natural_frequency_radps;
