@@ -1,9 +1,9 @@
 //! Stick-slip events: one substep with the arrests and releases of the cylinders'
-//! static friction located inside it ([`Plant::substep`]), and the holding forces the
+//! static friction located inside it ([`Plant::substep`]), from the holding forces the
 //! derivative reports for the stuck cylinders ([`Holding`]).
 
 use super::index::JOINT_RATE;
-use super::stages::Outputs;
+use super::stages::{Holding, Outputs};
 use super::state::N_STATES;
 use super::Plant;
 use crate::friction::{self, Mode};
@@ -23,38 +23,6 @@ pub(crate) struct Substep {
     pub(crate) sq: [(f64, f64); 3],
     pub(crate) k1: [f64; N_STATES],
     pub(crate) holding: Holding,
-}
-
-/// Holding forces of the stuck cylinders at one evaluation of the derivative.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct Holding {
-    /// Friction force that holds each stuck cylinder at rest (opposing extension
-    /// positive), N; 0 for sliding cylinders.
-    pub(crate) force: [f64; 3],
-    /// Breakaway force of each cylinder at its present load, N.
-    pub(crate) breakaway: [f64; 3],
-    /// Which cylinders were held.
-    pub(crate) held: [bool; 3],
-}
-
-impl Holding {
-    /// How far cylinder `i`'s holding force exceeds its breakaway force (> 0: it slips),
-    /// N; `None` if it is not held.
-    pub(crate) fn excess(&self, i: usize) -> Option<f64> {
-        self.held[i].then(|| self.force[i].abs() - self.breakaway[i])
-    }
-
-    /// For each held cylinder whose holding force exceeds breakaway, the direction it
-    /// slides in (+1 or -1), else 0.
-    pub(crate) fn release(&self) -> [f64; 3] {
-        [0, 1, 2].map(|i| {
-            if self.held[i] {
-                friction::release(Mode::Stuck, self.force[i], self.breakaway[i]).direction()
-            } else {
-                0.0
-            }
-        })
-    }
 }
 
 impl Plant {

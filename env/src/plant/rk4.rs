@@ -1,9 +1,8 @@
 //! Classical RK4 with zero-order hold of the command and the friction modes, and the
 //! carried sines and cosines of the joint angles ([`crate::lanes::sin_cos_near`]).
 
-use super::events::Holding;
 use super::index::{JOINT_ANGLE, PRESSURES};
-use super::stages::Outputs;
+use super::stages::{Holding, Outputs};
 use super::state::N_STATES;
 use super::Plant;
 use crate::friction::Mode;

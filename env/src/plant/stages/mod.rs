@@ -13,8 +13,8 @@ mod rigid_body;
 mod valves;
 
 pub(crate) use contact::SOIL_DAMPING_ONSET_M;
+pub(crate) use rigid_body::Holding;
 
-use super::events::Holding;
 use super::model::Model;
 use super::state::{joint_sin_cos, PlantState, N_STATES};
 use super::Plant;

@@ -2,7 +2,7 @@
 //! their holding forces.
 
 use super::{Frictions, Kinematics, Outputs};
-use crate::plant::events::Holding;
+use crate::friction::{self, Mode};
 use crate::plant::index::{JOINT_ANGLE, JOINT_RATE};
 use crate::plant::model::Model;
 use crate::plant::state::N_STATES;
@@ -42,5 +42,37 @@ impl Model {
             }
         }
         holding
+    }
+}
+
+/// Holding forces of the stuck cylinders at one evaluation of the derivative.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Holding {
+    /// Friction force that holds each stuck cylinder at rest (opposing extension
+    /// positive), N; 0 for sliding cylinders.
+    pub(crate) force: [f64; 3],
+    /// Breakaway force of each cylinder at its present load, N.
+    pub(crate) breakaway: [f64; 3],
+    /// Which cylinders were held.
+    pub(crate) held: [bool; 3],
+}
+
+impl Holding {
+    /// How far cylinder `i`'s holding force exceeds its breakaway force (> 0: it slips),
+    /// N; `None` if it is not held.
+    pub(crate) fn excess(&self, i: usize) -> Option<f64> {
+        self.held[i].then(|| self.force[i].abs() - self.breakaway[i])
+    }
+
+    /// For each held cylinder whose holding force exceeds breakaway, the direction it
+    /// slides in (+1 or -1), else 0.
+    pub(crate) fn release(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| {
+            if self.held[i] {
+                friction::release(Mode::Stuck, self.force[i], self.breakaway[i]).direction()
+            } else {
+                0.0
+            }
+        })
     }
 }
