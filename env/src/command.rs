@@ -21,6 +21,7 @@ impl Command {
     /// Checks the valve commands `u` (boom, arm, bucket) in order: the first that is not
     /// finite ([`CommandError::NonFinite`]) or outside [-1, 1]
     /// ([`CommandError::OutOfRange`]) is the error.
+    #[inline]
     pub fn new(u: [f64; 3]) -> Result<Self, CommandError> {
         for (i, &v) in u.iter().enumerate() {
             if !v.is_finite() {
@@ -40,6 +41,7 @@ impl Command {
     }
 
     /// The valve commands (boom, arm, bucket).
+    #[inline]
     pub fn values(&self) -> &[f64; 3] {
         &self.0
     }

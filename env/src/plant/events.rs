@@ -39,6 +39,7 @@ impl Plant {
     /// located per substep; further ones are applied at its end. The derivative at the
     /// end of an accepted step is the next step's `k1` and carries the holding forces, so
     /// a substep without events costs the four evaluations of RK4.
+    #[inline]
     pub(crate) fn substep(
         &self,
         sub: &mut Substep,

@@ -154,6 +154,7 @@ impl PlantState {
         m
     }
 
+    #[inline]
     pub(crate) fn pack(&self) -> [f64; N_STATES] {
         let mut x = [0.0; N_STATES];
         x[JOINT_ANGLE..JOINT_ANGLE + 3].copy_from_slice(&self.mech.q);
@@ -170,6 +171,7 @@ impl PlantState {
         x
     }
 
+    #[inline]
     pub(crate) fn unpack(time_s: f64, x: &[f64; N_STATES]) -> Self {
         let a3 = |i: usize| [x[i], x[i + 1], x[i + 2]];
         let a2 = |i: usize| [x[i], x[i + 1]];

@@ -60,12 +60,14 @@ pub(crate) struct Holding {
 impl Holding {
     /// How far cylinder `i`'s holding force exceeds its breakaway force (> 0: it slips),
     /// N; `None` if it is not held.
+    #[inline]
     pub(crate) fn excess(&self, i: usize) -> Option<f64> {
         self.held[i].then(|| self.force[i].abs() - self.breakaway[i])
     }
 
     /// For each held cylinder whose holding force exceeds breakaway, the direction it
     /// slides in (+1 or -1), else 0.
+    #[inline]
     pub(crate) fn release(&self) -> [f64; 3] {
         [0, 1, 2].map(|i| {
             if self.held[i] {

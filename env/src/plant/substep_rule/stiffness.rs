@@ -160,6 +160,7 @@ impl Plant {
     /// support damping, the friction's and the cutting force's regularised sign
     /// (`mu f_n / v_s`, `2 P / v_s`), the support spring with its friction (`k (1 + mu)`),
     /// the damping's onset over 1 mm (`c v / 1 mm`) and the cutting force's depth slope.
+    #[inline]
     pub(crate) fn contact_modes(
         &self,
         soil: &SoilParams,
