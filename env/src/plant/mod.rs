@@ -49,7 +49,7 @@ const MAX_JOINT_RATE: f64 = 60.0;
 /// declared non-physical, rad.
 const MAX_OVERTRAVEL: f64 = 0.35;
 
-/// The hydraulic excavator plant: the [`Model`], the state and the integrator (the RK4
+/// The hydraulic excavator plant: the model (`Model`), the state and the integrator (the RK4
 /// substep loop and its substep rule).
 #[derive(Debug, Clone)]
 pub struct Plant {
@@ -146,7 +146,7 @@ impl Plant {
     /// The sines and cosines of the joint angles that the derivative needs are computed
     /// with the library `sin_cos` once per control step and carried from there to each
     /// RK4 stage and substep by rotation through the (small) angle increments
-    /// ([`crate::lanes`]): within a few ulps of `sin_cos` of the stage's angles, at a
+    /// (`crate::lanes`): within a few ulps of `sin_cos` of the stage's angles, at a
     /// fraction of the cost.
     pub fn step_command(&mut self, command: &Command) -> Result<(), StepError> {
         let u = command.values();

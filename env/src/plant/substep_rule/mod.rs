@@ -79,7 +79,7 @@ impl Plant {
     /// The substep ceiling: with `integrator.substeps = 0` (the default) the number of
     /// equal substeps per control period that the stiffest state needs
     /// ([`Self::worst_case_substeps`]). Each substep is then chosen from the state
-    /// ([`Self::stiffness_at`]), usually far fewer per control period (the default plant:
+    /// (`Plant::stiffness_at`), usually far fewer per control period (the default plant:
     /// 2 at rest, ~7 in motion, 43 at the ceiling). Each substep but the last of a
     /// control period is at least half the ceiling's while the state's bound stays under
     /// the ceiling's. The ceiling leaves out the bulk modulus' air term (it grows with the
@@ -96,8 +96,7 @@ impl Plant {
     /// The most substeps one control period can take: with the substeps chosen from the
     /// state `2 x` [`Self::substep_ceiling`] `+ 1` (the shortest substep the plant
     /// allows is the control period over this), else the fixed number. Stick-slip events
-    /// inside a substep add partial RK4 steps that are not counted here
-    /// ([`Plant::substep`]).
+    /// inside a substep add partial RK4 steps that are not counted here.
     pub fn max_substeps_per_period(&self) -> u32 {
         if self.model.params.integrator.substeps == 0 {
             2 * self.ceiling + 1
@@ -134,7 +133,7 @@ impl Plant {
     /// Substeps per control period chosen from the stiffest mode over all states
     /// ([`Self::stiffness_report`]): the RK4 stability interval on the negative real axis
     /// is |lambda dt| <= 2.785; the substep keeps |lambda dt| <= 2.5
-    /// ([`RK4_STEP_BOUND`]). With `integrator.substeps = 0` this is the
+    /// (`RK4_STEP_BOUND`). With `integrator.substeps = 0` this is the
     /// [`Self::substep_ceiling`].
     pub fn worst_case_substeps(&self) -> u32 {
         let lam = self

@@ -11,7 +11,7 @@ impl Plant {
     /// The first three are the single metering, confluence and regeneration paths at
     /// their worst case (every spool fully open, every chamber at its dead volume: the
     /// rule of the fixed 24 substeps before the substep was chosen from the state); the
-    /// last is the bound of [`Self::stiffness_at`] over all states, all paths together.
+    /// last is the bound of `Self::stiffness_at` over all states, all paths together.
     pub fn stiffness_report(&self) -> Vec<(&'static str, f64)> {
         let dead = self
             .model
