@@ -154,6 +154,7 @@ impl PlantState {
         m
     }
 
+    /// The continuous states as the flat vector of [`index`].
     #[inline]
     pub(crate) fn pack(&self) -> [f64; N_STATES] {
         let mut x = [0.0; N_STATES];
@@ -171,6 +172,7 @@ impl PlantState {
         x
     }
 
+    /// The state at `time_s` of the flat vector `x` ([`index`]), every cylinder stuck.
     #[inline]
     pub(crate) fn unpack(time_s: f64, x: &[f64; N_STATES]) -> Self {
         let a3 = |i: usize| [x[i], x[i + 1], x[i + 2]];

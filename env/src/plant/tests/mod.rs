@@ -3,8 +3,52 @@
 
 mod oracle;
 
-use super::Plant;
+use super::index::*;
+use super::{HydState, MechState, PilotState, Plant, PlantState, SoilState, N_STATES};
 use crate::params::PlantParams;
+
+#[test]
+fn each_state_sits_at_its_named_index() {
+    let v = |k: usize| [0, 1, 2].map(|i| (10 * k + i) as f64);
+    let s = PlantState {
+        time_s: 1.0,
+        mech: MechState { q: v(1), qd: v(2) },
+        hyd: HydState {
+            p_head: v(3),
+            p_rod: v(4),
+            p_pump: [v(5)[0], v(5)[1]],
+            displacement: [v(6)[0], v(6)[1]],
+        },
+        pilot: PilotState {
+            pilot: v(7),
+            spool: v(8),
+            spool_rate: v(9),
+        },
+        soil: SoilState {
+            floor_m: 100.0,
+            carried_m3: 110.0,
+        },
+        friction: Default::default(),
+    };
+    let x = s.to_vector();
+    for (index, k, n) in [
+        (JOINT_ANGLE, 1, 3),
+        (JOINT_RATE, 2, 3),
+        (HEAD_PRESSURE, 3, 3),
+        (ROD_PRESSURE, 4, 3),
+        (PUMP_PRESSURE, 5, 2),
+        (PUMP_DISPLACEMENT, 6, 2),
+        (PILOT_PRESSURE, 7, 3),
+        (SPOOL_POSITION, 8, 3),
+        (SPOOL_VELOCITY, 9, 3),
+    ] {
+        assert_eq!(&x[index..index + n], &v(k)[..n], "index {index}");
+    }
+    assert_eq!((x[SOIL_FLOOR], x[CARRIED_SOIL]), (100.0, 110.0));
+    assert_eq!(PRESSURES, HEAD_PRESSURE..PUMP_PRESSURE + 2);
+    assert_eq!(CARRIED_SOIL + 1, N_STATES);
+    assert_eq!(PlantState::from_vector(1.0, &x).to_vector(), x);
+}
 
 #[test]
 fn step_is_deterministic() {
