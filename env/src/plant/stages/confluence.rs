@@ -2,12 +2,11 @@
 //! join the second pump's flow into the head sides, and the boom and arm regeneration
 //! passages.
 
+use super::valves::Ports;
 use super::{ChamberFlows, Outputs};
 use crate::lanes::root4_div2;
 use crate::params::{ARM, BOOM};
-use crate::plant::index::{HEAD_PRESSURE, PUMP_PRESSURE, ROD_PRESSURE, SPOOL_POSITION};
 use crate::plant::model::Model;
-use crate::plant::state::N_STATES;
 
 impl Model {
     /// Stage 3b, confluence: in the production circuit, the confluence sections' flows
@@ -17,7 +16,7 @@ impl Model {
     #[inline(always)]
     pub(crate) fn confluence_stage<const DIAG: bool>(
         &self,
-        x: &[f64; N_STATES],
+        ports: &Ports,
         f: &[f64; 3],
         flows: &mut ChamberFlows,
         supply: &mut [f64; 2],
@@ -26,14 +25,7 @@ impl Model {
         let h = &self.params.hydraulics;
         let c = &self.circuit;
         let paths = &self.prep.paths;
-        let p_pump = [x[PUMP_PRESSURE], x[PUMP_PRESSURE + 1]];
-        let xs = [
-            x[SPOOL_POSITION],
-            x[SPOOL_POSITION + 1],
-            x[SPOOL_POSITION + 2],
-        ];
-        let pa = [x[HEAD_PRESSURE], x[HEAD_PRESSURE + 1], x[HEAD_PRESSURE + 2]];
-        let pb = [x[ROD_PRESSURE], x[ROD_PRESSURE + 1], x[ROD_PRESSURE + 2]];
+        let Ports { p_pump, xs, pa, pb } = *ports;
         // Boom: up, boom 2 joins from pump 2 (load-checked); down, the head side
         // regenerates into the rod side through the spool's check. Arm in: arm 2
         // joins from pump 1, cut by boom-up pilot (boom priority), and the rod side

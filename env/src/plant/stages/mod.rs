@@ -144,13 +144,16 @@ impl Model {
         let kin = self.kinematics_stage(x, sq);
         let mut force = [0.0; 3];
         if self.params.switches.hydraulics {
-            let bypass_inv = self.open_centre_chains(x);
-            let f = self.openings(x);
-            let (mut flows, mut supply) = self.valves_stage::<DIAG>(x, &f, out);
+            let ports = valves::Ports::of(x);
+            let bypass_inv = self.open_centre_chains(&ports);
+            let f = self.openings(&ports);
+            let mut supply = [0.0f64; 2];
+            let mut flows = ChamberFlows::default();
+            self.valves_stage::<DIAG>(&ports, &f, &mut flows, &mut supply, out);
             if self.prep.paths.production {
-                self.confluence_stage::<DIAG>(x, &f, &mut flows, &mut supply, out);
+                self.confluence_stage::<DIAG>(&ports, &f, &mut flows, &mut supply, out);
             }
-            self.pumps_stage::<DIAG>(x, &bypass_inv, &supply, &mut dx, out);
+            self.pumps_stage::<DIAG>(x, &ports, &bypass_inv, &supply, &mut dx, out);
             force = self.chambers_stage(x, &kin, &flows, &mut dx);
         }
         let fric = self.friction_and_stops_stage::<DIAG>(&kin, &force, modes, out);

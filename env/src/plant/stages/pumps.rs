@@ -2,26 +2,23 @@
 //! negative-control orifice; the pump line pressure and swash-plate rates under negative
 //! flow control and total horsepower control.
 
+use super::valves::Ports;
 use super::Outputs;
 use crate::hydraulics::Circuit;
 use crate::lanes::{div2, root4_div2};
 use crate::params::{ARM, BOOM};
-use crate::plant::index::{PUMP_DISPLACEMENT, PUMP_PRESSURE, SPOOL_POSITION};
+use crate::plant::index::{PUMP_DISPLACEMENT, PUMP_PRESSURE};
 use crate::plant::model::Model;
 use crate::plant::state::N_STATES;
 
 impl Model {
-    /// The open-centre chains at the state `x`: each pump line's `sum 1 / A^2` of the
+    /// The open-centre chains at the spool positions in `ports`: each pump line's `sum 1 / A^2` of the
     /// bypass lands in series, 1/m^4 (infinite once one closes).
     #[inline(always)]
-    pub(crate) fn open_centre_chains(&self, x: &[f64; N_STATES]) -> [f64; 2] {
+    pub(crate) fn open_centre_chains(&self, ports: &Ports) -> [f64; 2] {
         let shapes = &self.prep.valves;
         let paths = &self.prep.paths;
-        let xs = [
-            x[SPOOL_POSITION],
-            x[SPOOL_POSITION + 1],
-            x[SPOOL_POSITION + 2],
-        ];
+        let xs = ports.xs;
         // Open-centre chains: each pump line's `sum 1 / A^2` (infinite once one closes).
         // Pump 1: boom 1, bucket (and arm 2); pump 2: arm 1 (and boom 2). Over a common
         // denominator, one division per pump: `1/a^2 + 1/b^2 + 1/c^2 =
@@ -59,6 +56,7 @@ impl Model {
     pub(crate) fn pumps_stage<const DIAG: bool>(
         &self,
         x: &[f64; N_STATES],
+        ports: &Ports,
         bypass_inv: &[f64; 2],
         supply: &[f64; 2],
         dx: &mut [f64; N_STATES],
@@ -66,7 +64,7 @@ impl Model {
     ) {
         let h = &self.params.hydraulics;
         let c = &self.circuit;
-        let p_pump = [x[PUMP_PRESSURE], x[PUMP_PRESSURE + 1]];
+        let p_pump = ports.p_pump;
         // Centre bypass in series with the negative-control orifice (`Circuit::bypass`).
         let inv_nc = c.negative_control_inv_area2();
         let (n0, d0) = c.inverse_area_orifice_split(bypass_inv[0] + inv_nc, p_pump[0]);

@@ -9,35 +9,24 @@ use crate::plant::index::{HEAD_PRESSURE, PUMP_PRESSURE, ROD_PRESSURE, SPOOL_POSI
 use crate::plant::model::Model;
 use crate::plant::state::N_STATES;
 
-impl Model {
-    /// The metering shape `s^n` of each main spool at the state `x`
-    /// ([`crate::hydraulics::ValveShape::opening`]), shared by the valves and the
-    /// confluence sections.
-    #[inline(always)]
-    pub(crate) fn openings(&self, x: &[f64; N_STATES]) -> [f64; 3] {
-        let shapes = &self.prep.valves;
-        [
-            shapes[0].opening(x[SPOOL_POSITION]),
-            shapes[1].opening(x[SPOOL_POSITION + 1]),
-            shapes[2].opening(x[SPOOL_POSITION + 2]),
-        ]
-    }
+/// The pressures and spool positions that the circuit's stages (valves, confluence,
+/// pumps) read, loaded from the state once.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Ports {
+    /// Pump line pressures, Pa gauge.
+    pub(crate) p_pump: [f64; 2],
+    /// Main spool positions, 1.
+    pub(crate) xs: [f64; 3],
+    /// Head-side pressures, Pa gauge.
+    pub(crate) pa: [f64; 3],
+    /// Rod-side pressures, Pa gauge.
+    pub(crate) pb: [f64; 3],
+}
 
-    /// Stage 3a, valves: flows through each main valve's metering notches at the
-    /// openings `f` (with land leakage, lines and return line in series), the port
-    /// reliefs and make-up checks, into or out of each chamber; and the flow each pump
-    /// line delivers into the valves (pump 1, pump 2), m^3/s.
+impl Ports {
+    /// Loads them from the state `x`.
     #[inline(always)]
-    pub(crate) fn valves_stage<const DIAG: bool>(
-        &self,
-        x: &[f64; N_STATES],
-        f: &[f64; 3],
-        out: &mut Outputs,
-    ) -> (ChamberFlows, [f64; 2]) {
-        let h = &self.params.hydraulics;
-        let c = &self.circuit;
-        let shapes = &self.prep.valves;
-        let paths = &self.prep.paths;
+    pub(crate) fn of(x: &[f64; N_STATES]) -> Self {
         let p_pump = [x[PUMP_PRESSURE], x[PUMP_PRESSURE + 1]];
         let xs = [
             x[SPOOL_POSITION],
@@ -46,8 +35,44 @@ impl Model {
         ];
         let pa = [x[HEAD_PRESSURE], x[HEAD_PRESSURE + 1], x[HEAD_PRESSURE + 2]];
         let pb = [x[ROD_PRESSURE], x[ROD_PRESSURE + 1], x[ROD_PRESSURE + 2]];
-        let mut supply = [0.0f64; 2];
-        let mut flows = ChamberFlows::default();
+        Self { p_pump, xs, pa, pb }
+    }
+}
+
+impl Model {
+    /// The metering shape `s^n` of each main spool at the positions in `ports`
+    /// ([`crate::hydraulics::ValveShape::opening`]), shared by the valves and the
+    /// confluence sections.
+    #[inline(always)]
+    pub(crate) fn openings(&self, ports: &Ports) -> [f64; 3] {
+        let shapes = &self.prep.valves;
+        let xs = ports.xs;
+        [
+            shapes[0].opening(xs[0]),
+            shapes[1].opening(xs[1]),
+            shapes[2].opening(xs[2]),
+        ]
+    }
+
+    /// Stage 3a, valves: flows through each main valve's metering notches at the
+    /// openings `f` (with land leakage, lines and return line in series), the port
+    /// reliefs and make-up checks, into or out of each chamber (added to `flows`); and the
+    /// flow each pump line delivers into the valves (pump 1, pump 2, added to `supply`),
+    /// m^3/s.
+    #[inline(always)]
+    pub(crate) fn valves_stage<const DIAG: bool>(
+        &self,
+        ports: &Ports,
+        f: &[f64; 3],
+        flows: &mut ChamberFlows,
+        supply: &mut [f64; 2],
+        out: &mut Outputs,
+    ) {
+        let h = &self.params.hydraulics;
+        let c = &self.circuit;
+        let shapes = &self.prep.valves;
+        let paths = &self.prep.paths;
+        let Ports { p_pump, xs, pa, pb } = *ports;
         for i in 0..3 {
             let v = &shapes[i].v;
             let pump = PUMP_OF_LINK[i];
@@ -106,6 +131,5 @@ impl Model {
                 out.valve_supply_flow[i] = q_pa + q_pb;
             }
         }
-        (flows, supply)
     }
 }
