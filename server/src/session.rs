@@ -137,10 +137,9 @@ impl Session {
     }
 
     /// One step of the closed loop. This is the one place where a request's action enters
-    /// the episode; `ClosedLoop::step` validates it (length, finite, in [-1, 1], episode
-    /// not over) before anything changes, and [`task_error`] maps its error to the
-    /// error kind. When excavator-env's validated `Command` type lands, the action becomes
-    /// a `Command` here.
+    /// the episode; `ClosedLoop::step` validates it once (length, then excavator-env's
+    /// `Command::new`: finite, in [-1, 1]; then episode not over) before anything changes,
+    /// and [`task_error`] maps its error to the error kind.
     fn step_episode(&mut self, action: &[f64]) -> Result<StepReply, ErrorReply> {
         self.lp.step(action).map(step_reply).map_err(task_error)
     }

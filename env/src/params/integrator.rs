@@ -12,7 +12,7 @@ pub struct IntegratorParams {
     /// 100 Hz DSP loop).
     pub control_period_s: f64,
     /// Substeps per control period; 0 = choose from the stiffest time constant
-    /// (see [`crate::Plant::substeps`]). Default 0.
+    /// (see [`crate::Plant::substep_ceiling`]). Default 0.
     pub substeps: u32,
 }
 

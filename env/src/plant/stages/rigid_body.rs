@@ -1,0 +1,80 @@
+//! Stage 7, rigid body: joint accelerations of the front with the stuck joints held, and
+//! their holding forces.
+
+use super::{Frictions, Kinematics, Outputs};
+use crate::friction::{self, Mode};
+use crate::plant::index::{JOINT_ANGLE, JOINT_RATE};
+use crate::plant::model::Model;
+use crate::plant::state::N_STATES;
+
+impl Model {
+    /// Stage 7, rigid body: joint accelerations of the front under the joint torques and
+    /// the generalised soil forces `q_ext`, the stuck joints held at zero acceleration
+    /// (written to `dx` with the joint rates); returns, for each stuck joint whose holding
+    /// friction force exceeds its breakaway force, the direction it would slide in.
+    #[inline(always)]
+    pub(crate) fn rigid_body_stage<const DIAG: bool>(
+        &self,
+        kin: &Kinematics,
+        fric: &Frictions,
+        q_ext: &[f64; 3],
+        dx: &mut [f64; N_STATES],
+        out: &mut Outputs,
+    ) -> Holding {
+        let (qdd, hold) = self
+            .front
+            .accelerations_held(&kin.sc, &kin.phid, &fric.tau, q_ext, fric.held)
+            .unwrap_or(([f64::NAN; 3], [0.0; 3]));
+        dx[JOINT_ANGLE..JOINT_ANGLE + 3].copy_from_slice(&kin.qd);
+        dx[JOINT_RATE..JOINT_RATE + 3].copy_from_slice(&qdd);
+        let mut holding = Holding {
+            force: [0.0; 3],
+            breakaway: fric.breakaway,
+            held: fric.held,
+        };
+        for (i, (&h, &jac)) in hold.iter().zip(&kin.jac).enumerate() {
+            if fric.held[i] {
+                // tau_hold = -jac F_hold: the friction force (opposing extension) that holds.
+                holding.force[i] = -h / jac;
+                if DIAG {
+                    out.friction_force[i] = holding.force[i];
+                }
+            }
+        }
+        holding
+    }
+}
+
+/// Holding forces of the stuck cylinders at one evaluation of the derivative.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Holding {
+    /// Friction force that holds each stuck cylinder at rest (opposing extension
+    /// positive), N; 0 for sliding cylinders.
+    pub(crate) force: [f64; 3],
+    /// Breakaway force of each cylinder at its present load, N.
+    pub(crate) breakaway: [f64; 3],
+    /// Which cylinders were held.
+    pub(crate) held: [bool; 3],
+}
+
+impl Holding {
+    /// How far cylinder `i`'s holding force exceeds its breakaway force (> 0: it slips),
+    /// N; `None` if it is not held.
+    #[inline]
+    pub(crate) fn excess(&self, i: usize) -> Option<f64> {
+        self.held[i].then(|| self.force[i].abs() - self.breakaway[i])
+    }
+
+    /// For each held cylinder whose holding force exceeds breakaway, the direction it
+    /// slides in (+1 or -1), else 0.
+    #[inline]
+    pub(crate) fn release(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| {
+            if self.held[i] {
+                friction::release(Mode::Stuck, self.force[i], self.breakaway[i]).direction()
+            } else {
+                0.0
+            }
+        })
+    }
+}
