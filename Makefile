@@ -58,7 +58,8 @@ $(VENV_GYM12)/.installed: python_client/pyproject.toml $(VENV)/.installed
 	$(VENV_GYM12)/bin/pip install -q -e 'python_client[test]' 'gymnasium==1.2.2'
 	touch $@
 
-test-gym12: $(VENV_GYM12)/.installed build
+# The server binary comes from conftest.py (built by cargo when older than its sources).
+test-gym12: $(VENV_GYM12)/.installed
 	$(VENV_GYM12)/bin/python -m pytest -q python_client/tests/test_env.py python_client/tests/test_vector.py python_client/tests/test_rl.py
 
 # Opt-in (not part of `make test`): the stable-baselines3 adapter and recipes. Installs

@@ -17,15 +17,35 @@ from excavator_gym.tools.local_server import LocalServer, free_port  # noqa: F40
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
+#: What the server binary is built from: a binary older than any of these is stale.
+SOURCES = ("Cargo.toml", "Cargo.lock", "src", "env", "baselines", "protocol", "server")
+
+
+def newest_source() -> tuple[float, pathlib.Path]:
+    """The newest modification time among the server's sources, and its file."""
+    newest = (0.0, ROOT)
+    for name in SOURCES:
+        p = ROOT / name
+        files = [p] if p.is_file() else [f for f in p.rglob("*") if f.is_file() and (f.suffix == ".rs" or f.name == "Cargo.toml")]
+        for f in files:
+            newest = max(newest, (f.stat().st_mtime, f))
+    return newest
+
+
 @functools.lru_cache(maxsize=None)
 def excavator_bin() -> pathlib.Path:
-    """The server binary: $EXCAVATOR_BIN as given, else target/release/excavator brought up
-    to date by ``cargo build --release`` (the Makefile's ``build``) once per test session:
-    a no-op when it is (cargo, which knows what the binary depends on, decides), so the
-    tests never run a binary older than the sources."""
+    """The server binary: $EXCAVATOR_BIN as given, else target/release/excavator if it is
+    newer than every source it is built from (:data:`SOURCES`), else the one ``cargo build
+    --release`` (the Makefile's ``build``) makes, once per test session. So the tests never
+    run a binary older than the sources, and never rebuild one that `cargo test --release
+    --workspace` has just built (its features are unified with the tests' dev-dependencies,
+    so ``cargo build`` would compile the dependencies again with other features: minutes)."""
     env = os.environ.get("EXCAVATOR_BIN")
     if env:
         return pathlib.Path(env)
+    binary = ROOT / "target" / "release" / "excavator"
+    if binary.is_file() and binary.stat().st_mtime > newest_source()[0]:
+        return binary
     cmd = [os.environ.get("CARGO", "cargo"), "build", "--release"]
     try:
         done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
@@ -33,7 +53,9 @@ def excavator_bin() -> pathlib.Path:
         pytest.exit(f"cargo is not on PATH: build the server with `{' '.join(cmd)}` elsewhere and set EXCAVATOR_BIN to it", returncode=4)
     if done.returncode != 0:
         pytest.exit(f"`{' '.join(cmd)}` failed (rc {done.returncode}), so there is no up-to-date server to test:\n{done.stderr[-4000:]}", returncode=4)
-    return ROOT / "target" / "release" / "excavator"
+    # cargo leaves the binary's time alone when it had nothing to do: then it is up to
+    # date although a source is newer (a touched, unchanged file).
+    return binary
 
 
 class ServerProcess(LocalServer):
