@@ -115,6 +115,27 @@ def name_of(s: Scenario | None) -> str:
     return name_of(s["preset"]) if s.get("preset") else "custom"
 
 
+def read_file(path: str | Path) -> dict:
+    """One scenario from a file, as ``excavator eval --scenario FILE`` reads it: JSON
+    (``.json``) or TOML (any other extension; needs Python 3.11's ``tomllib``), a table of
+    ``Scenario`` fields with an optional ``"preset"``. The server merges it (the client
+    sends it as it is), so one file means one scenario for ``eval``, ``serve`` and this
+    client."""
+    path = Path(path)
+    text = path.read_text()
+    if path.suffix == ".json":
+        doc = json.loads(text)
+    else:
+        try:
+            import tomllib
+        except ModuleNotFoundError as e:  # Python 3.10
+            raise ValueError(f"{path}: TOML scenario files need Python 3.11 (tomllib); write it as JSON") from e
+        doc = tomllib.loads(text)
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: expected a table of scenario fields")
+    return doc
+
+
 def load_file(path: str) -> list[tuple[Scenario, bool]]:
     """A scenario set from a JSON file: a list of scenarios (preset names or dicts); a dict
     may carry ``"held_out": true``."""

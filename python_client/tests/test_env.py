@@ -109,6 +109,38 @@ def test_zero_residual_is_exactly_the_tdcsa_iss_baseline_of_excavator_eval(serve
     assert ref["max_abs_vertical_error_cm"] < 4.0
 
 
+@pytest.mark.parametrize("ext", [".json", ".toml"])
+def test_one_scenario_file_is_one_scenario_for_eval_and_the_client(server, tmp_path, ext):
+    """A scenario file with a preset and overrides, read by ``scenarios.read_file`` and sent
+    as it is, is the scenario ``excavator eval --scenario FILE`` runs: TDCSA-ISS (the zero
+    residual) gives the same metrics to the last bit."""
+    from excavator_gym import scenarios as sc
+
+    if ext == ".toml":
+        pytest.importorskip("tomllib")
+        text = 'preset = "gravel-p30"\nname = "g-file"\npayload_kg = 300.0\n[line]\nlength_m = 3.5\n'
+    else:
+        text = json.dumps({"preset": "gravel-p30", "name": "g-file", "payload_kg": 300.0, "line": {"length_m": 3.5}})
+    path = tmp_path / f"scenario{ext}"
+    path.write_text(text)
+    env = make(server, mode="residual", scenario=sc.read_file(path))
+    _, info = env.reset(seed=0)
+    assert info["task"]["scenario"] == "g-file" and info["task"]["contact"]
+    err = []
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros(3, np.float32))
+        err.append(info["vertical_error_m"])
+        if term or trunc:
+            break
+    env.close()
+    out = subprocess.run([str(excavator_bin()), "eval", "--controller", "tdcsa-iss", "--scenario", str(path), "--json"], capture_output=True, text=True, check=True)
+    (ref,) = json.loads(out.stdout)
+    e = np.array(err) * 100.0
+    assert ref["scenario"] == "g-file" and len(e) == ref["steps"]
+    assert np.abs(e).max() == ref["max_abs_vertical_error_cm"]
+    assert np.sqrt(np.mean(e**2)) == pytest.approx(ref["rms_vertical_error_cm"], rel=1e-12)
+
+
 def test_a_residual_shifts_the_tracked_reference(server):
     """Holding the normal offset at +1 (3 cm, the spec's stated authority) raises the tip
     by about that much over the motion's middle; the zero residual is the baseline."""
