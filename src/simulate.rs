@@ -2,8 +2,7 @@
 //! period out.
 
 use excavator_env::csvfmt::write_row;
-use excavator_env::params::LINK_NAMES;
-use excavator_env::{Plant, PlantParams};
+use excavator_env::{Command, Plant, PlantParams};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
@@ -115,15 +114,10 @@ impl Schedule {
                     v[0]
                 ));
             }
-            let u = [v[1], v[2], v[3]];
-            for (k, &ui) in u.iter().enumerate() {
-                if ui.abs() > 1.0 {
-                    return Err(format!(
-                        "line {line_no}: u_{} = {ui} is outside [-1, 1]",
-                        LINK_NAMES[k]
-                    ));
-                }
-            }
+            // The plant's own check (excavator_env::Command), with the line named.
+            let u = *Command::new([v[1], v[2], v[3]])
+                .map_err(|e| format!("line {line_no}: {e}"))?
+                .values();
             last_t = v[0];
             rows.push((v[0], u));
         }

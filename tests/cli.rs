@@ -108,7 +108,7 @@ fn bad_input_fails_with_a_clear_message() {
         ("t,u_boom,u_arm,u_bucket\n0,NaN,0,0\n".into(), "not finite"),
         (
             "t,u_boom,u_arm,u_bucket\n0,0,1.5,0\n".into(),
-            "u_arm = 1.5 is outside [-1, 1]",
+            "line 2: command for arm is 1.5, outside [-1, 1]",
         ),
         ("t,u_boom,u_arm,u_bucket\n0,0,x,0\n".into(), "line 2"),
         ("t,boom,arm,bucket\n0,0,0,0\n".into(), "header"),
