@@ -33,6 +33,13 @@ pub struct Args {
     /// Most sessions held at once.
     #[arg(long, default_value_t = 1024)]
     max_sessions: usize,
+    /// Most sessions one client holds at once (a client: the name in its queries'
+    /// attachment, WIRE.md "Clients").
+    #[arg(long, default_value_t = Limits::default().max_sessions_per_client)]
+    max_sessions_per_client: usize,
+    /// Most requests of one client queued or running at once.
+    #[arg(long, default_value_t = Limits::default().max_in_flight_per_client)]
+    max_in_flight_per_client: usize,
     /// Idle sessions are reclaimed after this many seconds.
     #[arg(long, default_value_t = 300.0)]
     session_ttl: f64,
@@ -65,6 +72,9 @@ pub fn run_cli(args: &Args) -> Result<(), String> {
     if args.max_sessions == 0 {
         return Err("--max-sessions must be >= 1".into());
     }
+    if args.max_sessions_per_client == 0 || args.max_in_flight_per_client == 0 {
+        return Err("--max-sessions-per-client and --max-in-flight-per-client must be >= 1".into());
+    }
     let baseline = match &args.baseline {
         Some(p) => BaselineConfig::from_file(p).map_err(|e| e.to_string())?,
         None => BaselineConfig::default(),
@@ -96,6 +106,8 @@ pub fn run_cli(args: &Args) -> Result<(), String> {
         },
         limits: Limits {
             max_sessions: args.max_sessions,
+            max_sessions_per_client: args.max_sessions_per_client,
+            max_in_flight_per_client: args.max_in_flight_per_client,
             session_ttl_s: args.session_ttl,
             ..Limits::default()
         },

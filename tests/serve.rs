@@ -1280,3 +1280,142 @@ fn one_scenario_file_is_accepted_by_eval_and_serve() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Two clients over loopback zenoh. Client A holds its session quota and tries to keep 128
+/// resets in flight while they are held inside the server (a test hook blocks A's resets
+/// until released); it gets exactly its `max_in_flight_per_client` places and a typed
+/// `QuotaExceeded` for each of the others, and its sessions beyond its quota are refused.
+/// Client B creates and resets beside it, and none of its requests is refused. Counts and
+/// typed replies only, no timings (those are `excavator bench serve`'s).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_holding_its_quota_and_128_requests_in_flight_never_gets_another_refused() {
+    use std::sync::{Arc, Condvar, Mutex};
+    let _serial = SERIAL.lock().await;
+    const HOLD_SEED: u64 = 777;
+    let limits = Limits {
+        max_sessions_per_client: 4,
+        ..Limits::default()
+    };
+    let cap = limits.max_in_flight_per_client;
+    let gate = Arc::new((Mutex::new(false), Condvar::new()));
+    let mut sessions = excavator_server::Sessions::new("fair", limits.clone(), Default::default());
+    let g = gate.clone();
+    sessions.inject_seed_hook(move |seed| {
+        if seed == HOLD_SEED {
+            let (open, cv) = &*g;
+            let mut o = open.lock().unwrap();
+            while !*o {
+                o = cv.wait(o).unwrap();
+            }
+        }
+    });
+    let sessions = Arc::new(sessions);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let cfg = ServeConfig {
+        server_id: "fair".into(),
+        net: NetConfig {
+            listen: vec![endpoint.clone()],
+            ..Default::default()
+        },
+        limits,
+        baseline: BaselineConfig::default(),
+    };
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(excavator_server::run_sessions(
+        cfg,
+        sessions,
+        Clock::system(),
+        async move {
+            let _ = rx.await;
+        },
+    ));
+    wait_for_port(&endpoint);
+    let srv = Running {
+        stop: Some(tx),
+        task,
+        endpoint,
+    };
+    let mut a = srv.client("fair").await;
+    let mut b = srv.client("fair").await;
+    // A takes its quota of sessions; one more is refused, typed.
+    let mut mine = Vec::new();
+    for seed in 0..4 {
+        mine.push(create(&mut a, "", ActionMode::Direct, seed).await);
+    }
+    let r = a
+        .request(RequestBody::CreateSession {
+            scenario_json: String::new(),
+            mode: ActionMode::Direct,
+            seed: 9,
+        })
+        .await
+        .unwrap();
+    assert_eq!(error_kind(&r), ErrorKind::QuotaExceeded);
+    // B is not refused a session beside A's quota.
+    let theirs = create(&mut b, "", ActionMode::Direct, 10).await;
+    // A's 128 resets, all at seq 0 of its sessions with the held seed.
+    let a = Arc::new(a);
+    let mut flood = tokio::task::JoinSet::new();
+    for k in 0..128u64 {
+        let (a, session) = (a.clone(), mine[k as usize % 4]);
+        flood.spawn(async move {
+            let bytes = encode(&Request {
+                version: PROTOCOL_VERSION,
+                id: 1000 + k,
+                body: RequestBody::Reset {
+                    session,
+                    seq: 0,
+                    seed: Some(HOLD_SEED),
+                    scenario_json: None,
+                },
+            });
+            decode_response(&a.request_bytes(bytes).await.unwrap()).unwrap()
+        });
+    }
+    // While A's accepted ones are held, every other one of A's comes back refused.
+    let mut refused = 0;
+    while refused < 128 - cap {
+        let r = flood.join_next().await.unwrap().unwrap();
+        assert_eq!(error_kind(&r), ErrorKind::QuotaExceeded, "{r:?}");
+        refused += 1;
+    }
+    // B's reset is sent while A holds all its places; it is never refused.
+    let b_reset = tokio::spawn(async move {
+        let r = b
+            .request(RequestBody::Reset {
+                session: theirs,
+                seq: 0,
+                seed: Some(1),
+                scenario_json: None,
+            })
+            .await
+            .unwrap();
+        (b, r)
+    });
+    // Give B's reset time to reach the queue behind A's held ones (scheduling only: the
+    // assertions hold whenever it arrives).
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    {
+        let (open, cv) = &*gate;
+        *open.lock().unwrap() = true;
+        cv.notify_all();
+    }
+    let (mut b, r) = b_reset.await.unwrap();
+    assert!(matches!(r.body, ResponseBody::Reset(_)), "{r:?}");
+    // A's held ones are applied (the first on each session) or answered from its cache
+    // (the retries of seq 0): all of them resets.
+    let mut applied = 0;
+    while let Some(r) = flood.join_next().await {
+        let r = r.unwrap();
+        assert!(matches!(r.body, ResponseBody::Reset(_)), "{r:?}");
+        applied += 1;
+    }
+    assert_eq!((refused, applied), (128 - cap, cap));
+    // Each client lists its own sessions only.
+    assert_eq!(live_sessions(&mut b).await, 1);
+    let mut a = Arc::try_unwrap(a).ok().expect("the flood is over");
+    assert_eq!(live_sessions(&mut a).await, 4);
+    a.close().await.unwrap();
+    b.close().await.unwrap();
+    srv.stop().await;
+}

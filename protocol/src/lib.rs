@@ -18,8 +18,11 @@ pub use kinds::{body_index, BatchOpKind, BatchResultKind, RequestKind, ResponseK
 
 /// Protocol version carried by every request and by the spec reply. Version 2: steps and
 /// resets carry the session's sequence number (exactly-once retries), `StepBatch` is gone,
-/// replies are bounded by [`MAX_MESSAGE_BYTES`], new error kinds.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// replies are bounded by [`MAX_MESSAGE_BYTES`], new error kinds. Version 3: an
+/// [`ErrorReply`] carries the session's sequence number of a
+/// [`ErrorKind::SequenceMismatch`] in `expected_seq`; the [`Spec`] lists the queue sizes
+/// and the per-client limits; new kind [`ErrorKind::QuotaExceeded`].
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// Largest encoded message, bytes (requests and replies alike).
 pub const MAX_MESSAGE_BYTES: usize = 4 << 20;
@@ -134,7 +137,7 @@ pub enum RequestBody {
         /// Session.
         session: SessionId,
     },
-    /// The server's sessions (ids are not listed: only their count and ages).
+    /// The sessions of the asking client (see WIRE.md, "Clients"), with their ids.
     ListSessions,
     /// Steps and resets of many sessions in one message (a vector environment's
     /// autoreset); the reply is a [`ResponseBody::Batch`] with one result per op, in order.
@@ -275,6 +278,8 @@ pub struct StepReply {
 /// One session in [`ResponseBody::Sessions`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionInfo {
+    /// The session's id (a client is shown its own sessions only).
+    pub session: SessionId,
     /// Scenario name.
     pub scenario: String,
     /// Action mode.
@@ -326,6 +331,17 @@ pub struct Spec {
     pub session_ttl_s: f64,
     /// Admission bounds of scenarios.
     pub admission: Admission,
+    /// Requests that wait in the light queue (spec, step, close, list, small batches) at
+    /// most; more get [`ErrorKind::Unavailable`].
+    pub light_queue: u64,
+    /// Requests that wait in the heavy queue (create, reset, large batches) at most; more
+    /// get [`ErrorKind::Unavailable`].
+    pub heavy_queue: u64,
+    /// Most sessions one client holds at once (more: [`ErrorKind::QuotaExceeded`]).
+    pub max_sessions_per_client: u64,
+    /// Most requests of one client queued or running at once, both queues together (more:
+    /// [`ErrorKind::QuotaExceeded`]).
+    pub max_in_flight_per_client: u64,
 }
 
 /// The bounds a scenario must keep to be served (checked on arrival, before anything is
@@ -350,6 +366,9 @@ pub struct ErrorReply {
     pub kind: ErrorKind,
     /// Human-readable detail, at most [`MAX_TEXT_BYTES`].
     pub message: String,
+    /// For [`ErrorKind::SequenceMismatch`]: the session's sequence number, the `seq` its
+    /// next new step or reset must carry. `None` for every other kind.
+    pub expected_seq: Option<u64>,
 }
 
 /// The error kinds.
@@ -387,11 +406,15 @@ pub enum ErrorKind {
     Internal,
     /// The server is overloaded (its request queue is full) or shutting down; retry later.
     Unavailable,
+    /// The client holds its most sessions ([`Spec::max_sessions_per_client`]) or has its
+    /// most requests in flight ([`Spec::max_in_flight_per_client`]); close a session, or
+    /// wait for a reply before sending more.
+    QuotaExceeded,
 }
 
 impl ErrorKind {
     /// Every kind, in variant order.
-    pub const ALL: [ErrorKind; 15] = [
+    pub const ALL: [ErrorKind; 16] = [
         ErrorKind::UnknownSession,
         ErrorKind::WrongActionLength,
         ErrorKind::NonFiniteAction,
@@ -407,6 +430,7 @@ impl ErrorKind {
         ErrorKind::ReplyTooLarge,
         ErrorKind::Internal,
         ErrorKind::Unavailable,
+        ErrorKind::QuotaExceeded,
     ];
 }
 

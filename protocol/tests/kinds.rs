@@ -112,6 +112,7 @@ fn error_reply() -> ErrorReply {
     ErrorReply {
         kind: ErrorKind::Internal,
         message: String::new(),
+        expected_seq: None,
     }
 }
 
@@ -204,6 +205,10 @@ fn kinds_are_the_indices_bincode_writes() {
                 max_episode_s: 0.0,
                 max_substeps: 0,
             },
+            light_queue: 0,
+            heavy_queue: 0,
+            max_sessions_per_client: 0,
+            max_in_flight_per_client: 0,
         }),
         ResponseBody::Created {
             session: sid(),

@@ -159,6 +159,10 @@ fn examples() -> Vec<(String, Msg)> {
                         max_episode_s: 60.0,
                         max_substeps: 200,
                     },
+                    light_queue: 1024,
+                    heavy_queue: 64,
+                    max_sessions_per_client: 256,
+                    max_in_flight_per_client: 32,
                 }),
             ),
         ),
@@ -192,6 +196,7 @@ fn examples() -> Vec<(String, Msg)> {
                     BatchResult::Err(ErrorReply {
                         kind: ErrorKind::UnknownSession,
                         message: "no such session".into(),
+                        expected_seq: None,
                     }),
                     BatchResult::Reset(reset_reply()),
                 ]),
@@ -207,6 +212,7 @@ fn examples() -> Vec<(String, Msg)> {
             resp(
                 7,
                 ResponseBody::Sessions(vec![SessionInfo {
+                    session: sid(0x5a),
                     scenario: "free-0".into(),
                     mode: ActionMode::Direct,
                     steps: 12,
@@ -225,6 +231,7 @@ fn examples() -> Vec<(String, Msg)> {
                 ResponseBody::Error(ErrorReply {
                     kind: *kind,
                     message,
+                    expected_seq: (*kind == ErrorKind::SequenceMismatch).then_some(13),
                 }),
             ),
         ));
@@ -322,7 +329,7 @@ fn golden_vectors_match_the_checked_in_file() {
 fn layout_is_as_documented_in_wire_md() {
     // Step request: version u32, id u64, variant u32 = 3, 16 id bytes, u64 length, f64s.
     let b = encode(&Request {
-        version: 2,
+        version: 3,
         id: 0x0102030405060708,
         body: RequestBody::Step {
             session: sid(0xee),
@@ -330,7 +337,7 @@ fn layout_is_as_documented_in_wire_md() {
             action: vec![1.0],
         },
     });
-    let mut expect = vec![2, 0, 0, 0, 8, 7, 6, 5, 4, 3, 2, 1, 3, 0, 0, 0];
+    let mut expect = vec![3, 0, 0, 0, 8, 7, 6, 5, 4, 3, 2, 1, 3, 0, 0, 0];
     expect.extend([0xee; 16]);
     expect.extend(5u64.to_le_bytes());
     expect.extend(1u64.to_le_bytes());
@@ -338,7 +345,7 @@ fn layout_is_as_documented_in_wire_md() {
     assert_eq!(b, expect);
     // Option: u8 tag; String: u64 length + UTF-8.
     let b = encode(&Request {
-        version: 2,
+        version: 3,
         id: 0,
         body: RequestBody::Reset {
             session: sid(0),
@@ -347,7 +354,7 @@ fn layout_is_as_documented_in_wire_md() {
             scenario_json: Some("ab".into()),
         },
     });
-    let mut expect = vec![2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0];
+    let mut expect = vec![3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0];
     expect.extend([0; 16]);
     expect.extend(0u64.to_le_bytes());
     expect.push(0);
@@ -465,6 +472,7 @@ fn every_error_kind_has_a_golden_vector_and_its_documented_index() {
         let b = encode(&ErrorReply {
             kind: *k,
             message: String::new(),
+            expected_seq: None,
         });
         assert_eq!(u32::from_le_bytes(b[..4].try_into().unwrap()), i as u32);
         assert!(
@@ -491,5 +499,188 @@ fn keys_and_server_ids() {
     }
     for bad in ["", "a/b", "*", "a$", "x".repeat(65).as_str(), "é"] {
         assert!(!keys::valid_server_id(bad), "{bad}");
+    }
+}
+
+/// Malformed inputs, with the reply a server gives each (`golden/malformed.json`): the
+/// error kind and the id it echoes (0 when the 12-byte header is not there).
+fn malformed() -> Vec<(&'static str, Vec<u8>, ErrorKind, u64, &'static str)> {
+    let step = encode(&Request {
+        version: PROTOCOL_VERSION,
+        id: 4,
+        body: RequestBody::Step {
+            session: sid(1),
+            seq: 3,
+            action: vec![0.5, -0.25, 1.0],
+        },
+    });
+    let create = encode(&Request {
+        version: PROTOCOL_VERSION,
+        id: 5,
+        body: RequestBody::CreateSession {
+            scenario_json: "x".into(),
+            mode: ActionMode::Direct,
+            seed: 0,
+        },
+    });
+    let reset = encode(&Request {
+        version: PROTOCOL_VERSION,
+        id: 6,
+        body: RequestBody::Reset {
+            session: sid(2),
+            seq: 0,
+            seed: Some(1),
+            scenario_json: None,
+        },
+    });
+    let batch = encode(&Request {
+        version: PROTOCOL_VERSION,
+        id: 7,
+        body: RequestBody::Batch {
+            ops: vec![BatchOp::Step {
+                session: sid(1),
+                seq: 0,
+                action: vec![0.0; 3],
+            }],
+        },
+    });
+    let with = |b: &[u8], at: usize, bytes: &[u8]| {
+        let mut b = b.to_vec();
+        b[at..at + bytes.len()].copy_from_slice(bytes);
+        b
+    };
+    let cat = |a: &[u8], b: &[u8]| [a, b].concat();
+    use ErrorKind::{MalformedMessage as M, VersionMismatch as V};
+    vec![
+        ("empty", vec![], M, 0, "no bytes: no header"),
+        (
+            "short_header",
+            step[..11].to_vec(),
+            M,
+            0,
+            "11 bytes: no header, id 0",
+        ),
+        (
+            "header_only",
+            step[..12].to_vec(),
+            M,
+            4,
+            "a header and no body",
+        ),
+        (
+            "truncated_step",
+            step[..step.len() - 1].to_vec(),
+            M,
+            4,
+            "a step missing its last byte",
+        ),
+        (
+            "trailing_byte",
+            cat(&step, &[0]),
+            M,
+            4,
+            "a step and one byte more",
+        ),
+        (
+            "wrong_version",
+            with(&step, 0, &2u32.to_le_bytes()),
+            V,
+            4,
+            "a valid version-2 step",
+        ),
+        (
+            "wrong_version_garbage_body",
+            cat(&with(&step[..12], 0, &99u32.to_le_bytes()), &[0xff; 5]),
+            V,
+            4,
+            "version 99: the body is not decoded",
+        ),
+        (
+            "unknown_request_variant",
+            with(&step, 12, &7u32.to_le_bytes()),
+            M,
+            4,
+            "body variant 7",
+        ),
+        (
+            "unknown_action_mode",
+            with(&create, 25, &2u32.to_le_bytes()),
+            M,
+            5,
+            "CreateSession with mode 2",
+        ),
+        (
+            "oversize_length_prefix",
+            with(&step, 40, &(1u64 << 60).to_le_bytes()),
+            M,
+            4,
+            "an action length of 2^60",
+        ),
+        (
+            "string_beyond_message",
+            with(&create, 16, &1000u64.to_le_bytes()),
+            M,
+            5,
+            "a scenario_json length of 1000 with 1 byte there",
+        ),
+        (
+            "invalid_utf8",
+            with(&create, 24, &[0xff]),
+            M,
+            5,
+            "scenario_json byte 0xff",
+        ),
+        (
+            "bad_option_tag",
+            with(&reset, 40, &[2]),
+            M,
+            6,
+            "a seed Option tag of 2",
+        ),
+        (
+            "unknown_batch_op_variant",
+            with(&batch, 24, &2u32.to_le_bytes()),
+            M,
+            7,
+            "batch op variant 2",
+        ),
+    ]
+}
+
+#[test]
+fn malformed_vectors_match_the_checked_in_file_and_get_their_replies() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/malformed.json");
+    let vectors: Vec<serde_json::Value> = malformed()
+        .iter()
+        .map(|(name, b, kind, id, why)| {
+            serde_json::json!({ "name": name, "hex": hex(b), "reply_kind": format!("{kind:?}"), "reply_id": id, "why": why })
+        })
+        .collect();
+    if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        std::fs::write(
+            &path,
+            serde_json::to_string_pretty(&vectors).unwrap() + "\n",
+        )
+        .unwrap();
+    }
+    let file: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("golden/malformed.json"))
+            .unwrap();
+    assert_eq!(file, vectors, "regenerate with UPDATE_GOLDEN=1");
+    for (name, b, kind, id, _) in malformed() {
+        // The reply a server derives: no header, id 0; another version, VersionMismatch
+        // before the body is read; else the body does not decode.
+        match decode_header(&b) {
+            None => assert_eq!((kind, id), (ErrorKind::MalformedMessage, 0), "{name}"),
+            Some((v, h)) => {
+                assert_eq!(h, id, "{name}");
+                if v != PROTOCOL_VERSION {
+                    assert_eq!(kind, ErrorKind::VersionMismatch, "{name}");
+                } else {
+                    assert_eq!(kind, ErrorKind::MalformedMessage, "{name}");
+                    assert!(decode_request(&b).is_err(), "{name} decodes");
+                }
+            }
+        }
     }
 }

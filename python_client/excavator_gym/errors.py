@@ -166,10 +166,17 @@ class Unavailable(ServerError):
     kind = "Unavailable"
 
 
+class QuotaExceeded(ServerError):
+    """This client holds its most sessions or has its most requests in flight
+    (``spec.max_sessions_per_client``, ``spec.max_in_flight_per_client``)."""
+
+    kind = "QuotaExceeded"
+
+
 _BY_KIND = {c.kind: c for c in (
     UnknownSession, WrongActionLength, NonFiniteAction, ActionOutOfRange, VersionMismatch,
     ServerFull, InvalidScenario, MalformedMessage, EpisodeOver, BatchTooLarge,
-    SequenceMismatch, LimitExceeded, ReplyTooLarge, Internal, Unavailable,
+    SequenceMismatch, LimitExceeded, ReplyTooLarge, Internal, Unavailable, QuotaExceeded,
 )}
 
 

@@ -135,13 +135,15 @@ def test_a_mismatched_sequence_number_is_a_typed_error(server):
     env.step(np.zeros(3, np.float32))
     sid = env._session
     env.server.seq[sid] += 5  # the client's count goes wrong
-    with pytest.raises(E.SequenceMismatch, match="at seq 1"):
+    with pytest.raises(E.SequenceMismatch, match="at seq 1") as info:
         env.step(np.zeros(3, np.float32))
+    # The session's number comes in a structured field (protocol 3), not only in the text.
+    assert info.value.expected_seq == 1
     env.close()
 
 
 def test_every_new_error_kind_maps_to_its_class():
-    for k in ("SequenceMismatch", "LimitExceeded", "ReplyTooLarge", "Internal", "Unavailable"):
+    for k in ("SequenceMismatch", "LimitExceeded", "ReplyTooLarge", "Internal", "Unavailable", "QuotaExceeded"):
         e = E.server_error(k, "x")
         assert type(e).__name__ == k and isinstance(e, E.ServerError)
 

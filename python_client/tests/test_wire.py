@@ -23,21 +23,45 @@ def test_golden_vector_decodes_to_its_meaning_and_encodes_back(v):
 
 def test_every_message_kind_is_covered():
     names = {v["name"] for v in VECTORS}
-    assert len(names) == len(VECTORS) == 31
+    assert len(names) == len(VECTORS) == 32
     bodies = {next(iter(v["meaning"]["body"])) if isinstance(v["meaning"]["body"], dict) else v["meaning"]["body"] for v in VECTORS}
     assert bodies >= {"Spec", "CreateSession", "Reset", "Step", "Close", "ListSessions", "Batch", "Created", "Closed", "Sessions", "Error"}
     # An error reply of every error kind, each decoding to its kind's exception class.
     from excavator_gym import errors
 
     kinds = [v["meaning"]["body"]["Error"]["kind"] for v in VECTORS if v["name"].startswith("response_error_")]
-    assert len(kinds) == 15
+    assert len(kinds) == 16
     for k in kinds:
         e = errors.server_error(k, "m")
         assert type(e).__name__ == k and e.kind == k
 
 
 def step(action):
-    return {"version": 2, "id": 7, "body": {"Step": {"session": [1] * 16, "seq": 0, "action": action}}}
+    return {"version": 3, "id": 7, "body": {"Step": {"session": [1] * 16, "seq": 0, "action": action}}}
+
+
+MALFORMED = json.loads((GOLDEN.parent / "malformed.json").read_text())
+
+
+@pytest.mark.parametrize("v", MALFORMED, ids=[v["name"] for v in MALFORMED])
+def test_malformed_vectors_are_refused_as_the_server_refuses_them(v):
+    """The negative golden vectors: without a 12-byte header the reply is MalformedMessage
+    with id 0; another version is a VersionMismatch whatever the body; else the body does
+    not decode."""
+    from excavator_gym.transport import wire
+
+    raw = bytes.fromhex(v["hex"])
+    if len(raw) < wire.HEADER_BYTES:
+        assert (v["reply_kind"], v["reply_id"]) == ("MalformedMessage", 0)
+        return
+    version, rid = struct.unpack_from("<IQ", raw)
+    assert rid == v["reply_id"]
+    if version != wire.PROTOCOL_VERSION:
+        assert v["reply_kind"] == "VersionMismatch"
+    else:
+        assert v["reply_kind"] == "MalformedMessage"
+        with pytest.raises(WireError):
+            decode_request(raw)
 
 
 def test_hostile_bytes_raise_wire_errors():
@@ -103,9 +127,9 @@ def test_fast_batch_decoder_matches_the_schema_codec():
 
     uniform = [{"Step": _step_reply(k)} for k in range(4)]
     task = {"scenario": "free-0", "contact": False, "line_start_m": [1.0, 2.0], "line_end_m": [3.0, 4.0], "pins_m": [0.0] * 6, "duration_s": 9.0}
-    mixed = [{"Step": _step_reply(0)}, {"Step": _step_reply(1, "tip 1.2 m from its reference")}, {"Err": {"kind": "UnknownSession", "message": "gone"}}, {"Reset": {"obs": [0.25] * 37, "task": task}}]
+    mixed = [{"Step": _step_reply(0)}, {"Step": _step_reply(1, "tip 1.2 m from its reference")}, {"Err": {"kind": "UnknownSession", "message": "gone", "expected_seq": None}}, {"Reset": {"obs": [0.25] * 37, "task": task}}]
     for results in (uniform, mixed):
-        raw = encode_response({"version": 2, "id": 5, "body": {"Batch": results}})
+        raw = encode_response({"version": 3, "id": 5, "body": {"Batch": results}})
         r = decode_batch(raw, 5, len(results))
         for k, res in enumerate(results):
             (kind, v), = res.items()
@@ -126,9 +150,9 @@ def test_fast_batch_decoder_matches_the_schema_codec():
         for cut in (1, 9, len(raw) // 2):
             with pytest.raises(errors.ProtocolError):
                 decode_batch(raw[:-cut], 5, len(results))
-    raw = encode_response({"version": 2, "id": 3, "body": {"Step": _step_reply(2)}})
+    raw = encode_response({"version": 3, "id": 3, "body": {"Step": _step_reply(2)}})
     assert decode_step(raw, 3)["time_s"] == 0.02
-    err = encode_response({"version": 2, "id": 3, "body": {"Error": {"kind": "NonFiniteAction", "message": "nan"}}})
+    err = encode_response({"version": 3, "id": 3, "body": {"Error": {"kind": "NonFiniteAction", "message": "nan", "expected_seq": None}}})
     with pytest.raises(errors.NonFiniteAction, match="nan"):
         decode_step(err, 3)
 
@@ -139,11 +163,11 @@ def test_fast_step_codec_is_the_schema_codec_byte_for_byte():
     from excavator_gym.transport.fast import decode_step, encode_step
 
     action = np.array([0.25, -1.0, 1e-300])
-    want = encode_request({"version": 2, "id": 11, "body": {"Step": {"session": list(range(16)), "seq": 2**64 - 1, "action": list(action)}}})
+    want = encode_request({"version": 3, "id": 11, "body": {"Step": {"session": list(range(16)), "seq": 2**64 - 1, "action": list(action)}}})
     assert encode_step(11, bytes(range(16)), 2**64 - 1, action) == want
     for termination in ("", "tip 1.2 m from its reference"):
         reply = _step_reply(3, termination)
-        got = decode_step(encode_response({"version": 2, "id": 4, "body": {"Step": reply}}), 4)
+        got = decode_step(encode_response({"version": 3, "id": 4, "body": {"Step": reply}}), 4)
         assert set(got) == set(reply)
         for name, v in reply.items():
             assert (np.array_equal(got[name], v) if isinstance(v, list) else got[name] == v and type(got[name]) is type(v)), name
@@ -157,13 +181,13 @@ def test_fast_path_variant_indices_are_the_schemas():
         return struct.unpack_from("<I", raw, 12)[0]
 
     sid = [0] * 16
-    assert variant(encode_request({"version": 2, "id": 1, "body": {"Step": {"session": sid, "seq": 0, "action": []}}})) == wire.REQUEST_STEP
-    assert variant(encode_request({"version": 2, "id": 1, "body": {"Batch": {"ops": []}}})) == wire.REQUEST_BATCH
-    assert variant(encode_response({"version": 2, "id": 1, "body": {"Batch": []}})) == wire.RESPONSE_BATCH
-    assert variant(encode_response({"version": 2, "id": 1, "body": {"Step": _step_reply(0)}})) == wire.RESPONSE_STEP
-    assert variant(encode_response({"version": 2, "id": 1, "body": {"Error": {"kind": "Internal", "message": ""}}})) == wire.RESPONSE_ERROR
+    assert variant(encode_request({"version": 3, "id": 1, "body": {"Step": {"session": sid, "seq": 0, "action": []}}})) == wire.REQUEST_STEP
+    assert variant(encode_request({"version": 3, "id": 1, "body": {"Batch": {"ops": []}}})) == wire.REQUEST_BATCH
+    assert variant(encode_response({"version": 3, "id": 1, "body": {"Batch": []}})) == wire.RESPONSE_BATCH
+    assert variant(encode_response({"version": 3, "id": 1, "body": {"Step": _step_reply(0)}})) == wire.RESPONSE_STEP
+    assert variant(encode_response({"version": 3, "id": 1, "body": {"Error": {"kind": "Internal", "message": "", "expected_seq": None}}})) == wire.RESPONSE_ERROR
     ops = [{"Step": {"session": sid, "seq": 0, "action": []}}, {"Reset": {"session": sid, "seq": 0, "seed": None, "scenario_json": None}}]
-    raw = encode_request({"version": 2, "id": 1, "body": {"Batch": {"ops": ops}}})
+    raw = encode_request({"version": 3, "id": 1, "body": {"Batch": {"ops": ops}}})
     assert struct.unpack_from("<I", raw, 24)[0] == wire.BATCH_OP_STEP and struct.unpack_from("<I", raw, 24 + 4 + 16 + 8 + 8)[0] == wire.BATCH_OP_RESET
     # No literal variant number in the fast paths: every index there is a named constant.
     import inspect

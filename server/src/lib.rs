@@ -9,6 +9,8 @@
 //!   rule of its steps and resets;
 //! - `admission.rs` ([`AdmissionLimits`]), `reply.rs` (replies and error kinds),
 //!   `scenario.rs` ([`parse_scenario`]), `limits.rs` ([`Limits`]);
+//! - `fair.rs`: who a request comes from ([`ClientId`]) and the cap on each client's
+//!   requests in flight ([`InFlight`]); `sequence.rs`: the `SequenceMismatch` reply;
 //! - `transport.rs`: the zenoh transport (`excavator serve`), built on
 //!   [`Sessions::handle_bytes`], and its [`Clock`].
 //!
@@ -20,16 +22,19 @@
 
 mod admission;
 mod cmd;
+pub mod fair;
 mod limits;
 mod reply;
 mod scenario;
+mod sequence;
 mod server;
 mod session;
 mod table;
 pub mod transport;
 
 pub use admission::{AdmissionLimits, CONTROL_PERIOD_S};
+pub use fair::{ClientId, InFlight};
 pub use limits::Limits;
 pub use scenario::parse_scenario;
 pub use server::Sessions;
-pub use transport::{run, run_with_clock, Client, Clock, NetConfig, ServeConfig};
+pub use transport::{run, run_sessions, run_with_clock, Client, Clock, NetConfig, ServeConfig};

@@ -19,6 +19,19 @@ pub struct Limits {
     pub residual: Residual,
     /// What one scenario may cost.
     pub admission: AdmissionLimits,
+    /// Most sessions one client holds at once (WIRE.md, "Clients"). Default 256: a quarter
+    /// of the server's 1,024, so that one client cannot take them all.
+    pub max_sessions_per_client: usize,
+    /// Most requests of one client queued or running at once, both queues together.
+    /// Default 32: half the heavy queue, so that one client's flood leaves room for
+    /// others (and the Python vector env's 32 creates in flight fit).
+    pub max_in_flight_per_client: usize,
+    /// Requests waiting in the light queue at most (spec, step, close, list, small
+    /// batches). Default 1,024.
+    pub light_queue: usize,
+    /// Requests waiting in the heavy queue at most (create, reset, large batches).
+    /// Default 64.
+    pub heavy_queue: usize,
 }
 
 impl Default for Limits {
@@ -29,6 +42,10 @@ impl Default for Limits {
             session_ttl_s: 300.0,
             residual: Residual::default(),
             admission: AdmissionLimits::default(),
+            max_sessions_per_client: 256,
+            max_in_flight_per_client: 32,
+            light_queue: 1024,
+            heavy_queue: 64,
         }
     }
 }

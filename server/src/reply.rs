@@ -15,6 +15,7 @@ pub(crate) fn error_reply(kind: ErrorKind, message: impl Into<String>) -> ErrorR
     ErrorReply {
         kind,
         message: bounded_text(message.into()),
+        expected_seq: None,
     }
 }
 
@@ -150,8 +151,10 @@ impl ReplyBounds {
             error_result_bytes: encoded_len(&BatchResult::Err(ErrorReply {
                 kind: ErrorKind::Internal,
                 message: text,
+                expected_seq: Some(u64::MAX),
             })),
             session_info_bytes: encoded_len(&SessionInfo {
+                session: [0; 16],
                 scenario: name,
                 mode: ActionMode::Direct,
                 steps: 0,

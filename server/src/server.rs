@@ -2,6 +2,7 @@
 //! request path above the handlers: bytes to request, the version check, the panic guard
 //! and the reply encoding. The handlers, one file per request, are in `cmd/`.
 
+use crate::fair::ClientId;
 use crate::limits::Limits;
 use crate::reply::{err, error_reply, ReplyBounds};
 use crate::session::SeedHook;
@@ -57,7 +58,11 @@ impl Sessions {
         Self {
             server_id: server_id.into(),
             bounds: ReplyBounds::new(limits.admission.max_name_bytes),
-            table: SessionTable::new(limits.max_sessions, limits.session_ttl_s),
+            table: SessionTable::new(
+                limits.max_sessions,
+                limits.max_sessions_per_client,
+                limits.session_ttl_s,
+            ),
             limits,
             baseline,
             hook: None,
@@ -122,14 +127,20 @@ impl Sessions {
     /// another version gets `VersionMismatch` with the request's id before the body is
     /// decoded; bytes that are not a request get `MalformedMessage` (id 0 if not even the
     /// header is readable). Exactly one reply per request, never above
-    /// [`excavator_protocol::MAX_MESSAGE_BYTES`].
+    /// [`excavator_protocol::MAX_MESSAGE_BYTES`]. The request is the anonymous client's
+    /// ([`Sessions::handle_bytes_as`]).
     pub fn handle_bytes(&self, bytes: &[u8], now_s: f64) -> Vec<u8> {
+        self.handle_bytes_as(&ClientId::anonymous(), bytes, now_s)
+    }
+
+    /// [`Sessions::handle_bytes`] for a request of `client` (its sessions and quota).
+    pub fn handle_bytes_as(&self, client: &ClientId, bytes: &[u8], now_s: f64) -> Vec<u8> {
         let header = decode_header(bytes);
         let id = header.map_or(0, |(_, id)| id);
         let resp = match header.map(|(v, _)| check_version(v)) {
             Some(Err(e)) => response(id, ResponseBody::Error(e)),
             _ => match decode_request(bytes) {
-                Ok(req) => self.handle(req, now_s),
+                Ok(req) => self.handle_as(client, req, now_s),
                 Err(e) => response(id, err(ErrorKind::MalformedMessage, e.to_string())),
             },
         };
@@ -145,13 +156,20 @@ impl Sessions {
 
     /// Handles one decoded request at time `now_s` (seconds on the server's clock). A
     /// handler that panics gets an `Internal` reply; the sessions it poisoned are closed.
+    /// The request is the anonymous client's ([`Sessions::handle_as`]).
     pub fn handle(&self, req: Request, now_s: f64) -> Response {
+        self.handle_as(&ClientId::anonymous(), req, now_s)
+    }
+
+    /// [`Sessions::handle`] for a request of `client`: the sessions it creates count
+    /// against its `max_sessions_per_client`, and `ListSessions` shows it those alone.
+    pub fn handle_as(&self, client: &ClientId, req: Request, now_s: f64) -> Response {
         let id = req.id;
         let body = match check_version(req.version) {
             Err(e) => ResponseBody::Error(e),
             Ok(()) => {
                 self.reclaim(now_s);
-                match catch_unwind(AssertUnwindSafe(|| self.dispatch(req.body, now_s))) {
+                match catch_unwind(AssertUnwindSafe(|| self.dispatch(client, req.body, now_s))) {
                     Ok(b) => b,
                     Err(p) => {
                         let what = p

@@ -4,10 +4,11 @@
 //! batch ops alike.
 
 use crate::admission::AdmissionLimits;
-use crate::reply::{error_reply, reset_reply, step_reply, task_error};
+use crate::reply::{reset_reply, step_reply, task_error};
+use crate::sequence::sequence_mismatch;
 use excavator_baselines::{make, BaselineConfig, ClosedLoop, Residual};
 use excavator_env::task::Episode;
-use excavator_protocol::{ActionMode, ErrorKind, ErrorReply, ResetReply, StepReply};
+use excavator_protocol::{ActionMode, ErrorReply, ResetReply, StepReply};
 
 /// The last applied step or reset of a session, kept to answer a retry.
 #[derive(Clone)]
@@ -101,7 +102,7 @@ impl Session {
     /// applies the request with `apply`, and on success the session's number goes up by one
     /// and the reply is cached; `seq` one less is a retry of the last applied request,
     /// answered from the cache if that was a request of the same kind; anything else is a
-    /// [`ErrorKind::SequenceMismatch`].
+    /// [`excavator_protocol::ErrorKind::SequenceMismatch`].
     fn exactly_once<R: Cacheable>(
         &mut self,
         seq: u64,
@@ -115,20 +116,11 @@ impl Session {
         }
         if seq.wrapping_add(1) == self.seq {
             if let Some(c) = &self.last {
-                return R::from_cache(c).ok_or_else(|| {
-                    error_reply(
-                        ErrorKind::SequenceMismatch,
-                        format!(
-                            "request seq {seq} repeats a {}, not a {} (the session is at seq {})",
-                            c.what(),
-                            R::WHAT,
-                            self.seq
-                        ),
-                    )
-                });
+                return R::from_cache(c)
+                    .ok_or_else(|| sequence_mismatch(seq, self.seq, Some((c.what(), R::WHAT))));
             }
         }
-        Err(error_reply(ErrorKind::SequenceMismatch, format!("request seq {seq}, but the session is at seq {} (a retry may repeat only the last applied request, seq {})", self.seq, self.seq.wrapping_sub(1))))
+        Err(sequence_mismatch(seq, self.seq, None))
     }
 
     /// A step with its sequence number.

@@ -5,13 +5,14 @@
 //! works on its session under that session's lock alone, so requests for different
 //! sessions run in parallel and a long request delays only its own session.
 
+use crate::fair::ClientId;
 use crate::session::Session;
 use excavator_protocol::{ActionMode, SessionId, SessionInfo};
 use rand::rngs::StdRng;
 use rand::{RngCore, SeedableRng};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
 
 /// What `ListSessions` shows of a session, updated after each of its requests (so the list
 /// never waits for a session that is busy).
@@ -27,13 +28,16 @@ struct Summary {
 pub(crate) struct Entry {
     session: Mutex<Session>,
     summary: Mutex<Summary>,
-    /// Server clock of the last request that named the session, s (`f64` bits).
+    /// Server clock of the last request that used the session successfully, s (`f64`
+    /// bits).
     last_used: AtomicU64,
+    /// The client that created it (its quota, and whom `ListSessions` shows it to).
+    owner: ClientId,
 }
 
 impl Entry {
     /// An entry for a new session, last used at `now_s`.
-    pub(crate) fn new(session: Session, mode: ActionMode, now_s: f64) -> Self {
+    pub(crate) fn new(session: Session, mode: ActionMode, owner: ClientId, now_s: f64) -> Self {
         let summary = Summary {
             scenario: session.lp.episode().scenario().name.clone(),
             mode,
@@ -44,10 +48,13 @@ impl Entry {
             session: Mutex::new(session),
             summary: Mutex::new(summary),
             last_used: AtomicU64::new(now_s.to_bits()),
+            owner,
         }
     }
 
-    fn touch(&self, now_s: f64) {
+    /// The session was used successfully at `now_s`: its idle clock starts again (a failed
+    /// request does not renew it).
+    pub(crate) fn touch(&self, now_s: f64) {
         self.last_used.store(now_s.to_bits(), Ordering::Relaxed);
     }
 
@@ -75,9 +82,10 @@ impl Entry {
     }
 
     /// What `ListSessions` shows of the session at time `now_s`.
-    fn info(&self, now_s: f64) -> SessionInfo {
+    fn info(&self, id: SessionId, now_s: f64) -> SessionInfo {
         let m = self.summary().clone();
         SessionInfo {
+            session: id,
             scenario: m.scenario,
             mode: m.mode,
             steps: m.steps,
@@ -89,8 +97,13 @@ impl Entry {
 
 type Map = HashMap<SessionId, Arc<Entry>>;
 
-/// The table is full: it holds its most sessions.
-pub(crate) struct Full;
+/// Why a session could not be inserted.
+pub(crate) enum Full {
+    /// The table holds its most sessions.
+    Server,
+    /// The client holds its most sessions.
+    Client,
+}
 
 /// The sessions of a server. All methods take `&self`: one table is shared by the worker
 /// threads.
@@ -98,6 +111,8 @@ pub(crate) struct SessionTable {
     map: Mutex<Map>,
     /// Most sessions held at once.
     max_sessions: usize,
+    /// Most sessions one client holds at once.
+    max_per_client: usize,
     /// Idle sessions are reclaimed after this, s.
     ttl_s: f64,
     /// A lower bound on the oldest `last_used` of the table (f64 bits), so `reclaim` scans
@@ -108,12 +123,13 @@ pub(crate) struct SessionTable {
 }
 
 impl SessionTable {
-    /// An empty table of at most `max_sessions` sessions, each reclaimed after `ttl_s` s
-    /// idle.
-    pub(crate) fn new(max_sessions: usize, ttl_s: f64) -> Self {
+    /// An empty table of at most `max_sessions` sessions, at most `max_per_client` of one
+    /// client, each reclaimed after `ttl_s` s idle.
+    pub(crate) fn new(max_sessions: usize, max_per_client: usize, ttl_s: f64) -> Self {
         Self {
             map: Mutex::new(HashMap::new()),
             max_sessions,
+            max_per_client,
             ttl_s,
             oldest_use: AtomicU64::new(f64::INFINITY.to_bits()),
             ids: Mutex::new(StdRng::from_os_rng()),
@@ -131,17 +147,27 @@ impl SessionTable {
         self.lock().len()
     }
 
-    /// Whether the table holds its most sessions.
-    pub(crate) fn is_full(&self) -> bool {
-        self.len() >= self.max_sessions
+    /// Whether `owner` may add a session now: `Err` if the table or the client holds its
+    /// most.
+    pub(crate) fn room_for(&self, owner: &ClientId) -> Result<(), Full> {
+        Self::room(&self.lock(), owner, self.max_sessions, self.max_per_client)
     }
 
-    /// Inserts a new session's entry under a fresh random id, unless the table is full.
+    fn room(t: &Map, owner: &ClientId, max: usize, per_client: usize) -> Result<(), Full> {
+        if t.len() >= max {
+            return Err(Full::Server);
+        }
+        if t.values().filter(|e| e.owner == *owner).count() >= per_client {
+            return Err(Full::Client);
+        }
+        Ok(())
+    }
+
+    /// Inserts a new session's entry under a fresh random id, unless the table or its
+    /// owner holds its most sessions.
     pub(crate) fn insert(&self, entry: Entry, now_s: f64) -> Result<SessionId, Full> {
         let mut t = self.lock();
-        if t.len() >= self.max_sessions {
-            return Err(Full);
-        }
+        Self::room(&t, &entry.owner, self.max_sessions, self.max_per_client)?;
         let mut id = [0u8; 16];
         {
             let mut rng = self.ids.lock().unwrap_or_else(|p| p.into_inner());
@@ -157,29 +183,19 @@ impl SessionTable {
         Ok(id)
     }
 
-    /// The entry of a session; its idle clock starts again (any request naming a live
-    /// session counts as use, failed or not).
-    pub(crate) fn get(&self, id: &SessionId, now_s: f64) -> Option<Arc<Entry>> {
-        let e = self.lock().get(id).cloned()?;
-        e.touch(now_s);
-        Some(e)
+    /// The entry of a session (its idle clock is renewed by [`Entry::touch`] when the
+    /// request succeeds, not here).
+    pub(crate) fn get(&self, id: &SessionId) -> Option<Arc<Entry>> {
+        self.lock().get(id).cloned()
     }
 
-    /// The entries of many sessions, found under one lock of the table; the idle clock of
-    /// each found one starts again.
+    /// The entries of many sessions, found under one lock of the table.
     pub(crate) fn get_many<'a>(
         &self,
         ids: impl Iterator<Item = &'a SessionId>,
-        now_s: f64,
     ) -> Vec<Option<Arc<Entry>>> {
-        let found: Vec<Option<Arc<Entry>>> = {
-            let t = self.lock();
-            ids.map(|id| t.get(id).cloned()).collect()
-        };
-        for e in found.iter().flatten() {
-            e.touch(now_s);
-        }
-        found
+        let t = self.lock();
+        ids.map(|id| t.get(id).cloned()).collect()
     }
 
     /// Removes a session; whether it was there.
@@ -196,10 +212,15 @@ impl SessionTable {
         before - t.len()
     }
 
-    /// What `ListSessions` shows of every session at time `now_s`, in no order.
-    pub(crate) fn infos(&self, now_s: f64) -> Vec<SessionInfo> {
-        let entries: Vec<Arc<Entry>> = self.lock().values().cloned().collect();
-        entries.iter().map(|e| e.info(now_s)).collect()
+    /// What `ListSessions` shows `owner` of its sessions at time `now_s`, in no order.
+    pub(crate) fn infos(&self, owner: &ClientId, now_s: f64) -> Vec<SessionInfo> {
+        let entries: Vec<(SessionId, Arc<Entry>)> = self
+            .lock()
+            .iter()
+            .filter(|(_, e)| e.owner == *owner)
+            .map(|(id, e)| (*id, e.clone()))
+            .collect();
+        entries.iter().map(|(id, e)| e.info(*id, now_s)).collect()
     }
 
     /// A session's sequence number.
@@ -215,7 +236,7 @@ impl SessionTable {
     }
 
     /// Drops sessions idle for longer than the TTL at time `now_s`; returns how many. A
-    /// session in use is not idle (its clock is set when a request finds it). Never
+    /// session in use (its lock held by a request) is kept whatever its clock. Never
     /// panics, whatever other threads did to the locks.
     pub(crate) fn reclaim(&self, now_s: f64) -> usize {
         let ttl = self.ttl_s;
@@ -224,7 +245,10 @@ impl SessionTable {
         }
         let mut t = self.lock();
         let before = t.len();
-        t.retain(|_, e| now_s - e.last_used_s() <= ttl);
+        t.retain(|_, e| {
+            now_s - e.last_used_s() <= ttl
+                || matches!(e.session.try_lock(), Err(TryLockError::WouldBlock))
+        });
         let oldest = t
             .values()
             .map(|e| e.last_used_s())

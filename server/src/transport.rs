@@ -12,7 +12,15 @@
 //! larger batches: up to about a second each). A flood of heavy requests then waits for
 //! heavy workers and never for the light ones a stepping client needs. A full queue
 //! answers at once with `Unavailable`.
+//!
+//! Before a query is queued, the callback names its client (the query's attachment,
+//! [`ClientId`]) and takes one of that client's `max_in_flight_per_client` places
+//! ([`InFlight`]); a client with all its places taken gets `QuotaExceeded` at once, so that
+//! its flood cannot fill a queue that other clients need. A query whose key is not the
+//! server's own rpc key (a wildcard such as `**` or `excavator/v1/*/rpc`, which zenoh
+//! routes to every matching queryable) is answered `MalformedMessage` and not run.
 
+use crate::fair::{ClientId, InFlight, Permit};
 use crate::limits::Limits;
 use crate::server::Sessions;
 use excavator_baselines::BaselineConfig;
@@ -33,12 +41,34 @@ pub const LIGHT_BATCH_OPS: u64 = 64;
 /// Requests above this size go to the heavy queue whatever they are, bytes.
 pub const LIGHT_MAX_BYTES: usize = 64 << 10;
 
-/// Requests waiting in the light queue at most (each at most [`LIGHT_MAX_BYTES`]: 64 MiB);
-/// more are answered with `Unavailable`.
-pub const LIGHT_QUEUE: usize = 1024;
+/// A query on its way to a worker, holding its client's in-flight place until it is
+/// answered.
+type Queued = (zenoh::query::Query, ClientId, Permit);
 
-/// Requests waiting in the heavy queue at most (each at most 4 MiB: 256 MiB).
-pub const HEAVY_QUEUE: usize = 64;
+/// The client a query names in its attachment (the anonymous one without).
+pub fn client_of(query: &zenoh::query::Query) -> ClientId {
+    query
+        .attachment()
+        .map_or_else(ClientId::anonymous, |a| ClientId::from_bytes(&a.to_bytes()))
+}
+
+/// Answers a query at once with an error of `kind`, without running it.
+fn refuse(query: &zenoh::query::Query, key: &str, kind: ErrorKind, message: String) {
+    let id = query
+        .payload()
+        .and_then(|p| excavator_protocol::decode_header(&p.to_bytes()))
+        .map_or(0, |(_, id)| id);
+    let reply = encode(&Response {
+        version: PROTOCOL_VERSION,
+        id,
+        body: ResponseBody::Error(ErrorReply {
+            kind,
+            message: excavator_protocol::bounded_text(message),
+            expected_seq: None,
+        }),
+    });
+    let _ = query.reply(key, reply).wait();
+}
 
 /// Key of a server's queryable.
 pub fn rpc_key(server_id: &str) -> String {
@@ -191,6 +221,24 @@ pub async fn run_with_clock(
     clock: Clock,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), String> {
+    let sessions = Arc::new(Sessions::new(
+        cfg.server_id.clone(),
+        cfg.limits.clone(),
+        cfg.baseline.clone(),
+    ));
+    run_sessions(cfg, sessions, clock, shutdown).await
+}
+
+/// [`run_with_clock`] serving `sessions` (tests: a table with a test hook). Its limits are
+/// `sessions`' own; `cfg.limits` sets the queues and the per-client cap on requests in
+/// flight.
+#[doc(hidden)]
+pub async fn run_sessions(
+    cfg: ServeConfig,
+    sessions: Arc<Sessions>,
+    clock: Clock,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), String> {
     if !keys::valid_server_id(&cfg.server_id) {
         return Err(format!(
             "invalid server id `{}`: 1 to 64 ASCII letters, digits, `-`, `_` or `.`",
@@ -201,17 +249,16 @@ pub async fn run_with_clock(
         .await
         .map_err(|e| format!("zenoh open: {e}"))?;
     let key = rpc_key(&cfg.server_id);
-    let sessions = Arc::new(Sessions::new(
-        cfg.server_id.clone(),
-        cfg.limits.clone(),
-        cfg.baseline.clone(),
-    ));
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     let workers = cores.max(2);
     let mut handles = Vec::new();
-    let mut queues: Vec<SyncSender<zenoh::query::Query>> = Vec::new();
-    for (pool, capacity) in [("light", LIGHT_QUEUE), ("heavy", HEAVY_QUEUE)] {
-        let (tx, rx) = sync_channel::<zenoh::query::Query>(capacity);
+    let mut queues: Vec<SyncSender<Queued>> = Vec::new();
+    let in_flight = InFlight::new(cfg.limits.max_in_flight_per_client);
+    for (pool, capacity) in [
+        ("light", cfg.limits.light_queue),
+        ("heavy", cfg.limits.heavy_queue),
+    ] {
+        let (tx, rx) = sync_channel::<Queued>(capacity);
         queues.push(tx);
         let rx = Arc::new(Mutex::new(rx));
         for w in 0..workers {
@@ -233,27 +280,31 @@ pub async fn run_with_clock(
     let (light, heavy) = (queues[0].clone(), queues[1].clone());
     drop(queues);
     let busy_key = key.clone();
+    let max_in_flight = cfg.limits.max_in_flight_per_client;
     let queryable = session
         .declare_queryable(&key)
         .callback(move |query| {
+            if query.key_expr().as_str() != busy_key {
+                let msg = format!(
+                    "query key `{}` is not this server's rpc key: query `{busy_key}` itself, not a wildcard (the request was not run)",
+                    query.key_expr()
+                );
+                return refuse(&query, &busy_key, ErrorKind::MalformedMessage, msg);
+            }
+            let client = client_of(&query);
+            let Some(permit) = in_flight.try_acquire(&client) else {
+                let msg = format!("this client has its most requests in flight ({max_in_flight}, max_in_flight_per_client): wait for a reply before sending more");
+                return refuse(&query, &busy_key, ErrorKind::QuotaExceeded, msg);
+            };
             let heavy_req = query.payload().is_some_and(|p| is_heavy(&p.to_bytes()));
             let q = if heavy_req { &heavy } else { &light };
-            match q.try_send(query) {
+            match q.try_send((query, client, permit)) {
                 Ok(()) => {}
-                Err(TrySendError::Full(query)) | Err(TrySendError::Disconnected(query)) => {
-                    let id = query
-                        .payload()
-                        .and_then(|p| excavator_protocol::decode_header(&p.to_bytes()))
-                        .map_or(0, |(_, id)| id);
-                    let reply = encode(&Response {
-                        version: PROTOCOL_VERSION,
-                        id,
-                        body: ResponseBody::Error(ErrorReply {
-                            kind: ErrorKind::Unavailable,
-                            message: "server busy: request queue full, retry later".into(),
-                        }),
-                    });
-                    let _ = query.reply(&busy_key, reply).wait();
+                Err(TrySendError::Full((query, _, permit)))
+                | Err(TrySendError::Disconnected((query, _, permit))) => {
+                    drop(permit);
+                    let msg = "server busy: request queue full, retry later".to_string();
+                    refuse(&query, &busy_key, ErrorKind::Unavailable, msg);
                 }
             }
         })
@@ -317,21 +368,18 @@ fn lower_priority() {
 
 /// A worker: handles queued queries until the queue closes. A panic outside the handlers'
 /// own guard still gets an `Internal` reply and the worker goes on.
-fn serve_queue(
-    rx: &Mutex<Receiver<zenoh::query::Query>>,
-    sessions: &Sessions,
-    key: &str,
-    clock: &Clock,
-) {
+fn serve_queue(rx: &Mutex<Receiver<Queued>>, sessions: &Sessions, key: &str, clock: &Clock) {
     loop {
         let next = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
-        let Ok(query) = next else { break };
+        let Ok((query, client, permit)) = next else {
+            break;
+        };
         let payload = query
             .payload()
             .map(|p| p.to_bytes().into_owned())
             .unwrap_or_default();
         let reply = catch_unwind(AssertUnwindSafe(|| {
-            sessions.handle_bytes(&payload, clock.now_s())
+            sessions.handle_bytes_as(&client, &payload, clock.now_s())
         }))
         .unwrap_or_else(|_| {
             let id = excavator_protocol::decode_header(&payload).map_or(0, |(_, id)| id);
@@ -341,10 +389,12 @@ fn serve_queue(
                 body: ResponseBody::Error(ErrorReply {
                     kind: ErrorKind::Internal,
                     message: "internal error (reported in the server log)".into(),
+                    expected_seq: None,
                 }),
             })
         });
         let _ = query.reply(key, reply).wait();
+        drop(permit);
     }
 }
 
@@ -374,12 +424,14 @@ impl Client {
         })
     }
 
-    /// Sends raw bytes and returns the raw reply.
+    /// Sends raw bytes and returns the raw reply. The query's attachment names this client
+    /// by its zenoh session id (WIRE.md, "Clients").
     pub async fn request_bytes(&self, bytes: Vec<u8>) -> Result<Vec<u8>, String> {
         let replies = self
             .session
             .get(&self.key)
             .payload(bytes)
+            .attachment(self.session.zid().to_string())
             .timeout(self.timeout)
             .await
             .map_err(|e| format!("query: {e}"))?;

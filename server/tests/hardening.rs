@@ -450,8 +450,12 @@ fn replies_that_could_exceed_the_wire_limit_are_refused() {
     let r = decode_response(&bytes).unwrap();
     assert_eq!(error(&r).kind, ErrorKind::ReplyTooLarge);
     assert_eq!(s.seq_of(&id), Some(0), "nothing was done");
-    // With the default limits the largest batch fits (the bound is not reachable).
-    let s = server(Limits::default());
+    // With the default limits the largest batch fits (the bound is not reachable); one
+    // client may hold them all here.
+    let s = server(Limits {
+        max_sessions_per_client: Limits::default().max_sessions,
+        ..Limits::default()
+    });
     let ids: Vec<SessionId> = (0..Limits::default().max_batch)
         .map(|k| {
             create(

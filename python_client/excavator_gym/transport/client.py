@@ -38,11 +38,18 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import zenoh
 
-from ..errors import ProtocolError, RequestTimeout, SequenceMismatch, ServerError, ServerUnavailable, server_error
+from ..errors import ProtocolError, RequestTimeout, SequenceMismatch, ServerError, ServerUnavailable
 from . import wire
 from .config import ALIVE_KEYS, DEFAULT_ENDPOINT, DEFAULT_TIMEOUT_S, rpc_key, zenoh_config
-from .fast import decode_step, encode_step
+from .fast import decode_step, encode_step, error_of
 from .proxy import ProxySession
+
+
+def client_name(session) -> str | None:
+    """The name this client gives the server in each query's attachment: its zenoh session
+    id (``None`` for a proxy session, which attaches its own process's id)."""
+    zid = getattr(session, "zid", None)
+    return str(zid()) if zid is not None else None
 
 
 @dataclass(frozen=True)
@@ -202,8 +209,9 @@ class Server:
     # -- transport -----------------------------------------------------------------------
 
     def send(self, payload: bytes, timeout: float | None = None):
-        """Sends a query; returns the handle that :meth:`receive` reads."""
-        return self.conn.session.get(self.key, payload=payload, timeout=self.conn.timeout if timeout is None else timeout)
+        """Sends a query; returns the handle that :meth:`receive` reads. Its attachment names
+        this client by its zenoh session id (``protocol/WIRE.md``, "Clients")."""
+        return self.conn.session.get(self.key, payload=payload, timeout=self.conn.timeout if timeout is None else timeout, attachment=client_name(self.conn.session))
 
     def timeout_error(self, timeout: float | None = None) -> RequestTimeout:
         t = self.conn.timeout if timeout is None else timeout
@@ -261,7 +269,7 @@ class Server:
         resp = wire.decode_response(reply)
         body = resp["body"]
         if isinstance(body, dict) and "Error" in body:
-            raise server_error(body["Error"]["kind"], body["Error"]["message"])
+            raise error_of(body["Error"])
         if resp["id"] != rid:
             raise ProtocolError(f"reply id {resp['id']} does not answer request {rid}")
         return body

@@ -19,6 +19,14 @@ from typing import ClassVar, Sequence
 import numpy as np
 
 from ..errors import ProtocolError, ServerError, server_error
+
+
+def error_of(reply: dict) -> ServerError:
+    """The exception of an ``ErrorReply``; a ``SequenceMismatch`` carries the session's
+    sequence number (the reply's ``expected_seq``) as ``expected_seq`` (``None`` otherwise)."""
+    e = server_error(reply["kind"], reply["message"])
+    e.expected_seq = reply.get("expected_seq")
+    return e
 from . import wire
 from .wire import BATCH_OP, BATCH_RESULT, F64, FIXED_FORMAT, REQUEST_BODY, SID, STEP_REPLY, STR
 
@@ -164,8 +172,7 @@ def _header(buf: bytes, rid: int) -> tuple[int, int]:
     except struct.error:
         raise ProtocolError(f"reply of {len(buf)} bytes is too short") from None
     if variant == wire.RESPONSE_ERROR:
-        body = wire.decode_response(buf)["body"]["Error"]
-        raise server_error(body["kind"], body["message"])
+        raise error_of(wire.decode_response(buf)["body"]["Error"])
     if got != rid:
         raise ProtocolError(f"reply id {got} does not answer request {rid}")
     return variant, _HDR.size
@@ -334,7 +341,7 @@ def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 37) -> BatchReply:
                 rd.pos = pos
                 if tag == wire.BATCH_RESULT_ERR:
                     e = wire.decode_value(_ERROR_REPLY, rd)
-                    out.errors[k] = server_error(e["kind"], e["message"])
+                    out.errors[k] = error_of(e)
                     out.kind[k] = FAILED
                 else:
                     r = wire.decode_value(_RESET_REPLY, rd)

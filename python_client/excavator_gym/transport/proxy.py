@@ -84,7 +84,9 @@ class ProxySession:
     def __init__(self, endpoint, config):
         self._proc = subprocess.Popen([sys.executable, "-m", "excavator_gym.transport.proxy", json.dumps([endpoint, config])], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
 
-    def get(self, key: str, payload: bytes | None = None, timeout: float | None = None):
+    def get(self, key: str, payload: bytes | None = None, timeout: float | None = None, attachment=None):
+        # ``attachment`` (the client's name, WIRE.md "Clients") is the proxy process's own
+        # zenoh session id, which it attaches itself.
         _write(self._proc.stdin, ("get", key, payload, timeout))
         return _Pending(self)
 
@@ -108,7 +110,7 @@ def _serve(endpoint, config) -> None:
                 op, key, payload, timeout = _read(inp)
             except EOFError:
                 return
-            src = session.get(key, payload=payload, timeout=timeout) if op == "get" else session.liveliness().get(key, timeout=timeout)
+            src = session.get(key, payload=payload, timeout=timeout, attachment=str(session.zid())) if op == "get" else session.liveliness().get(key, timeout=timeout)
             replies = []
             for r in src:
                 if r.ok is not None:

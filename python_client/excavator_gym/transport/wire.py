@@ -17,7 +17,7 @@ from __future__ import annotations
 import struct
 from typing import Any
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 HEADER_BYTES = 12
 MAX_TEXT_BYTES = 1024
 MAX_MESSAGE_BYTES = 4 << 20
@@ -57,7 +57,7 @@ ERROR_KIND = enum(
     *[(n, None) for n in (
         "UnknownSession", "WrongActionLength", "NonFiniteAction", "ActionOutOfRange", "VersionMismatch",
         "ServerFull", "InvalidScenario", "MalformedMessage", "EpisodeOver", "BatchTooLarge",
-        "SequenceMismatch", "LimitExceeded", "ReplyTooLarge", "Internal", "Unavailable",
+        "SequenceMismatch", "LimitExceeded", "ReplyTooLarge", "Internal", "Unavailable", "QuotaExceeded",
     )]
 )
 BATCH_OP = enum(
@@ -83,7 +83,7 @@ TASK_INFO = struct_(
     ("scenario", STR), ("contact", BOOL), ("line_start_m", vec(F64)), ("line_end_m", vec(F64)),
     ("pins_m", vec(F64)), ("duration_s", F64),
 )
-ERROR_REPLY = struct_(("kind", ERROR_KIND), ("message", STR))
+ERROR_REPLY = struct_(("kind", ERROR_KIND), ("message", STR), ("expected_seq", opt(U64)))
 RESET_REPLY = struct_(("obs", vec(F64)), ("task", TASK_INFO))
 ADMISSION = struct_(("max_scenario_bytes", U64), ("max_name_bytes", U64), ("max_episode_s", F64), ("max_substeps", U64))
 FIELD = struct_(("name", STR), ("unit", STR), ("low", F64), ("high", F64))
@@ -91,8 +91,9 @@ SPEC = struct_(
     ("protocol_version", U32), ("server_id", STR), ("dt", F64), ("observation", vec(FIELD)),
     ("action", vec(FIELD)), ("residual", vec(FIELD)), ("max_sessions", U64), ("max_batch", U64),
     ("max_message_bytes", U64), ("session_ttl_s", F64), ("admission", ADMISSION),
+    ("light_queue", U64), ("heavy_queue", U64), ("max_sessions_per_client", U64), ("max_in_flight_per_client", U64),
 )
-SESSION_INFO = struct_(("scenario", STR), ("mode", ACTION_MODE), ("steps", U64), ("seq", U64), ("idle_s", F64))
+SESSION_INFO = struct_(("session", SID), ("scenario", STR), ("mode", ACTION_MODE), ("steps", U64), ("seq", U64), ("idle_s", F64))
 BATCH_RESULT = enum(
     ("Step", newtype(STEP_REPLY)),
     ("Reset", newtype(RESET_REPLY)),

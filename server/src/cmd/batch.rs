@@ -12,8 +12,8 @@ use std::sync::{Arc, Mutex};
 const PARALLEL_BATCH: usize = 32;
 
 impl Sessions {
-    /// One op on the session of `entry`.
-    fn run_op(&self, entry: &Entry, op: &BatchOp) -> BatchResult {
+    /// One op on the session of `entry`; a success renews the session's idle clock.
+    fn run_op(&self, entry: &Entry, op: &BatchOp, now_s: f64) -> BatchResult {
         let r = match op {
             BatchOp::Step { seq, action, .. } => self
                 .step_session(entry, *seq, action)
@@ -27,6 +27,9 @@ impl Sessions {
                 .reset_session(entry, *seq, *seed, scenario_json.as_deref())
                 .map(BatchResult::Reset),
         };
+        if r.is_ok() {
+            entry.touch(now_s);
+        }
         r.unwrap_or_else(BatchResult::Err)
     }
 
@@ -44,15 +47,12 @@ impl Sessions {
         if bound > MAX_MESSAGE_BYTES {
             return err(ErrorKind::ReplyTooLarge, format!("the reply to {} ops could take {bound} bytes, more than the {MAX_MESSAGE_BYTES}-byte limit: send fewer ops", ops.len()));
         }
-        let entries = self.table.get_many(
-            ops.iter().map(|op| match op {
-                BatchOp::Step { session, .. } | BatchOp::Reset { session, .. } => session,
-            }),
-            now_s,
-        );
+        let entries = self.table.get_many(ops.iter().map(|op| match op {
+            BatchOp::Step { session, .. } | BatchOp::Reset { session, .. } => session,
+        }));
         let work: Vec<(&BatchOp, Option<Arc<Entry>>)> = ops.iter().zip(entries).collect();
         let run = |(op, e): &(&BatchOp, Option<Arc<Entry>>)| match e {
-            Some(e) => self.run_op(e, op),
+            Some(e) => self.run_op(e, op, now_s),
             None => BatchResult::Err(unknown_session()),
         };
         let mut distinct: Vec<*const Entry> = work

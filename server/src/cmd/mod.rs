@@ -10,19 +10,25 @@ mod reset;
 mod spec;
 mod step;
 
+use crate::fair::ClientId;
 use crate::server::Sessions;
 use excavator_protocol::{RequestBody, ResponseBody};
 
 impl Sessions {
     /// Runs the handler of a request whose version was checked.
-    pub(crate) fn dispatch(&self, body: RequestBody, now_s: f64) -> ResponseBody {
+    pub(crate) fn dispatch(
+        &self,
+        client: &ClientId,
+        body: RequestBody,
+        now_s: f64,
+    ) -> ResponseBody {
         match body {
             RequestBody::Spec => self.on_spec(),
             RequestBody::CreateSession {
                 scenario_json,
                 mode,
                 seed,
-            } => self.on_create(&scenario_json, mode, seed, now_s),
+            } => self.on_create(client, &scenario_json, mode, seed, now_s),
             RequestBody::Reset {
                 session,
                 seq,
@@ -36,7 +42,7 @@ impl Sessions {
             } => self.on_step(session, seq, &action, now_s),
             RequestBody::Batch { ops } => self.on_batch(&ops, now_s),
             RequestBody::Close { session } => self.on_close(session),
-            RequestBody::ListSessions => self.on_list(now_s),
+            RequestBody::ListSessions => self.on_list(client, now_s),
         }
     }
 }

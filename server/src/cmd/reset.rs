@@ -35,9 +35,13 @@ impl Sessions {
     ) -> ResponseBody {
         let r = self
             .table
-            .get(&id, now_s)
+            .get(&id)
             .ok_or_else(unknown_session)
-            .and_then(|e| self.reset_session(&e, seq, seed, scenario_json));
+            .and_then(|e| {
+                let r = self.reset_session(&e, seq, seed, scenario_json)?;
+                e.touch(now_s);
+                Ok(r)
+            });
         match r {
             Ok(r) => ResponseBody::Reset(r),
             Err(e) => ResponseBody::Error(e),

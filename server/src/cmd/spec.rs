@@ -46,6 +46,10 @@ impl Sessions {
                 max_episode_s: a.max_episode_s,
                 max_substeps: a.max_substeps as u64,
             },
+            light_queue: self.limits.light_queue as u64,
+            heavy_queue: self.limits.heavy_queue as u64,
+            max_sessions_per_client: self.limits.max_sessions_per_client as u64,
+            max_in_flight_per_client: self.limits.max_in_flight_per_client as u64,
         })
     }
 }

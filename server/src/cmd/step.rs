@@ -25,9 +25,13 @@ impl Sessions {
     ) -> ResponseBody {
         let r = self
             .table
-            .get(&id, now_s)
+            .get(&id)
             .ok_or_else(unknown_session)
-            .and_then(|e| self.step_session(&e, seq, action));
+            .and_then(|e| {
+                let r = self.step_session(&e, seq, action)?;
+                e.touch(now_s);
+                Ok(r)
+            });
         match r {
             Ok(r) => ResponseBody::Step(r),
             Err(e) => ResponseBody::Error(e),

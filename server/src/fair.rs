@@ -1,0 +1,102 @@
+//! Fair shares between clients: who a request comes from ([`ClientId`]) and how many of a
+//! client's requests are in flight at once ([`InFlight`]).
+//!
+//! zenoh 1.10 tells a queryable nothing stable about its querier: `Query::source_info` is
+//! behind zenoh's `unstable` feature and is set by the querier itself, and the
+//! authenticated user of a link is not attached to the queries that cross it. A client
+//! therefore names itself in the query's attachment (WIRE.md, "Clients"; the reference
+//! clients send their zenoh session id). That name is as sound as zenoh's own session id,
+//! which every peer also picks itself: it separates well-behaved clients and keeps one
+//! client's flood from starving the others, while the server-wide limits (`max_sessions`,
+//! the queue sizes) still bound what a client that takes many names can hold.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+/// Longest client name, bytes (a longer attachment is cut to it).
+pub const MAX_CLIENT_ID_BYTES: usize = 64;
+
+/// Who sent a request: the name in the query's attachment, or [`ClientId::anonymous`]
+/// (every request without one, and the in-process API, share that one client's quotas).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Default)]
+pub struct ClientId(Vec<u8>);
+
+impl ClientId {
+    /// The client of requests that name none.
+    pub fn anonymous() -> Self {
+        Self(Vec::new())
+    }
+
+    /// The client named by `bytes` (at most [`MAX_CLIENT_ID_BYTES`] of them are kept).
+    pub fn from_bytes(bytes: &[u8]) -> Self {
+        Self(bytes[..bytes.len().min(MAX_CLIENT_ID_BYTES)].to_vec())
+    }
+}
+
+impl std::fmt::Display for ClientId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.is_empty() {
+            return write!(f, "anonymous");
+        }
+        match std::str::from_utf8(&self.0) {
+            Ok(s) if s.chars().all(|c| c.is_ascii_graphic()) => write!(f, "{s}"),
+            _ => self.0.iter().try_for_each(|b| write!(f, "{b:02x}")),
+        }
+    }
+}
+
+/// The requests in flight (queued or running) of each client, capped per client.
+#[derive(Debug)]
+pub struct InFlight {
+    max: usize,
+    counts: Arc<Mutex<HashMap<ClientId, usize>>>,
+}
+
+/// One request in flight; dropping it (after the reply is sent) frees its place.
+#[derive(Debug)]
+pub struct Permit {
+    client: ClientId,
+    counts: Arc<Mutex<HashMap<ClientId, usize>>>,
+}
+
+impl InFlight {
+    /// At most `max` requests in flight per client.
+    pub fn new(max: usize) -> Self {
+        Self {
+            max,
+            counts: Arc::default(),
+        }
+    }
+
+    /// A place for one more request of `client`, or `None` if it has `max` in flight.
+    pub fn try_acquire(&self, client: &ClientId) -> Option<Permit> {
+        let mut c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        let n = c.entry(client.clone()).or_insert(0);
+        if *n >= self.max {
+            return None;
+        }
+        *n += 1;
+        Some(Permit {
+            client: client.clone(),
+            counts: self.counts.clone(),
+        })
+    }
+
+    /// Requests of `client` in flight now.
+    pub fn of(&self, client: &ClientId) -> usize {
+        let c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        c.get(client).copied().unwrap_or(0)
+    }
+}
+
+impl Drop for Permit {
+    fn drop(&mut self) {
+        let mut c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(n) = c.get_mut(&self.client) {
+            *n -= 1;
+            if *n == 0 {
+                c.remove(&self.client);
+            }
+        }
+    }
+}

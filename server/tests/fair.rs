@@ -1,0 +1,278 @@
+//! Fair shares between clients (in process): per-client session quota, `ListSessions`
+//! shows a client its own sessions, a failing request renews no idle clock, the per-client
+//! cap on requests in flight, the structured `expected_seq` of `SequenceMismatch`, and the
+//! negative golden vectors' replies.
+
+use excavator_baselines::BaselineConfig;
+use excavator_protocol::*;
+use excavator_server::{ClientId, InFlight, Limits, Sessions};
+
+fn req(id: u64, body: RequestBody) -> Request {
+    Request {
+        version: PROTOCOL_VERSION,
+        id,
+        body,
+    }
+}
+
+fn server(limits: Limits) -> Sessions {
+    Sessions::new("test", limits, BaselineConfig::default())
+}
+
+fn client(name: &str) -> ClientId {
+    ClientId::from_bytes(name.as_bytes())
+}
+
+fn create_as(s: &Sessions, c: &ClientId, seed: u64, now: f64) -> ResponseBody {
+    s.handle_as(
+        c,
+        req(
+            1,
+            RequestBody::CreateSession {
+                scenario_json: String::new(),
+                mode: ActionMode::Direct,
+                seed,
+            },
+        ),
+        now,
+    )
+    .body
+}
+
+fn created(b: ResponseBody) -> SessionId {
+    match b {
+        ResponseBody::Created { session, .. } => session,
+        other => panic!("expected Created, got {other:?}"),
+    }
+}
+
+fn error(b: &ResponseBody) -> &ErrorReply {
+    match b {
+        ResponseBody::Error(e) => e,
+        other => panic!("expected an error, got {other:?}"),
+    }
+}
+
+fn list(s: &Sessions, c: &ClientId) -> Vec<SessionInfo> {
+    match s.handle_as(c, req(2, RequestBody::ListSessions), 0.0).body {
+        ResponseBody::Sessions(v) => v,
+        other => panic!("{other:?}"),
+    }
+}
+
+fn step(s: &Sessions, id: SessionId, seq: u64, action: Vec<f64>, now: f64) -> ResponseBody {
+    s.handle(
+        req(
+            3,
+            RequestBody::Step {
+                session: id,
+                seq,
+                action,
+            },
+        ),
+        now,
+    )
+    .body
+}
+
+#[test]
+fn a_client_at_its_session_quota_is_refused_and_another_is_not() {
+    let s = server(Limits {
+        max_sessions: 6,
+        max_sessions_per_client: 3,
+        ..Limits::default()
+    });
+    let (a, b) = (client("a"), client("b"));
+    let mine: Vec<SessionId> = (0..3).map(|k| created(create_as(&s, &a, k, 0.0))).collect();
+    let e = create_as(&s, &a, 9, 0.0);
+    assert_eq!(error(&e).kind, ErrorKind::QuotaExceeded, "{e:?}");
+    assert!(error(&e).message.contains("max_sessions_per_client"));
+    // Another client is not refused.
+    let theirs = created(create_as(&s, &b, 10, 0.0));
+    // Closing one of a's sessions frees a place in a's quota.
+    let closed = s.handle_as(&a, req(4, RequestBody::Close { session: mine[0] }), 0.0);
+    assert_eq!(closed.body, ResponseBody::Closed);
+    created(create_as(&s, &a, 11, 0.0));
+    // A full server says ServerFull, which comes before the client's quota.
+    created(create_as(&s, &b, 12, 0.0));
+    created(create_as(&s, &b, 13, 0.0));
+    assert_eq!(s.len(), 6);
+    assert_eq!(
+        error(&create_as(&s, &a, 14, 0.0)).kind,
+        ErrorKind::ServerFull
+    );
+    assert_eq!(
+        error(&create_as(&s, &b, 14, 0.0)).kind,
+        ErrorKind::ServerFull
+    );
+    assert!(list(&s, &b).iter().any(|i| i.session == theirs));
+}
+
+#[test]
+fn list_sessions_shows_a_client_its_own_sessions_with_their_ids() {
+    let s = server(Limits::default());
+    let (a, b) = (client("a"), client("b"));
+    let mut mine: Vec<SessionId> = (0..3).map(|k| created(create_as(&s, &a, k, 0.0))).collect();
+    let theirs = created(create_as(&s, &b, 7, 0.0));
+    let mut listed: Vec<SessionId> = list(&s, &a).iter().map(|i| i.session).collect();
+    mine.sort();
+    listed.sort();
+    assert_eq!(listed, mine);
+    let other: Vec<SessionId> = list(&s, &b).iter().map(|i| i.session).collect();
+    assert_eq!(other, vec![theirs]);
+    assert!(list(&s, &ClientId::anonymous()).is_empty());
+    assert!(list(&s, &client("c")).is_empty());
+}
+
+#[test]
+fn a_failing_request_does_not_renew_a_sessions_idle_clock() {
+    let s = server(Limits {
+        session_ttl_s: 10.0,
+        ..Limits::default()
+    });
+    let c = ClientId::anonymous();
+    let kept = created(create_as(&s, &c, 0, 0.0));
+    let lapsed = created(create_as(&s, &c, 1, 0.0));
+    // At t = 8: `kept` steps; `lapsed` gets a failing step, a failing reset and a failing
+    // batch (wrong seq, wrong length, bad action), each of which names it.
+    assert!(matches!(
+        step(&s, kept, 0, vec![0.0; 3], 8.0),
+        ResponseBody::Step(_)
+    ));
+    for (seq, action) in [(5, vec![0.0; 3]), (0, vec![0.0; 2]), (0, vec![2.0; 3])] {
+        let e = step(&s, lapsed, seq, action.clone(), 8.0);
+        assert!(matches!(e, ResponseBody::Error(_)), "{e:?}");
+        let b = s.handle(
+            req(
+                5,
+                RequestBody::Batch {
+                    ops: vec![
+                        BatchOp::Step {
+                            session: lapsed,
+                            seq,
+                            action,
+                        },
+                        BatchOp::Reset {
+                            session: lapsed,
+                            seq: 9,
+                            seed: None,
+                            scenario_json: None,
+                        },
+                    ],
+                },
+            ),
+            8.0,
+        );
+        match b.body {
+            ResponseBody::Batch(r) => {
+                assert!(r.iter().all(|x| matches!(x, BatchResult::Err(_))), "{r:?}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    // At t = 12, `lapsed` (last success at 0) is reclaimed; `kept` (at 8) is not.
+    assert_eq!(s.reclaim(12.0), 1);
+    assert_eq!(
+        error(&step(&s, lapsed, 0, vec![0.0; 3], 12.0)).kind,
+        ErrorKind::UnknownSession
+    );
+    assert!(matches!(
+        step(&s, kept, 1, vec![0.0; 3], 12.0),
+        ResponseBody::Step(_)
+    ));
+}
+
+#[test]
+fn sequence_mismatch_carries_the_sessions_seq_in_its_field() {
+    let s = server(Limits::default());
+    let id = created(create_as(&s, &ClientId::anonymous(), 0, 0.0));
+    // A fresh session: nothing to repeat, and no "seq 18446744073709551615" in the text.
+    for bad in [1, 5, u64::MAX - 1] {
+        let b = step(&s, id, bad, vec![0.0; 3], 0.0);
+        let e = error(&b);
+        assert_eq!(
+            (e.kind, e.expected_seq),
+            (ErrorKind::SequenceMismatch, Some(0))
+        );
+        assert!(!e.message.contains(&u64::MAX.to_string()), "{}", e.message);
+    }
+    // u64::MAX is not "one less" than 0 on a fresh session.
+    let e = step(&s, id, u64::MAX, vec![0.0; 3], 0.0);
+    assert_eq!(error(&e).expected_seq, Some(0));
+    for k in 0..3 {
+        assert!(matches!(
+            step(&s, id, k, vec![0.0; 3], 0.0),
+            ResponseBody::Step(_)
+        ));
+    }
+    let b = step(&s, id, 7, vec![0.0; 3], 0.0);
+    assert_eq!(error(&b).expected_seq, Some(3));
+    // A reset that repeats a step's number is a mismatch too, with the field set.
+    let r = s.handle(
+        req(
+            6,
+            RequestBody::Reset {
+                session: id,
+                seq: 2,
+                seed: None,
+                scenario_json: None,
+            },
+        ),
+        0.0,
+    );
+    let e = error(&r.body);
+    assert_eq!(
+        (e.kind, e.expected_seq),
+        (ErrorKind::SequenceMismatch, Some(3))
+    );
+    // Every other error kind leaves the field empty.
+    let b = step(&s, id, 3, vec![0.0; 2], 0.0);
+    assert_eq!(
+        (error(&b).kind, error(&b).expected_seq),
+        (ErrorKind::WrongActionLength, None)
+    );
+    let b = step(&s, [0; 16], 0, vec![0.0; 3], 0.0);
+    assert_eq!(error(&b).expected_seq, None);
+}
+
+#[test]
+fn one_client_with_128_requests_in_flight_holds_its_cap_and_the_other_is_let_in() {
+    let gate = InFlight::new(Limits::default().max_in_flight_per_client);
+    let (a, b) = (client("a"), client("b"));
+    let held: Vec<_> = (0..128).filter_map(|_| gate.try_acquire(&a)).collect();
+    assert_eq!(held.len(), 32, "a holds its cap, the other 96 are refused");
+    assert_eq!(gate.of(&a), 32);
+    let theirs = gate.try_acquire(&b).expect("b is let in beside a's flood");
+    assert_eq!(gate.of(&b), 1);
+    drop(held);
+    assert_eq!(gate.of(&a), 0, "a's places come back with its replies");
+    assert!(gate.try_acquire(&a).is_some());
+    drop(theirs);
+    assert_eq!(gate.of(&b), 0);
+}
+
+#[test]
+fn the_negative_golden_vectors_get_their_documented_replies() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocol/golden/malformed.json");
+    let file: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    assert!(file.len() >= 10);
+    let s = server(Limits::default());
+    for v in &file {
+        let hex = v["hex"].as_str().unwrap();
+        let bytes: Vec<u8> = (0..hex.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+            .collect();
+        let r = decode_response(&s.handle_bytes(&bytes, 0.0)).unwrap();
+        let name = v["name"].as_str().unwrap();
+        assert_eq!(r.id, v["reply_id"].as_u64().unwrap(), "{name}");
+        assert_eq!(
+            format!("{:?}", error(&r.body).kind),
+            v["reply_kind"].as_str().unwrap(),
+            "{name}"
+        );
+    }
+    assert!(s.is_empty());
+}
