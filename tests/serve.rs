@@ -798,6 +798,8 @@ async fn hostile_beside_a_good_client(timed: bool) {
         "hostile",
         Limits {
             max_sessions: 1100,
+            // The hostile client holds 1024 sessions here: the heaviest batch there is.
+            max_sessions_per_client: 1100,
             ..Limits::default()
         },
     )
@@ -1417,5 +1419,72 @@ async fn a_client_holding_its_quota_and_128_requests_in_flight_never_gets_anothe
     assert_eq!(live_sessions(&mut a).await, 4);
     a.close().await.unwrap();
     b.close().await.unwrap();
+    srv.stop().await;
+}
+
+/// A query on a wildcard key (`**`, `excavator/v1/*/rpc`) reaches the queryable, as zenoh
+/// routes it, but is not run: the reply is `MalformedMessage` with the request's id, and
+/// no session was created.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wildcard_query_is_refused_and_not_run() {
+    let _serial = SERIAL.lock().await;
+    let srv = start("wild", Limits::default()).await;
+    // Wait until the server answers on its own key.
+    drop(srv.client("wild").await);
+    let net = NetConfig {
+        connect: vec![srv.endpoint.clone()],
+        ..Default::default()
+    };
+    let z = zenoh::open(net.zenoh_config().unwrap()).await.unwrap();
+    let ask = |key: &'static str, id: u64, body: RequestBody| {
+        let z = z.clone();
+        async move {
+            let bytes = encode(&Request {
+                version: PROTOCOL_VERSION,
+                id,
+                body,
+            });
+            let replies = z
+                .get(key)
+                .payload(bytes)
+                .timeout(Duration::from_secs(5))
+                .await
+                .unwrap();
+            let mut out = Vec::new();
+            while let Ok(r) = replies.recv_async().await {
+                out.push(decode_response(&r.result().unwrap().payload().to_bytes()).unwrap());
+            }
+            out
+        }
+    };
+    let create = RequestBody::CreateSession {
+        scenario_json: String::new(),
+        mode: ActionMode::Direct,
+        seed: 0,
+    };
+    for (k, key) in [
+        "**",
+        "excavator/**",
+        "excavator/v1/*/rpc",
+        "excavator/v1/wild/*",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let replies = ask(key, 40 + k as u64, create.clone()).await;
+        assert_eq!(replies.len(), 1, "{key}: {replies:?}");
+        assert_eq!(
+            (replies[0].id, error_kind(&replies[0])),
+            (40 + k as u64, ErrorKind::MalformedMessage),
+            "{key}"
+        );
+    }
+    // Nothing was created: the anonymous client (no attachment) has no session.
+    let listed = ask("excavator/v1/wild/rpc", 50, RequestBody::ListSessions).await;
+    assert!(
+        matches!(&listed[..], [Response { body: ResponseBody::Sessions(v), .. }] if v.is_empty()),
+        "{listed:?}"
+    );
+    z.close().await.unwrap();
     srv.stop().await;
 }
