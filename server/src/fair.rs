@@ -1,5 +1,6 @@
-//! Fair shares between clients: who a request comes from ([`ClientId`]) and how many of a
-//! client's requests are in flight at once ([`InFlight`]).
+//! Fair shares between clients: who a request comes from ([`ClientId`]), how many of a
+//! client's requests are in flight at once ([`InFlight`]), and the queues that serve the
+//! waiting requests round-robin between clients ([`FairQueue`]).
 //!
 //! zenoh 1.10 tells a queryable nothing stable about its querier: `Query::source_info` is
 //! behind zenoh's `unstable` feature and is set by the querier itself, and the
@@ -10,8 +11,8 @@
 //! client's flood from starving the others, while the server-wide limits (`max_sessions`,
 //! the queue sizes) still bound what a client that takes many names can hold.
 
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex};
 
 /// Longest client name, bytes (a longer attachment is cut to it).
 pub const MAX_CLIENT_ID_BYTES: usize = 64;
@@ -98,5 +99,104 @@ impl Drop for Permit {
                 c.remove(&self.client);
             }
         }
+    }
+}
+
+struct QueueState<T> {
+    /// Each client's waiting requests, oldest first.
+    waiting: HashMap<ClientId, VecDeque<T>>,
+    /// The clients with waiting requests, in the order they are served next.
+    turn: VecDeque<ClientId>,
+    len: usize,
+    closed: bool,
+}
+
+/// A bounded queue served round-robin between clients: [`FairQueue::pop`] takes the
+/// oldest request of the client whose turn it is, then that client goes to the back of
+/// the line. A request of a client therefore waits for at most one request of each other
+/// client with requests waiting (and for the ones already running), however many those
+/// have queued.
+pub struct FairQueue<T> {
+    state: Mutex<QueueState<T>>,
+    ready: Condvar,
+    capacity: usize,
+}
+
+impl<T> FairQueue<T> {
+    /// An empty queue of at most `capacity` waiting requests.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            state: Mutex::new(QueueState {
+                waiting: HashMap::new(),
+                turn: VecDeque::new(),
+                len: 0,
+                closed: false,
+            }),
+            ready: Condvar::new(),
+            capacity,
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueState<T>> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Queues `item` of `client`; gives it back if the queue is full or closed.
+    pub fn push(&self, client: &ClientId, item: T) -> Result<(), T> {
+        let mut s = self.lock();
+        if s.closed || s.len >= self.capacity {
+            return Err(item);
+        }
+        let q = s.waiting.entry(client.clone()).or_default();
+        q.push_back(item);
+        if q.len() == 1 {
+            s.turn.push_back(client.clone());
+        }
+        s.len += 1;
+        drop(s);
+        self.ready.notify_one();
+        Ok(())
+    }
+
+    /// The next request, round-robin between clients; waits for one. `None` once the queue
+    /// is closed and empty.
+    pub fn pop(&self) -> Option<T> {
+        let mut s = self.lock();
+        loop {
+            if let Some(client) = s.turn.pop_front() {
+                let q = s
+                    .waiting
+                    .get_mut(&client)
+                    .expect("a client in turn has requests");
+                let item = q.pop_front().expect("non-empty");
+                if q.is_empty() {
+                    s.waiting.remove(&client);
+                } else {
+                    s.turn.push_back(client);
+                }
+                s.len -= 1;
+                return Some(item);
+            }
+            if s.closed {
+                return None;
+            }
+            s = self.ready.wait(s).unwrap_or_else(|p| p.into_inner());
+        }
+    }
+
+    /// Refuses new requests; [`FairQueue::pop`] still hands out the waiting ones.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.ready.notify_all();
+    }
+
+    /// Requests waiting now.
+    pub fn len(&self) -> usize {
+        self.lock().len
+    }
+
+    /// Whether no request waits.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }

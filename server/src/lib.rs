@@ -33,7 +33,7 @@ mod table;
 pub mod transport;
 
 pub use admission::{AdmissionLimits, CONTROL_PERIOD_S};
-pub use fair::{ClientId, InFlight};
+pub use fair::{ClientId, FairQueue, InFlight};
 pub use limits::Limits;
 pub use scenario::parse_scenario;
 pub use server::Sessions;

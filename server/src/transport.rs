@@ -11,7 +11,9 @@
 //! [`LIGHT_BATCH_OPS`] ops: microseconds to milliseconds each) and `heavy` (create, reset,
 //! larger batches: up to about a second each). A flood of heavy requests then waits for
 //! heavy workers and never for the light ones a stepping client needs. A full queue
-//! answers at once with `Unavailable`.
+//! answers at once with `Unavailable`. Each queue is served round-robin between clients
+//! ([`FairQueue`]): a client's request waits for at most one request of each other
+//! client, however many those have queued.
 //!
 //! Before a query is queued, the callback names its client (the query's attachment,
 //! [`ClientId`]) and takes one of that client's `max_in_flight_per_client` places
@@ -20,7 +22,7 @@
 //! server's own rpc key (a wildcard such as `**` or `excavator/v1/*/rpc`, which zenoh
 //! routes to every matching queryable) is answered `MalformedMessage` and not run.
 
-use crate::fair::{ClientId, InFlight, Permit};
+use crate::fair::{ClientId, FairQueue, InFlight, Permit};
 use crate::limits::Limits;
 use crate::server::Sessions;
 use excavator_baselines::BaselineConfig;
@@ -30,8 +32,7 @@ use excavator_protocol::{
 };
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -252,15 +253,14 @@ pub async fn run_sessions(
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     let workers = cores.max(2);
     let mut handles = Vec::new();
-    let mut queues: Vec<SyncSender<Queued>> = Vec::new();
+    let mut queues: Vec<Arc<FairQueue<Queued>>> = Vec::new();
     let in_flight = InFlight::new(cfg.limits.max_in_flight_per_client);
     for (pool, capacity) in [
         ("light", cfg.limits.light_queue),
         ("heavy", cfg.limits.heavy_queue),
     ] {
-        let (tx, rx) = sync_channel::<Queued>(capacity);
-        queues.push(tx);
-        let rx = Arc::new(Mutex::new(rx));
+        let rx = Arc::new(FairQueue::new(capacity));
+        queues.push(rx.clone());
         for w in 0..workers {
             let (rx, sessions, key, clock) =
                 (rx.clone(), sessions.clone(), key.clone(), clock.clone());
@@ -278,7 +278,8 @@ pub async fn run_sessions(
         }
     }
     let (light, heavy) = (queues[0].clone(), queues[1].clone());
-    drop(queues);
+    // The workers stop when their queue is closed: on every way out of this function.
+    let _close = CloseOnDrop(queues.clone());
     let busy_key = key.clone();
     let max_in_flight = cfg.limits.max_in_flight_per_client;
     let queryable = session
@@ -298,10 +299,9 @@ pub async fn run_sessions(
             };
             let heavy_req = query.payload().is_some_and(|p| is_heavy(&p.to_bytes()));
             let q = if heavy_req { &heavy } else { &light };
-            match q.try_send((query, client, permit)) {
+            match q.push(&client.clone(), (query, client, permit)) {
                 Ok(()) => {}
-                Err(TrySendError::Full((query, _, permit)))
-                | Err(TrySendError::Disconnected((query, _, permit))) => {
+                Err((query, _, permit)) => {
                     drop(permit);
                     let msg = "server busy: request queue full, retry later".to_string();
                     refuse(&query, &busy_key, ErrorKind::Unavailable, msg);
@@ -334,12 +334,13 @@ pub async fn run_sessions(
         }
     }
     tracing::info!(server_id = %cfg.server_id, "shutting down");
-    // Undeclaring drops the callback and with it the senders: the workers finish the
+    // Undeclaring stops new queries; closing the queues lets the workers finish the
     // queued requests and stop.
-    queryable
-        .undeclare()
-        .await
-        .map_err(|e| format!("undeclare: {e}"))?;
+    let undeclared = queryable.undeclare().await;
+    for q in &queues {
+        q.close();
+    }
+    undeclared.map_err(|e| format!("undeclare: {e}"))?;
     for h in handles {
         let _ = h.join();
     }
@@ -348,6 +349,17 @@ pub async fn run_sessions(
         .await
         .map_err(|e| format!("zenoh close: {e}"))?;
     Ok(())
+}
+
+/// Closes the queues when dropped (so the workers stop whatever way `run_sessions` ends).
+struct CloseOnDrop(Vec<Arc<FairQueue<Queued>>>);
+
+impl Drop for CloseOnDrop {
+    fn drop(&mut self) {
+        for q in &self.0 {
+            q.close();
+        }
+    }
 }
 
 /// Heavy workers (and the threads a parallel batch starts from them, which inherit it) run
@@ -368,12 +380,8 @@ fn lower_priority() {
 
 /// A worker: handles queued queries until the queue closes. A panic outside the handlers'
 /// own guard still gets an `Internal` reply and the worker goes on.
-fn serve_queue(rx: &Mutex<Receiver<Queued>>, sessions: &Sessions, key: &str, clock: &Clock) {
-    loop {
-        let next = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
-        let Ok((query, client, permit)) = next else {
-            break;
-        };
+fn serve_queue(rx: &FairQueue<Queued>, sessions: &Sessions, key: &str, clock: &Clock) {
+    while let Some((query, client, permit)) = rx.pop() {
         let payload = query
             .payload()
             .map(|p| p.to_bytes().into_owned())

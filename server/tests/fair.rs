@@ -5,7 +5,7 @@
 
 use excavator_baselines::BaselineConfig;
 use excavator_protocol::*;
-use excavator_server::{ClientId, InFlight, Limits, Sessions};
+use excavator_server::{ClientId, FairQueue, InFlight, Limits, Sessions};
 
 fn req(id: u64, body: RequestBody) -> Request {
     Request {
@@ -275,4 +275,41 @@ fn the_negative_golden_vectors_get_their_documented_replies() {
         );
     }
     assert!(s.is_empty());
+}
+
+#[test]
+fn the_queues_serve_clients_round_robin() {
+    let q = FairQueue::new(8);
+    let (a, b, c) = (client("a"), client("b"), client("c"));
+    for k in 0..5 {
+        q.push(&a, ("a", k)).unwrap();
+    }
+    q.push(&b, ("b", 0)).unwrap();
+    q.push(&c, ("c", 0)).unwrap();
+    q.push(&b, ("b", 1)).unwrap();
+    // Full: the ninth is given back.
+    assert_eq!(q.push(&c, ("c", 1)), Err(("c", 1)));
+    assert_eq!(q.len(), 8);
+    let order: Vec<(&str, i32)> = (0..8).map(|_| q.pop().unwrap()).collect();
+    // B's first request waits for one of A's, not for A's five.
+    assert_eq!(
+        order,
+        vec![
+            ("a", 0),
+            ("b", 0),
+            ("c", 0),
+            ("a", 1),
+            ("b", 1),
+            ("a", 2),
+            ("a", 3),
+            ("a", 4)
+        ]
+    );
+    assert!(q.is_empty());
+    // Closed: the waiting ones are still handed out, new ones are refused, then `None`.
+    q.push(&a, ("a", 9)).unwrap();
+    q.close();
+    assert_eq!(q.push(&b, ("b", 9)), Err(("b", 9)));
+    assert_eq!(q.pop(), Some(("a", 9)));
+    assert_eq!(q.pop(), None);
 }
