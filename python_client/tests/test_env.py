@@ -214,15 +214,20 @@ def test_render_draws_the_arm_the_line_and_the_soil(server):
 
 
 def test_close_is_idempotent_and_closes_the_server_session(server):
-    conn = Connection(server.endpoint)
-    s = conn.server(server.server_id)
-    before = len(s.list_sessions())
     env = make(server)
     env.reset(seed=0)
-    assert len(s.list_sessions()) == before + 1
+    # ListSessions shows a client its own sessions (protocol 3): the env's one, by its id.
+    inner = env.unwrapped
+    assert [bytes(x["session"]) for x in inner.server.list_sessions()] == [inner._session]
+    sid = inner._session
     env.close()
     env.close()
-    assert len(s.list_sessions()) == before
+    # Closed on the server: another client naming it gets UnknownSession.
+    conn = Connection(server.endpoint)
+    s = conn.server(server.server_id)
+    with pytest.raises(E.UnknownSession):
+        s.request({"Close": {"session": list(sid)}})
+    assert s.list_sessions() == [], "another client sees none of the env's sessions"
     conn.close()
 
 

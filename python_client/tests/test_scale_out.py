@@ -109,11 +109,12 @@ def test_a_partial_create_failure_leaks_no_session():
         venv = ExcavatorVectorEnv(5, endpoint=srv.endpoint, server_id=srv.server_id, mode="direct")
         with pytest.raises(E.ServerFull):
             venv.reset(seed=0)
-        conn = Connection(srv.endpoint)
-        try:
-            assert conn.server(srv.server_id).list_sessions() == [], "the creates that succeeded were closed"
-        finally:
-            conn.close()
         venv.close()
+        # The creates that succeeded were closed: the server has room for 3 again.
+        full = ExcavatorVectorEnv(3, endpoint=srv.endpoint, server_id=srv.server_id, mode="direct")
+        try:
+            full.reset(seed=0)
+        finally:
+            full.close()
     finally:
         srv.stop()

@@ -107,9 +107,11 @@ def test_spreads_sessions_over_two_servers():
         obs, _ = venv.reset(seed=0)
         for _ in range(20):
             obs, *_ = venv.step(np.zeros((6, 3), np.float32))
-        conn = Connection([a.endpoint, b.endpoint])
-        counts = [len(conn.server(s.server_id).list_sessions()) for s in (a, b)]
+        # ListSessions shows the vector env (one client) its own sessions on each server.
+        by_id = {s.server_id: s for s in venv.servers}
+        counts = [len(by_id[s.server_id].list_sessions()) for s in (a, b)]
         assert counts == [3, 3]
+        sessions = [(by_id[s.server_id], bytes(x["session"])) for s in (a, b) for x in by_id[s.server_id].list_sessions()]
         # Each sub-environment equals a single env on whichever server holds it.
         single = ExcavatorEnv(endpoint=a.endpoint, server_id=a.server_id, mode="residual")
         o, _ = single.reset(seed=5)
@@ -118,7 +120,11 @@ def test_spreads_sessions_over_two_servers():
         assert np.array_equal(obs[5], o)
         single.close()
         venv.close()
-        assert [len(conn.server(s.server_id).list_sessions()) for s in (a, b)] == [0, 0]
+        # Every one of them was closed: another client naming it gets UnknownSession.
+        conn = Connection([a.endpoint, b.endpoint])
+        for server, sid in sessions:
+            with pytest.raises(E.UnknownSession):
+                conn.server(server.server_id).request({"Close": {"session": list(sid)}})
         conn.close()
     finally:
         a.stop()
@@ -141,9 +147,9 @@ def test_a_reset_recovers_after_a_server_restart(fresh_server):
         assert np.array_equal(obs, twin.reset(seed=0)[0])
         a = np.full((3, 3), 0.1, np.float32)
         assert np.array_equal(venv.step(a)[0], twin.step(a)[0])
-        conn = Connection(restarted.endpoint)
-        assert len(conn.server(restarted.server_id).list_sessions()) == 6  # the old ones are gone
-        conn.close()
+        # The restarted server holds the 3 new sessions of each client, none of the old.
+        assert len(venv.servers[0].list_sessions()) == 3
+        assert len(twin.servers[0].list_sessions()) == 3
         twin.close()
         venv.close()
     finally:
