@@ -139,7 +139,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         });
         // The excavator server.
         let srv_ep = format!("tcp/127.0.0.1:{}", free_port()?);
-        let cfg = ServeConfig { server_id: "bench".into(), net: NetConfig { listen: vec![srv_ep.clone()], ..Default::default() }, limits: Limits { max_sessions: 1100, max_sessions_per_client: 1100, ..Limits::default() }, baseline: Default::default() };
+        let cfg = ServeConfig { server_id: "bench".into(), net: NetConfig { listen: vec![srv_ep.clone()], ..Default::default() }, limits: Limits { max_sessions: 1200, max_sessions_per_client: 1100, ..Limits::default() }, baseline: Default::default() };
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
         let server = tokio::spawn(run(cfg, async move {
             let _ = rx.await;
@@ -302,6 +302,62 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         stop.store(true, std::sync::atomic::Ordering::SeqCst);
         let batches = load.await.map_err(|e| e.to_string())??;
         let loaded_p99 = p99(&mut loaded);
+        // Fair shares (issue 20): another client keeps 128 resets in flight (one per
+        // session, each sent again as soon as it is answered; the server holds at most
+        // `max_in_flight_per_client` of them, the rest come back `QuotaExceeded` at once).
+        // The stepping client's step p99 beside it, and how many of its resets are refused.
+        let flooder = std::sync::Arc::new(Client::connect(&client_net, "bench", Duration::from_secs(30)).await?);
+        let mut flood_ids = Vec::new();
+        for k in 0..128u64 {
+            let body = RequestBody::CreateSession { scenario_json: String::new(), mode: ActionMode::Residual, seed: k };
+            let bytes = excavator_protocol::encode(&excavator_protocol::Request { version: excavator_protocol::PROTOCOL_VERSION, id: k, body });
+            match excavator_protocol::decode_response(&flooder.request_bytes(bytes).await?).map_err(|e| e.to_string())?.body {
+                ResponseBody::Created { session, .. } => flood_ids.push(session),
+                other => return Err(format!("{other:?}")),
+            }
+        }
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let mut flood = tokio::task::JoinSet::new();
+        for session in flood_ids {
+            let (flooder, stop) = (flooder.clone(), stop.clone());
+            flood.spawn(async move {
+                let (mut seq, mut refused, mut applied) = (0u64, 0usize, 0usize);
+                while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                    let body = RequestBody::Reset { session, seq, seed: None, scenario_json: None };
+                    let bytes = excavator_protocol::encode(&excavator_protocol::Request { version: excavator_protocol::PROTOCOL_VERSION, id: seq, body });
+                    let Ok(reply) = flooder.request_bytes(bytes).await else { continue };
+                    match excavator_protocol::decode_response(&reply).map(|r| r.body) {
+                        Ok(ResponseBody::Reset(_)) => {
+                            seq += 1;
+                            applied += 1;
+                        }
+                        _ => {
+                            refused += 1;
+                            // A refused one is sent again after a pause, as a client would.
+                            tokio::time::sleep(Duration::from_millis(10)).await;
+                        }
+                    }
+                }
+                (applied, refused)
+            });
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let (mut flooded, mut good_resets_refused) = (Vec::new(), 0usize);
+        for _ in 0..20 {
+            flooded.extend(timed_steps(&mut client, session, &mut seq, (queries / 20).max(1)).await?);
+            match client.request(RequestBody::Reset { session, seq, seed: None, scenario_json: None }).await?.body {
+                ResponseBody::Reset(_) => seq += 1,
+                _ => good_resets_refused += 1,
+            }
+        }
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        let (mut flood_applied, mut flood_refused) = (0usize, 0usize);
+        while let Some(r) = flood.join_next().await {
+            let (a, f) = r.map_err(|e| e.to_string())?;
+            flood_applied += a;
+            flood_refused += f;
+        }
+        let flooded_p99 = p99(&mut flooded);
         client.close().await?;
         let _ = tx.send(());
         server.await.map_err(|e| e.to_string())??;
@@ -311,11 +367,12 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
                 .map(|(n, r, sps, rtt, bare, bytes)| format!("{{\"sessions\":{n},\"requests\":{r},\"env_steps_per_second\":{sps},\"request_rtt_s\":{rtt},\"bare_rtt_same_bytes_s\":{bare},\"reply_bytes\":{bytes}}}"))
                 .collect();
             println!(
-                "{{\"bench\":\"serve\",\"bare_rtt_median_s\":{bare_med},\"step_rtt_median_s\":{step_med},\"ratio\":{},\"queries\":{},\"batches\":[{}],\"step_p99_idle_s\":{idle_p99},\"step_p99_beside_1024_batches_s\":{loaded_p99},\"p99_ratio\":{},\"load_batches\":{batches}}}",
+                "{{\"bench\":\"serve\",\"bare_rtt_median_s\":{bare_med},\"step_rtt_median_s\":{step_med},\"ratio\":{},\"queries\":{},\"batches\":[{}],\"step_p99_idle_s\":{idle_p99},\"step_p99_beside_1024_batches_s\":{loaded_p99},\"p99_ratio\":{},\"load_batches\":{batches},\"step_p99_beside_128_in_flight_s\":{flooded_p99},\"p99_ratio_beside_128_in_flight\":{},\"good_resets_refused\":{good_resets_refused},\"flood_resets_applied\":{flood_applied},\"flood_requests_refused\":{flood_refused}}}",
                 step_med / bare_med,
                 step_rtts.len(),
                 rows.join(","),
-                loaded_p99 / idle_p99
+                loaded_p99 / idle_p99,
+                flooded_p99 / idle_p99
             );
         } else {
             println!("serve benchmark (loopback, multicast off, {} queries each, medians)", step_rtts.len());
@@ -327,6 +384,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
             }
             println!("  step p99 idle          {:8.1} us", idle_p99 * 1e6);
             println!("  step p99 beside 1024-session batches {:8.1} us   ({:.2}x idle; {batches} batches ran meanwhile)", loaded_p99 * 1e6, loaded_p99 / idle_p99);
+            println!("  step p99 beside a client with 128 resets in flight {:8.1} us   ({:.2}x idle); its resets: {flood_applied} applied, {flood_refused} refused; the stepping client's 20 resets: {good_resets_refused} refused", flooded_p99 * 1e6, flooded_p99 / idle_p99);
         }
         Ok(())
     })
