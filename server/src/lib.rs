@@ -15,7 +15,9 @@
 //!   [`Sessions::handle_bytes`], and its [`Clock`].
 //!
 //! Tests: `server/tests/sessions.rs` (handlers), `server/tests/hardening.rs` (admission,
-//! exactly-once, panics, concurrency, fuzz), `server/tests/scenarios.rs` (the golden
+//! exactly-once, panics, concurrency, fuzz), `server/tests/fair.rs` (per-client quotas,
+//! own-session lists, no TTL renewal by failures, round-robin queues, `expected_seq`, the
+//! negative golden vectors), `server/tests/scenarios.rs` (the golden
 //! scenarios) and the root package's `tests/serve.rs` (over zenoh: bit-identical episodes,
 //! hostile bytes, load, router, authentication).
 #![warn(missing_docs)]
