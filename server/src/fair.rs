@@ -200,3 +200,68 @@ impl<T> FairQueue<T> {
         self.len() == 0
     }
 }
+
+impl<T> FairQueue<T> {
+    /// The next waiting request of any client but `client`, round-robin, without waiting
+    /// (a worker running a long batch of `client` serves one between two of its slices).
+    pub fn pop_other(&self, client: &ClientId) -> Option<T> {
+        let mut s = self.lock();
+        let at = s.turn.iter().position(|c| c != client)?;
+        let other = s.turn.remove(at).expect("in range");
+        let q = s
+            .waiting
+            .get_mut(&other)
+            .expect("a client in turn has requests");
+        let item = q.pop_front().expect("non-empty");
+        if q.is_empty() {
+            s.waiting.remove(&other);
+        } else {
+            s.turn.push_back(other);
+        }
+        s.len -= 1;
+        Some(item)
+    }
+}
+
+/// A batch longer than this runs in slices of this many ops; between two slices the
+/// worker may serve one waiting request of another client ([`with_between_slices`]).
+pub const BATCH_SLICE: usize = 64;
+
+thread_local! {
+    static BETWEEN_SLICES: std::cell::RefCell<Option<std::rc::Rc<dyn Fn()>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` with `hook` called between two slices of every batch that `f` runs on this
+/// thread (the transport's heavy workers: `hook` serves one request of another client).
+/// A request that the hook runs gets no hook of its own (no nesting).
+pub fn with_between_slices<R>(hook: std::rc::Rc<dyn Fn()>, f: impl FnOnce() -> R) -> R {
+    let old = BETWEEN_SLICES.with(|h| h.replace(Some(hook)));
+    struct Restore(Option<std::rc::Rc<dyn Fn()>>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            let old = self.0.take();
+            BETWEEN_SLICES.with(|h| *h.borrow_mut() = old);
+        }
+    }
+    let _restore = Restore(old);
+    f()
+}
+
+/// Called by a batch between two of its slices: runs this thread's hook, if any, with the
+/// hook removed meanwhile (so the request it serves does not serve others in turn).
+pub(crate) fn between_slices() {
+    let hook = BETWEEN_SLICES.with(|h| h.borrow_mut().take());
+    if let Some(h) = hook {
+        struct Restore(Option<std::rc::Rc<dyn Fn()>>);
+        impl Drop for Restore {
+            fn drop(&mut self) {
+                let h = self.0.take();
+                BETWEEN_SLICES.with(|slot| *slot.borrow_mut() = h);
+            }
+        }
+        let r = Restore(Some(h.clone()));
+        h();
+        drop(r);
+    }
+}

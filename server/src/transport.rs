@@ -22,7 +22,7 @@
 //! server's own rpc key (a wildcard such as `**` or `excavator/v1/*/rpc`, which zenoh
 //! routes to every matching queryable) is answered `MalformedMessage` and not run.
 
-use crate::fair::{ClientId, FairQueue, InFlight, Permit};
+use crate::fair::{with_between_slices, ClientId, FairQueue, InFlight, Permit};
 use crate::limits::Limits;
 use crate::server::Sessions;
 use excavator_baselines::BaselineConfig;
@@ -380,30 +380,52 @@ fn lower_priority() {
 
 /// A worker: handles queued queries until the queue closes. A panic outside the handlers'
 /// own guard still gets an `Internal` reply and the worker goes on.
-fn serve_queue(rx: &FairQueue<Queued>, sessions: &Sessions, key: &str, clock: &Clock) {
+fn serve_queue(rx: &Arc<FairQueue<Queued>>, sessions: &Arc<Sessions>, key: &str, clock: &Clock) {
     while let Some((query, client, permit)) = rx.pop() {
-        let payload = query
-            .payload()
-            .map(|p| p.to_bytes().into_owned())
-            .unwrap_or_default();
-        let reply = catch_unwind(AssertUnwindSafe(|| {
-            sessions.handle_bytes_as(&client, &payload, clock.now_s())
-        }))
-        .unwrap_or_else(|_| {
-            let id = excavator_protocol::decode_header(&payload).map_or(0, |(_, id)| id);
-            encode(&Response {
-                version: PROTOCOL_VERSION,
-                id,
-                body: ResponseBody::Error(ErrorReply {
-                    kind: ErrorKind::Internal,
-                    message: "internal error (reported in the server log)".into(),
-                    expected_seq: None,
-                }),
-            })
+        // Between two slices of a long batch of this client's, one waiting request of
+        // another client is served (round-robin), so that it waits one slice, not the
+        // whole batch.
+        let (q, s, k, c, me) = (
+            rx.clone(),
+            sessions.clone(),
+            key.to_string(),
+            clock.clone(),
+            client.clone(),
+        );
+        let hook: std::rc::Rc<dyn Fn()> = std::rc::Rc::new(move || {
+            if let Some(other) = q.pop_other(&me) {
+                serve_one(other, &s, &k, &c);
+            }
         });
-        let _ = query.reply(key, reply).wait();
-        drop(permit);
+        with_between_slices(hook, || {
+            serve_one((query, client, permit), sessions, key, clock)
+        });
     }
+}
+
+/// Handles one queued query and replies; its client's in-flight place is freed after.
+fn serve_one((query, client, permit): Queued, sessions: &Sessions, key: &str, clock: &Clock) {
+    let payload = query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    let reply = catch_unwind(AssertUnwindSafe(|| {
+        sessions.handle_bytes_as(&client, &payload, clock.now_s())
+    }))
+    .unwrap_or_else(|_| {
+        let id = excavator_protocol::decode_header(&payload).map_or(0, |(_, id)| id);
+        encode(&Response {
+            version: PROTOCOL_VERSION,
+            id,
+            body: ResponseBody::Error(ErrorReply {
+                kind: ErrorKind::Internal,
+                message: "internal error (reported in the server log)".into(),
+                expected_seq: None,
+            }),
+        })
+    });
+    let _ = query.reply(key, reply).wait();
+    drop(permit);
 }
 
 /// A client of one server.

@@ -5,6 +5,7 @@
 
 use excavator_baselines::BaselineConfig;
 use excavator_protocol::*;
+use excavator_server::fair::with_between_slices;
 use excavator_server::{ClientId, FairQueue, InFlight, Limits, Sessions};
 
 fn req(id: u64, body: RequestBody) -> Request {
@@ -312,4 +313,64 @@ fn the_queues_serve_clients_round_robin() {
     assert_eq!(q.push(&b, ("b", 9)), Err(("b", 9)));
     assert_eq!(q.pop(), Some(("a", 9)));
     assert_eq!(q.pop(), None);
+}
+
+#[test]
+fn a_worker_between_slices_takes_another_clients_request_first() {
+    let q = FairQueue::new(8);
+    let (a, b) = (client("a"), client("b"));
+    q.push(&a, ("a", 0)).unwrap();
+    q.push(&a, ("a", 1)).unwrap();
+    assert_eq!(q.pop_other(&a), None, "only a's own are waiting");
+    q.push(&b, ("b", 0)).unwrap();
+    assert_eq!(q.pop_other(&a), Some(("b", 0)));
+    assert_eq!(q.pop_other(&a), None);
+    assert_eq!(q.len(), 2);
+}
+
+#[test]
+fn a_long_batch_runs_in_slices_and_serves_the_hook_between_them() {
+    use std::cell::Cell;
+    use std::rc::Rc;
+    let s = server(Limits::default());
+    let c = ClientId::anonymous();
+    let ids: Vec<SessionId> = (0..200)
+        .map(|k| created(create_as(&s, &c, k, 0.0)))
+        .collect();
+    let batch = |n: usize, seq: u64| {
+        req(
+            7,
+            RequestBody::Batch {
+                ops: ids[..n]
+                    .iter()
+                    .map(|id| BatchOp::Step {
+                        session: *id,
+                        seq,
+                        action: vec![0.1, 0.0, 0.0],
+                    })
+                    .collect(),
+            },
+        )
+    };
+    let calls = Rc::new(Cell::new(0));
+    let counted = calls.clone();
+    let hook: Rc<dyn Fn()> = Rc::new(move || counted.set(counted.get() + 1));
+    // 200 ops: slices of 64, 64, 64, 8, so the hook runs 3 times; every op is applied.
+    let r = with_between_slices(hook.clone(), || s.handle(batch(200, 0), 0.0));
+    match r.body {
+        ResponseBody::Batch(v) => {
+            assert_eq!(v.len(), 200);
+            assert!(v.iter().all(|x| matches!(x, BatchResult::Step(_))));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(calls.get(), 3);
+    // One slice: no call. Without a hook (the in-process API): none either.
+    with_between_slices(hook, || s.handle(batch(64, 1), 0.0));
+    assert_eq!(calls.get(), 3);
+    s.handle(batch(200, 1), 0.0);
+    assert_eq!(calls.get(), 3);
+    // The last batch retried the first 64 (answered from their caches) and stepped the
+    // others: every session is at seq 2.
+    assert!(ids.iter().all(|id| s.seq_of(id) == Some(2)));
 }

@@ -2,6 +2,7 @@
 //! its own. An op runs exactly as the request of its kind does (the same
 //! [`Sessions::step_session`] and [`Sessions::reset_session`]).
 
+use crate::fair::{between_slices, BATCH_SLICE};
 use crate::reply::{err, unknown_session};
 use crate::server::Sessions;
 use crate::table::Entry;
@@ -63,38 +64,56 @@ impl Sessions {
         distinct.sort_unstable();
         distinct.dedup();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if distinct.len() < found || work.len() < PARALLEL_BATCH || threads < 2 {
-            // Sequential: a session named twice is used twice, in order.
-            return ResponseBody::Batch(work.iter().map(run).collect());
+        // Sequential: a session named twice is used twice, in order.
+        let sequential = distinct.len() < found || work.len() < PARALLEL_BATCH || threads < 2;
+        // In slices: between two, the worker may serve another client's waiting request
+        // (`fair::between_slices`), so a long batch delays it by one slice, not the whole.
+        let mut out = Vec::with_capacity(work.len());
+        for (k, slice) in work.chunks(BATCH_SLICE).enumerate() {
+            if k > 0 {
+                between_slices();
+            }
+            if sequential || slice.len() < PARALLEL_BATCH {
+                out.extend(slice.iter().map(run));
+            } else {
+                out.extend(parallel(slice, &run, threads));
+            }
         }
-        let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
-        // Small chunks handed out from a shared iterator: a thread that is preempted (by
-        // zenoh's threads or a client on the same cores) does not hold up the others.
-        let chunk = (work.len() / (threads * 8)).max(4);
-        let chunks = Mutex::new(work.chunks(chunk).zip(results.chunks_mut(chunk)));
-        let worker = || loop {
-            let next = chunks.lock().unwrap_or_else(|p| p.into_inner()).next();
-            match next {
-                Some((w, r)) => {
-                    for (item, out) in w.iter().zip(r.iter_mut()) {
-                        *out = Some(run(item));
-                    }
-                }
-                None => break,
-            }
-        };
-        std::thread::scope(|scope| {
-            for _ in 1..threads {
-                scope.spawn(worker);
-            }
-            // The calling thread works too: one thread fewer to start and to wait for.
-            worker();
-        });
-        ResponseBody::Batch(
-            results
-                .into_iter()
-                .map(|r| r.expect("every op answered"))
-                .collect(),
-        )
+        ResponseBody::Batch(out)
     }
+}
+
+/// The results of `work`'s ops (distinct sessions) on `threads` threads, in order.
+fn parallel<W: Sync>(
+    work: &[W],
+    run: &(impl Fn(&W) -> BatchResult + Sync),
+    threads: usize,
+) -> Vec<BatchResult> {
+    let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
+    // Small chunks handed out from a shared iterator: a thread that is preempted (by
+    // zenoh's threads or a client on the same cores) does not hold up the others.
+    let chunk = (work.len() / (threads * 8)).max(4);
+    let chunks = Mutex::new(work.chunks(chunk).zip(results.chunks_mut(chunk)));
+    let worker = || loop {
+        let next = chunks.lock().unwrap_or_else(|p| p.into_inner()).next();
+        match next {
+            Some((w, r)) => {
+                for (item, out) in w.iter().zip(r.iter_mut()) {
+                    *out = Some(run(item));
+                }
+            }
+            None => break,
+        }
+    };
+    std::thread::scope(|scope| {
+        for _ in 1..threads {
+            scope.spawn(worker);
+        }
+        // The calling thread works too: one thread fewer to start and to wait for.
+        worker();
+    });
+    results
+        .into_iter()
+        .map(|r| r.expect("every op answered"))
+        .collect()
 }
