@@ -1,0 +1,267 @@
+//! Fair shares between clients: who a request comes from ([`ClientId`]), how many of a
+//! client's requests are in flight at once ([`InFlight`]), and the queues that serve the
+//! waiting requests round-robin between clients ([`FairQueue`]).
+//!
+//! zenoh 1.10 tells a queryable nothing stable about its querier: `Query::source_info` is
+//! behind zenoh's `unstable` feature and is set by the querier itself, and the
+//! authenticated user of a link is not attached to the queries that cross it. A client
+//! therefore names itself in the query's attachment (WIRE.md, "Clients"; the reference
+//! clients send their zenoh session id). That name is as sound as zenoh's own session id,
+//! which every peer also picks itself: it separates well-behaved clients and keeps one
+//! client's flood from starving the others, while the server-wide limits (`max_sessions`,
+//! the queue sizes) still bound what a client that takes many names can hold.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex};
+
+/// Longest client name, bytes (a longer attachment is cut to it).
+pub const MAX_CLIENT_ID_BYTES: usize = 64;
+
+/// Who sent a request: the name in the query's attachment, or [`ClientId::anonymous`]
+/// (every request without one, and the in-process API, share that one client's quotas).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Default)]
+pub struct ClientId(Vec<u8>);
+
+impl ClientId {
+    /// The client of requests that name none.
+    pub fn anonymous() -> Self {
+        Self(Vec::new())
+    }
+
+    /// The client named by `bytes` (at most [`MAX_CLIENT_ID_BYTES`] of them are kept).
+    pub fn from_bytes(bytes: &[u8]) -> Self {
+        Self(bytes[..bytes.len().min(MAX_CLIENT_ID_BYTES)].to_vec())
+    }
+}
+
+impl std::fmt::Display for ClientId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.is_empty() {
+            return write!(f, "anonymous");
+        }
+        match std::str::from_utf8(&self.0) {
+            Ok(s) if s.chars().all(|c| c.is_ascii_graphic()) => write!(f, "{s}"),
+            _ => self.0.iter().try_for_each(|b| write!(f, "{b:02x}")),
+        }
+    }
+}
+
+/// The requests in flight (queued or running) of each client, capped per client.
+#[derive(Debug)]
+pub struct InFlight {
+    max: usize,
+    counts: Arc<Mutex<HashMap<ClientId, usize>>>,
+}
+
+/// One request in flight; dropping it (after the reply is sent) frees its place.
+#[derive(Debug)]
+pub struct Permit {
+    client: ClientId,
+    counts: Arc<Mutex<HashMap<ClientId, usize>>>,
+}
+
+impl InFlight {
+    /// At most `max` requests in flight per client.
+    pub fn new(max: usize) -> Self {
+        Self {
+            max,
+            counts: Arc::default(),
+        }
+    }
+
+    /// A place for one more request of `client`, or `None` if it has `max` in flight.
+    pub fn try_acquire(&self, client: &ClientId) -> Option<Permit> {
+        let mut c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        let n = c.entry(client.clone()).or_insert(0);
+        if *n >= self.max {
+            return None;
+        }
+        *n += 1;
+        Some(Permit {
+            client: client.clone(),
+            counts: self.counts.clone(),
+        })
+    }
+
+    /// Requests of `client` in flight now.
+    pub fn of(&self, client: &ClientId) -> usize {
+        let c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        c.get(client).copied().unwrap_or(0)
+    }
+}
+
+impl Drop for Permit {
+    fn drop(&mut self) {
+        let mut c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(n) = c.get_mut(&self.client) {
+            *n -= 1;
+            if *n == 0 {
+                c.remove(&self.client);
+            }
+        }
+    }
+}
+
+struct QueueState<T> {
+    /// Each client's waiting requests, oldest first.
+    waiting: HashMap<ClientId, VecDeque<T>>,
+    /// The clients with waiting requests, in the order they are served next.
+    turn: VecDeque<ClientId>,
+    len: usize,
+    closed: bool,
+}
+
+/// A bounded queue served round-robin between clients: [`FairQueue::pop`] takes the
+/// oldest request of the client whose turn it is, then that client goes to the back of
+/// the line. A request of a client therefore waits for at most one request of each other
+/// client with requests waiting (and for the ones already running), however many those
+/// have queued.
+pub struct FairQueue<T> {
+    state: Mutex<QueueState<T>>,
+    ready: Condvar,
+    capacity: usize,
+}
+
+impl<T> FairQueue<T> {
+    /// An empty queue of at most `capacity` waiting requests.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            state: Mutex::new(QueueState {
+                waiting: HashMap::new(),
+                turn: VecDeque::new(),
+                len: 0,
+                closed: false,
+            }),
+            ready: Condvar::new(),
+            capacity,
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueState<T>> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Queues `item` of `client`; gives it back if the queue is full or closed.
+    pub fn push(&self, client: &ClientId, item: T) -> Result<(), T> {
+        let mut s = self.lock();
+        if s.closed || s.len >= self.capacity {
+            return Err(item);
+        }
+        let q = s.waiting.entry(client.clone()).or_default();
+        q.push_back(item);
+        if q.len() == 1 {
+            s.turn.push_back(client.clone());
+        }
+        s.len += 1;
+        drop(s);
+        self.ready.notify_one();
+        Ok(())
+    }
+
+    /// The next request, round-robin between clients; waits for one. `None` once the queue
+    /// is closed and empty.
+    pub fn pop(&self) -> Option<T> {
+        let mut s = self.lock();
+        loop {
+            if let Some(client) = s.turn.pop_front() {
+                let q = s
+                    .waiting
+                    .get_mut(&client)
+                    .expect("a client in turn has requests");
+                let item = q.pop_front().expect("non-empty");
+                if q.is_empty() {
+                    s.waiting.remove(&client);
+                } else {
+                    s.turn.push_back(client);
+                }
+                s.len -= 1;
+                return Some(item);
+            }
+            if s.closed {
+                return None;
+            }
+            s = self.ready.wait(s).unwrap_or_else(|p| p.into_inner());
+        }
+    }
+
+    /// Refuses new requests; [`FairQueue::pop`] still hands out the waiting ones.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.ready.notify_all();
+    }
+
+    /// Requests waiting now.
+    pub fn len(&self) -> usize {
+        self.lock().len
+    }
+
+    /// Whether no request waits.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl<T> FairQueue<T> {
+    /// The next waiting request of any client but `client`, round-robin, without waiting
+    /// (a worker running a long batch of `client` serves one between two of its slices).
+    pub fn pop_other(&self, client: &ClientId) -> Option<T> {
+        let mut s = self.lock();
+        let at = s.turn.iter().position(|c| c != client)?;
+        let other = s.turn.remove(at).expect("in range");
+        let q = s
+            .waiting
+            .get_mut(&other)
+            .expect("a client in turn has requests");
+        let item = q.pop_front().expect("non-empty");
+        if q.is_empty() {
+            s.waiting.remove(&other);
+        } else {
+            s.turn.push_back(other);
+        }
+        s.len -= 1;
+        Some(item)
+    }
+}
+
+/// A batch longer than this runs in slices of this many ops; between two slices the
+/// worker may serve one waiting request of another client ([`with_between_slices`]).
+pub const BATCH_SLICE: usize = 64;
+
+thread_local! {
+    static BETWEEN_SLICES: std::cell::RefCell<Option<std::rc::Rc<dyn Fn()>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` with `hook` called between two slices of every batch that `f` runs on this
+/// thread (the transport's heavy workers: `hook` serves one request of another client).
+/// A request that the hook runs gets no hook of its own (no nesting).
+pub fn with_between_slices<R>(hook: std::rc::Rc<dyn Fn()>, f: impl FnOnce() -> R) -> R {
+    let old = BETWEEN_SLICES.with(|h| h.replace(Some(hook)));
+    struct Restore(Option<std::rc::Rc<dyn Fn()>>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            let old = self.0.take();
+            BETWEEN_SLICES.with(|h| *h.borrow_mut() = old);
+        }
+    }
+    let _restore = Restore(old);
+    f()
+}
+
+/// Called by a batch between two of its slices: runs this thread's hook, if any, with the
+/// hook removed meanwhile (so the request it serves does not serve others in turn).
+pub(crate) fn between_slices() {
+    let hook = BETWEEN_SLICES.with(|h| h.borrow_mut().take());
+    if let Some(h) = hook {
+        struct Restore(Option<std::rc::Rc<dyn Fn()>>);
+        impl Drop for Restore {
+            fn drop(&mut self) {
+                let h = self.0.take();
+                BETWEEN_SLICES.with(|slot| *slot.borrow_mut() = h);
+            }
+        }
+        let r = Restore(Some(h.clone()));
+        h();
+        drop(r);
+    }
+}
