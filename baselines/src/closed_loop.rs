@@ -215,7 +215,9 @@ impl ClosedLoop {
     /// One control period. With a controller `action` is the residual (zero: the
     /// controller alone, bit for bit), else the valve command. A wrong length, a
     /// non-finite or out-of-range element, or an ended episode is an error and changes
-    /// nothing.
+    /// nothing. A non-finite value inside the step (the controller's command, the plant,
+    /// sensing, reward, observation) is [`TaskError::NonFinite`] naming its stage, and
+    /// the episode is over.
     pub fn step(&mut self, action: &[f64]) -> Result<LoopStep, TaskError> {
         if action.len() != 3 {
             return Err(TaskError::ActionLength {
@@ -273,6 +275,20 @@ impl ClosedLoop {
                 out
             }
         };
+        // The controller's own output is no action of the client's: a non-finite command
+        // ends the episode as the controller's failure, not as a `NonFinite` action.
+        if let Some(i) = out.u.iter().position(|v| !v.is_finite()) {
+            let what = format!(
+                "{} command for {} = {}",
+                c.name(),
+                excavator_env::params::LINK_NAMES[i],
+                out.u[i]
+            );
+            return Err(self
+                .episode
+                .end_non_finite(excavator_env::error::Stage::Controller, what)
+                .into());
+        }
         let result = self.episode.step(&out.u)?;
         Ok(LoopStep {
             result,

@@ -18,24 +18,23 @@ impl Command {
     /// All three valves at neutral.
     pub const NEUTRAL: Self = Self([0.0; 3]);
 
-    /// Checks the valve commands `u` (boom, arm, bucket) in order: the first that is not
-    /// finite ([`CommandError::NonFinite`]) or outside [-1, 1]
-    /// ([`CommandError::OutOfRange`]) is the error.
+    /// Checks the valve commands `u` (boom, arm, bucket) in WIRE.md's order: first every
+    /// element for finiteness (the first that is not finite is
+    /// [`CommandError::NonFinite`]), then every element for the range [-1, 1] (the first
+    /// outside is [`CommandError::OutOfRange`]); so `[2, NaN, 0]` is `NonFinite`.
     #[inline]
     pub fn new(u: [f64; 3]) -> Result<Self, CommandError> {
-        for (i, &v) in u.iter().enumerate() {
-            if !v.is_finite() {
-                return Err(CommandError::NonFinite {
-                    link: LINK_NAMES[i],
-                    value: v,
-                });
-            }
-            if v.abs() > 1.0 {
-                return Err(CommandError::OutOfRange {
-                    link: LINK_NAMES[i],
-                    value: v,
-                });
-            }
+        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+            return Err(CommandError::NonFinite {
+                link: LINK_NAMES[i],
+                value: u[i],
+            });
+        }
+        if let Some(i) = u.iter().position(|v| v.abs() > 1.0) {
+            return Err(CommandError::OutOfRange {
+                link: LINK_NAMES[i],
+                value: u[i],
+            });
         }
         Ok(Self(u))
     }
@@ -73,9 +72,12 @@ mod tests {
     }
 
     #[test]
-    fn names_the_first_bad_link_with_the_messages_of_the_wire() {
-        let e = Command::new([0.0, 1.5, f64::NAN]).unwrap_err();
+    fn names_the_first_bad_link_non_finite_first_with_the_messages_of_the_wire() {
+        let e = Command::new([0.0, 1.5, -3.0]).unwrap_err();
         assert_eq!(e.to_string(), "command for arm is 1.5, outside [-1, 1]");
+        // Non-finite wins over out of range, whatever their order (WIRE.md).
+        let e = Command::new([2.0, f64::NAN, 0.0]).unwrap_err();
+        assert_eq!(e.to_string(), "command for arm is not finite (NaN)");
         let e = Command::new([f64::INFINITY, 2.0, 0.0]).unwrap_err();
         assert_eq!(e.to_string(), "command for boom is not finite (inf)");
         let e = Command::try_from([0.0, 0.0, -1.000001]).unwrap_err();

@@ -12,8 +12,8 @@ pub enum ParamError {
         field: String,
         /// The offending value.
         value: f64,
-        /// What the value must satisfy.
-        reason: &'static str,
+        /// What the value must satisfy (for a range: its ends, unit and source).
+        reason: String,
     },
     /// The file could not be read.
     #[error("cannot read parameter file {path}: {message}")]
@@ -81,4 +81,51 @@ pub enum StepError {
         /// Which state left its bounds.
         what: String,
     },
+}
+
+/// The stage of a step that produced a non-finite value (see [`NonFiniteError`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// The plant's state or what is derived from it (joint errors, pins, the tip's offset).
+    Plant,
+    /// The sensors' readings (angles with noise, pistons from them, pressures).
+    Sensing,
+    /// A controller's output (in the server's residual mode: TDCSA-ISS's valve command).
+    Controller,
+    /// The reward or its terms.
+    Reward,
+    /// The observation assembled from the readings and the reference.
+    Observation,
+}
+
+impl Stage {
+    /// The stage's name in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Plant => "plant",
+            Stage::Sensing => "sensing",
+            Stage::Controller => "controller",
+            Stage::Reward => "reward",
+            Stage::Observation => "observation",
+        }
+    }
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A value that is not finite, met inside a step (or at an episode's start): it is never
+/// returned as a value; the episode that met it is over.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("non-finite value in the {stage} at t = {time_s:.4} s ({what}): the episode is over")]
+pub struct NonFiniteError {
+    /// The stage that produced it.
+    pub stage: Stage,
+    /// Simulation time, s.
+    pub time_s: f64,
+    /// Which value, e.g. `observation[3] = NaN`.
+    pub what: String,
 }

@@ -163,8 +163,11 @@ impl Circuit {
     #[inline(always)]
     pub fn bulk_modulus_slope_max(&self, lo: f64, hi: f64) -> f64 {
         let peak = (self.air_term * self.p.bulk_modulus_pa / 3.0).sqrt();
+        // max/min rather than clamp: the same value for finite bounds, and no panic when a
+        // bound is NaN (a state that has left every physical range).
         let pa = peak
-            .clamp(lo + P_ATM, (hi + P_ATM).max(lo + P_ATM))
+            .max(lo + P_ATM)
+            .min((hi + P_ATM).max(lo + P_ATM))
             .max(1.0);
         let den = pa * pa * self.inv_beta + self.air_term;
         2.0 * self.air_term * pa / (den * den)

@@ -44,10 +44,10 @@ impl Linkage {
 
     /// Scans a joint for the angles where the piston displacement is 0 and full stroke.
     fn find_range(&self, i: usize) -> Result<[f64; 2], ParamError> {
-        let err = |reason| ParamError::NonPhysical {
+        let err = |reason: &str| ParamError::NonPhysical {
             field: format!("actuators.linkage ({})", LINK_NAMES[i]),
             value: f64::NAN,
-            reason,
+            reason: reason.to_string(),
         };
         // Coarse scan over (-pi, pi) for the interval where 0 <= l <= stroke with dl/dq > 0.
         let n = 3600;

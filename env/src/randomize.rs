@@ -45,16 +45,17 @@ impl Randomization {
                 return Err(crate::ParamError::NonPhysical {
                     field: format!("randomization.{field}"),
                     value: r,
-                    reason: "must be in [0, 1)",
+                    reason: "must be in [0, 1)".into(),
                 });
             }
         }
         let [a, b] = self.payload_kg;
-        if !(a.is_finite() && b.is_finite() && a >= 0.0 && b >= a) {
+        if !(a.is_finite() && b.is_finite() && a >= 0.0 && b >= a && b <= 5000.0) {
             return Err(crate::ParamError::NonPhysical {
                 field: "randomization.payload_kg".into(),
                 value: b,
-                reason: "must be 0 <= min <= max",
+                reason: "must be 0 <= min <= max <= 5000 kg (the scenario's payload_kg range)"
+                    .into(),
             });
         }
         Ok(())

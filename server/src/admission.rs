@@ -5,7 +5,7 @@
 
 use crate::reply::{error_reply, task_error};
 use crate::scenario::parse_scenario;
-use excavator_env::task::{Episode, Observation, Scenario};
+use excavator_env::task::{Episode, Observation, Scenario, TaskError};
 use excavator_protocol::{ErrorKind, ErrorReply};
 
 /// The control period of every served session, s. Fixed, so that the spec's `dt` holds
@@ -64,7 +64,8 @@ impl AdmissionLimits {
         Ok(())
     }
 
-    /// Checks a parsed scenario's declared costs before its episode is built.
+    /// Checks a parsed scenario's declared costs, then every field against its declared
+    /// range ([`Episode::validate_scenario`]), before its episode is built.
     pub(crate) fn check_scenario(&self, sc: &Scenario) -> Result<(), ErrorReply> {
         if sc.name.len() > self.max_name_bytes {
             return Err(error_reply(
@@ -99,13 +100,46 @@ impl AdmissionLimits {
                 ),
             ));
         }
+        // Every field against its declared range, before anything is built.
+        Episode::validate_scenario(sc).map_err(task_error)?;
         Ok(())
     }
 
     /// Checks the built episode's plant (its substeps follow from every stiffness,
     /// randomised with the seed).
+    ///
+    /// Before the substeps, the derived quantities the numerics rest on: every stiffness
+    /// of the substep rule's bound finite and positive (a NaN bound would give one
+    /// substep), the front's mass finite and its joint mass matrix positive definite at
+    /// the start, and the resolver noise small against the joint ranges (a noisy angle
+    /// beyond a stroke end has no piston position).
     pub(crate) fn check_episode(&self, e: &Episode) -> Result<(), ErrorReply> {
-        let n = e.plant().substep_ceiling();
+        let plant = e.plant();
+        let invalid = |m: String| Err(error_reply(ErrorKind::InvalidScenario, m));
+        for (mode, lam) in plant.stiffness_report() {
+            if !(lam.is_finite() && lam >= 0.0) {
+                return invalid(format!("the plant's stiffness bound of the mode \"{mode}\" is {lam} 1/s, not a finite rate: a parameter of the scenario's plant leaves the model's physical range"));
+            }
+        }
+        let mass = plant.front().total_mass();
+        let q = plant.state().mech.q;
+        let m = plant.front().joint_mass_matrix(&q);
+        let definite = m.iter().all(|v| v.is_finite()) && m.cholesky().is_some();
+        if !(mass.is_finite() && mass > 0.0 && definite) {
+            return invalid(format!("the front's mass ({mass} kg) or its joint mass matrix at the start posture is not physical (finite, positive definite): check plant.mechanics"));
+        }
+        let sigma = plant.params().sensors.angle_noise_rad;
+        let narrowest = (0..3)
+            .map(|i| {
+                let [lo, hi] = plant.linkage().joint_range(i);
+                hi - lo
+            })
+            .fold(f64::INFINITY, f64::min);
+        let within = 3.0 * sigma <= 0.05 * narrowest;
+        if !within {
+            return invalid(format!("angle_noise_rad = {sigma} rad: three standard deviations must stay within 5 % of the narrowest joint range ({narrowest:.4} rad), so that a noisy angle stays inside its stroke range"));
+        }
+        let n = plant.substep_ceiling();
         if n > self.max_substeps {
             return Err(error_reply(
                 ErrorKind::LimitExceeded,
@@ -130,7 +164,11 @@ impl AdmissionLimits {
         seed: u64,
     ) -> Result<(Episode, Observation), ErrorReply> {
         self.check_scenario(&sc)?;
-        let (e, obs) = Episode::new(sc, seed).map_err(task_error)?;
+        // A non-finite first observation is the scenario's fault: no episode, refused.
+        let (e, obs) = Episode::new(sc, seed).map_err(|e| match e {
+            TaskError::NonFinite(_) => error_reply(ErrorKind::InvalidScenario, e.to_string()),
+            other => task_error(other),
+        })?;
         self.check_episode(&e)?;
         Ok((e, obs))
     }

@@ -42,6 +42,8 @@ pub(crate) fn task_error(e: TaskError) -> ErrorReply {
             error_reply(ErrorKind::ActionOutOfRange, e.to_string())
         }
         TaskError::EpisodeOver => error_reply(ErrorKind::EpisodeOver, e.to_string()),
+        // Met inside a step: the episode is over, and the message says which stage.
+        TaskError::NonFinite(_) => error_reply(ErrorKind::EpisodeOver, e.to_string()),
         other => error_reply(ErrorKind::InvalidScenario, other.to_string()),
     }
 }

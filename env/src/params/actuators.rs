@@ -130,29 +130,42 @@ impl ActuatorParams {
         check(
             "actuators.pin_friction_coefficient",
             self.pin_friction_coefficient,
-            Range::NON_NEGATIVE,
+            Range::up_to(1.0, "1", "admissible: 0-1; greased steel pins 0.08-0.15"),
         )?;
         for i in 0..3 {
             check(
                 &format!("actuators.pin_radius_m[{i}]"),
                 self.pin_radius_m[i],
-                Range::NON_NEGATIVE,
+                Range::up_to(0.5, "m", "admissible: up to 0.5 m; the class has 40-50 mm"),
             )?;
             check(
                 &format!("actuators.pin_rotation_per_joint[{i}]"),
                 self.pin_rotation_per_joint[i],
-                Range::NON_NEGATIVE,
+                Range::up_to(
+                    10.0,
+                    "1",
+                    "admissible: up to 10 pins' turns per joint turn; 2-3 estimated",
+                ),
             )?;
         }
         check(
             "actuators.end_stop_stiffness_npm",
             self.end_stop_stiffness_npm,
-            Range::POSITIVE,
+            Range::closed(
+                1e5,
+                1e10,
+                "N/m",
+                "admissible: 0.1 MN/m to 10 GN/m; admission's substep ceiling bounds the stiff end",
+            ),
         )?;
         check(
             "actuators.end_stop_damping_nspm",
             self.end_stop_damping_nspm,
-            Range::NON_NEGATIVE,
+            Range::up_to(
+                1e8,
+                "N s/m",
+                "admissible: up to 100 MN s/m; 1 MN s/m estimated",
+            ),
         )
     }
 }

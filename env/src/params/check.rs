@@ -1,11 +1,14 @@
-//! The one check that every section's validation uses: a value against the range it must
-//! lie in, and the [`ParamError`] naming the field when it does not.
+//! The declaration of every field's range (public: [`crate::task::SCENARIO_RANGES`] and
+//! the sections' validation use it) and the one check that every section's
+//! validation uses: a value against its declared [`Range`] (ends, unit, and its source or
+//! "admissible: why"), and the [`ParamError`] naming the field and its range when it does
+//! not lie in it.
 
 use crate::error::ParamError;
 
 /// One end of a [`Range`].
 #[derive(Debug, Clone, Copy)]
-pub(crate) enum End {
+pub enum End {
     /// No bound on this side (the value must still be finite).
     Unbounded,
     /// The bound itself is outside the range.
@@ -14,34 +17,49 @@ pub(crate) enum End {
     Closed(f64),
 }
 
-/// The finite values between two ends, with what a value outside is told.
+/// The declared range of a field: the finite values between two ends, in `unit`, with
+/// `why` (its source, or "admissible: " and the reason a range no source gives).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Range {
+pub struct Range {
     lo: End,
     hi: End,
-    reason: &'static str,
+    unit: &'static str,
+    why: &'static str,
+}
+
+/// A number as messages write it: plain in [1e-3, 1e7), else in exponent form.
+fn num(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e7).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
 }
 
 impl Range {
-    /// Any finite value.
-    pub(crate) const FINITE: Self = Self::new(End::Unbounded, End::Unbounded, "must be finite");
-    /// Finite and > 0.
-    pub(crate) const POSITIVE: Self =
-        Self::new(End::Open(0.0), End::Unbounded, "must be finite and > 0");
-    /// Finite and >= 0.
-    pub(crate) const NON_NEGATIVE: Self =
-        Self::new(End::Closed(0.0), End::Unbounded, "must be finite and >= 0");
-    /// In (0, 1).
-    pub(crate) const FRACTION: Self =
-        Self::new(End::Open(0.0), End::Open(1.0), "must be in (0, 1)");
+    /// The finite values from `lo` to `hi` in `unit`; `why` is the range's source or
+    /// "admissible: why".
+    pub const fn new(lo: End, hi: End, unit: &'static str, why: &'static str) -> Self {
+        Self { lo, hi, unit, why }
+    }
 
-    /// The finite values from `lo` to `hi`; `reason` says so in the error.
-    pub(crate) const fn new(lo: End, hi: End, reason: &'static str) -> Self {
-        Self { lo, hi, reason }
+    /// `(0, hi]` in `unit`.
+    pub const fn positive(hi: f64, unit: &'static str, why: &'static str) -> Self {
+        Self::new(End::Open(0.0), End::Closed(hi), unit, why)
+    }
+
+    /// `[0, hi]` in `unit`.
+    pub const fn up_to(hi: f64, unit: &'static str, why: &'static str) -> Self {
+        Self::new(End::Closed(0.0), End::Closed(hi), unit, why)
+    }
+
+    /// `[lo, hi]` in `unit`.
+    pub const fn closed(lo: f64, hi: f64, unit: &'static str, why: &'static str) -> Self {
+        Self::new(End::Closed(lo), End::Closed(hi), unit, why)
     }
 
     /// Whether `v` is finite and within both ends.
-    pub(crate) fn contains(&self, v: f64) -> bool {
+    pub fn contains(&self, v: f64) -> bool {
         let above = match self.lo {
             End::Unbounded => true,
             End::Open(lo) => v > lo,
@@ -54,12 +72,40 @@ impl Range {
         };
         v.is_finite() && above && below
     }
+
+    /// What a value outside is told: `must be in [lo, hi] unit (why)`.
+    pub fn describe(&self) -> String {
+        let lo = match self.lo {
+            End::Unbounded => "(-inf".to_string(),
+            End::Open(v) => format!("({}", num(v)),
+            End::Closed(v) => format!("[{}", num(v)),
+        };
+        let hi = match self.hi {
+            End::Unbounded => "inf)".to_string(),
+            End::Open(v) => format!("{})", num(v)),
+            End::Closed(v) => format!("{}]", num(v)),
+        };
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        format!("must be finite and in {lo}, {hi}{unit} ({})", self.why)
+    }
 }
 
 /// `field` = `value` must lie in `range`: the error names the field, the value and the
-/// range's reason.
+/// range (ends, unit, source).
 pub(crate) fn check(field: &str, value: f64, range: Range) -> Result<(), ParamError> {
-    require(range.contains(value), field, value, range.reason)
+    if range.contains(value) {
+        Ok(())
+    } else {
+        Err(ParamError::NonPhysical {
+            field: field.to_string(),
+            value,
+            reason: range.describe(),
+        })
+    }
 }
 
 /// `field` = `value` is refused with `reason` unless `ok`: for the one condition that is
@@ -76,7 +122,27 @@ pub(crate) fn require(
         Err(ParamError::NonPhysical {
             field: field.to_string(),
             value,
-            reason,
+            reason: reason.to_string(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_value_outside_is_told_the_range_its_unit_and_source() {
+        let r = Range::positive(100.0, "m/s^2", "admissible: up to 10 g");
+        assert!(r.contains(9.81) && r.contains(100.0));
+        assert!(!r.contains(0.0) && !r.contains(1e9) && !r.contains(f64::NAN));
+        let e = check("mechanics.gravity_mps2", 1e9, r).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid parameter `mechanics.gravity_mps2` = 1000000000: must be finite and in \
+             (0, 100] m/s^2 (admissible: up to 10 g)"
+        );
+        let tiny = Range::closed(1e-4, 1.0, "m", "admissible: x");
+        assert!(tiny.describe().contains("[1e-4, 1] m"));
     }
 }

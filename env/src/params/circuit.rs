@@ -113,19 +113,56 @@ impl ConfluenceParams {
     pub(crate) fn validate(&self) -> Result<(), ParamError> {
         for (name, c) in [("boom", &self.boom), ("arm", &self.arm)] {
             let f = |s: &str| format!("hydraulics.confluence.{name}.{s}");
-            check(&f("meter_in_area_m2"), c.meter_in_area_m2, Range::POSITIVE)?;
+            check(
+                &f("meter_in_area_m2"),
+                c.meter_in_area_m2,
+                Range::closed(
+                    1e-8,
+                    1e-2,
+                    "m^2",
+                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+                ),
+            )?;
             check(
                 &f("parallel_feed_area_m2"),
                 c.parallel_feed_area_m2,
-                Range::POSITIVE,
+                Range::closed(
+                    1e-8,
+                    1e-2,
+                    "m^2",
+                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+                ),
             )?;
-            check(&f("bypass_area_m2"), c.bypass_area_m2, Range::POSITIVE)?;
-            check(&f("bypass_residual"), c.bypass_residual, Range::FRACTION)?;
+            check(
+                &f("bypass_area_m2"),
+                c.bypass_area_m2,
+                Range::closed(
+                    1e-8,
+                    1e-2,
+                    "m^2",
+                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+                ),
+            )?;
+            check(
+                &f("bypass_residual"),
+                c.bypass_residual,
+                Range::new(
+                    End::Open(0.0),
+                    End::Open(1.0),
+                    "1",
+                    "admissible: a fraction of the bypass area left open at full stroke",
+                ),
+            )?;
         }
         check(
             "hydraulics.confluence.boom_priority",
             self.boom_priority,
-            Range::new(End::Closed(0.0), End::Closed(1.0), "must be in [0, 1]"),
+            Range::closed(
+                0.0,
+                1.0,
+                "1",
+                "admissible: a share of the boom's demand, 0 to all of it",
+            ),
         )
     }
 }
@@ -134,9 +171,45 @@ impl RegenerationParams {
     /// Checks the section; fields are named `hydraulics.regeneration.*`.
     pub(crate) fn validate(&self) -> Result<(), ParamError> {
         let f = |s: &str| format!("hydraulics.regeneration.{s}");
-        check(&f("boom_area_m2"), self.boom_area_m2, Range::POSITIVE)?;
-        check(&f("arm_area_m2"), self.arm_area_m2, Range::POSITIVE)?;
-        check(&f("arm_cut_pa"), self.arm_cut_pa, Range::POSITIVE)?;
-        check(&f("arm_cut_span_pa"), self.arm_cut_span_pa, Range::POSITIVE)
+        check(
+            &f("boom_area_m2"),
+            self.boom_area_m2,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
+        )?;
+        check(
+            &f("arm_area_m2"),
+            self.arm_area_m2,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
+        )?;
+        check(
+            &f("arm_cut_pa"),
+            self.arm_cut_pa,
+            Range::closed(
+                1e3,
+                1e8,
+                "Pa",
+                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
+            ),
+        )?;
+        check(
+            &f("arm_cut_span_pa"),
+            self.arm_cut_span_pa,
+            Range::closed(
+                1e3,
+                1e8,
+                "Pa",
+                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
+            ),
+        )
     }
 }

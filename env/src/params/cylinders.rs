@@ -54,44 +54,100 @@ impl CylinderParams {
         check(
             &f("count"),
             self.count as f64,
-            Range::new(End::Closed(1.0), End::Unbounded, "must be >= 1"),
+            Range::closed(
+                1.0,
+                4.0,
+                "1",
+                "admissible: 1-4 cylinders per link; the boom has 2",
+            ),
         )?;
-        check(&f("bore_m"), self.bore_m, Range::POSITIVE)?;
-        check(&f("rod_m"), self.rod_m, Range::POSITIVE)?;
+        check(
+            &f("bore_m"),
+            self.bore_m,
+            Range::closed(
+                0.02,
+                0.5,
+                "m",
+                "admissible: 20-500 mm bores; the class has 120-140 mm (CAT 320)",
+            ),
+        )?;
+        check(
+            &f("rod_m"),
+            self.rod_m,
+            Range::closed(
+                0.01,
+                0.45,
+                "m",
+                "admissible: 10-450 mm rods; the class has 80-100 mm",
+            ),
+        )?;
         check(
             &f("rod_m"),
             self.rod_m,
             Range::new(
                 End::Unbounded,
                 End::Open(self.bore_m),
+                "m",
                 "must be smaller than the bore (zero annulus area)",
             ),
         )?;
-        check(&f("stroke_m"), self.stroke_m, Range::POSITIVE)?;
+        check(
+            &f("stroke_m"),
+            self.stroke_m,
+            Range::closed(
+                0.1,
+                5.0,
+                "m",
+                "admissible: 0.1-5 m; the class has 1.1-1.5 m (CAT 320)",
+            ),
+        )?;
         check(
             &f("retracted_length_m"),
             self.retracted_length_m,
-            Range::POSITIVE,
+            Range::closed(
+                0.2,
+                10.0,
+                "m",
+                "admissible: 0.2-10 m; the class has 1.85-2.11 m",
+            ),
         )?;
         check(
             &f("head_dead_volume_m3"),
             self.head_dead_volume_m3,
-            Range::POSITIVE,
+            Range::closed(
+                1e-5,
+                0.05,
+                "m^3",
+                "admissible: 10 mL to 50 L; the class has 2-3 L of cylinder and hose",
+            ),
         )?;
         check(
             &f("rod_dead_volume_m3"),
             self.rod_dead_volume_m3,
-            Range::POSITIVE,
+            Range::closed(
+                1e-5,
+                0.05,
+                "m^3",
+                "admissible: 10 mL to 50 L; the class has 2-3 L of cylinder and hose",
+            ),
         )?;
         check(
             &f("coulomb_friction_n"),
             self.coulomb_friction_n,
-            Range::NON_NEGATIVE,
+            Range::up_to(
+                1e6,
+                "N",
+                "admissible: up to 1 MN, above the boom's 770 kN stall force",
+            ),
         )?;
         check(
             &f("static_friction_n"),
             self.static_friction_n,
-            Range::NON_NEGATIVE,
+            Range::up_to(
+                1e6,
+                "N",
+                "admissible: up to 1 MN, above the boom's 770 kN stall force",
+            ),
         )?;
         check(
             &f("static_friction_n"),
@@ -99,18 +155,28 @@ impl CylinderParams {
             Range::new(
                 End::Closed(self.coulomb_friction_n),
                 End::Unbounded,
+                "N",
                 "must be >= coulomb_friction_n",
             ),
         )?;
         check(
             &f("stribeck_velocity_mps"),
             self.stribeck_velocity_mps,
-            Range::POSITIVE,
+            Range::closed(
+                1e-4,
+                1.0,
+                "m/s",
+                "admissible: 0.1 mm/s to 1 m/s; 10 mm/s estimated for the class",
+            ),
         )?;
         check(
             &f("viscous_friction_nspm"),
             self.viscous_friction_nspm,
-            Range::NON_NEGATIVE,
+            Range::up_to(
+                1e7,
+                "N s/m",
+                "admissible: up to 10 MN s/m; the class has 10-20 kN s/m",
+            ),
         )
     }
 }

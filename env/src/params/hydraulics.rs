@@ -150,6 +150,18 @@ impl Default for HydraulicParams {
     }
 }
 
+/// The effective bulk modulus' range: [1e7, 1e15] Pa. Oil in hoses is 1.0-1.4 GPa (the
+/// default 1.2 GPa); 10 MPa is oil foaming with air. Admissible up to 1e15: a served
+/// scenario stiffer than the server can integrate is refused by its substep limit
+/// (`LimitExceeded`, protocol/WIRE.md) long before, and the end keeps every stiffness
+/// finite.
+const BULK_MODULUS: Range = Range::closed(
+    1e7,
+    1e15,
+    "Pa",
+    "admissible: oil with air to far above any oil; oil in hoses 1.0-1.4 GPa; the server's substep limit refuses the stiff end",
+);
+
 /// Which pump feeds each link's main spool: pump 1 (index 0) boom (boom 1) and bucket,
 /// pump 2 (index 1) the arm (arm 1), in both circuits. The production circuit adds the
 /// confluence sections on the other pump ([`ConfluenceParams`]).
@@ -159,37 +171,75 @@ impl HydraulicParams {
     /// Checks the section; fields are named `hydraulics.*`.
     pub(crate) fn validate(&self) -> Result<(), ParamError> {
         let f = |s: &str| format!("hydraulics.{s}");
-        check(&f("density_kgpm3"), self.density_kgpm3, Range::POSITIVE)?;
-        check(&f("bulk_modulus_pa"), self.bulk_modulus_pa, Range::POSITIVE)?;
-        check(&f("air_fraction"), self.air_fraction, Range::NON_NEGATIVE)?;
+        check(
+            &f("density_kgpm3"),
+            self.density_kgpm3,
+            Range::closed(
+                500.0,
+                2000.0,
+                "kg/m^3",
+                "admissible: 500-2,000; hydraulic fluids are 850-1,300 (ISO VG 46: 870)",
+            ),
+        )?;
+        check(&f("bulk_modulus_pa"), self.bulk_modulus_pa, BULK_MODULUS)?;
+        check(
+            &f("air_fraction"),
+            self.air_fraction,
+            Range::up_to(
+                0.5,
+                "1",
+                "admissible: up to half the volume; 0.1-1 % is typical",
+            ),
+        )?;
         check(
             &f("vapour_pressure_pa"),
             self.vapour_pressure_pa,
             Range::new(
                 End::Open(-P_ATM),
                 End::Open(0.0),
-                "must be between -101325 Pa (vacuum) and 0 (gauge)",
+                "Pa",
+                "between vacuum and 0 gauge",
             ),
         )?;
         check(
             &f("discharge_coefficient"),
             self.discharge_coefficient,
-            Range::FRACTION,
+            Range::new(
+                End::Open(0.0),
+                End::Open(1.0),
+                "1",
+                "admissible: a contraction; 0.6-0.7 for spool notches",
+            ),
         )?;
         check(
             &f("laminar_pressure_pa"),
             self.laminar_pressure_pa,
-            Range::POSITIVE,
+            Range::closed(
+                1e3,
+                1e7,
+                "Pa",
+                "admissible: 10 mbar to 100 bar; 5 bar estimated",
+            ),
         )?;
         check(
             &f("pump_max_flow_m3ps"),
             self.pump_max_flow_m3ps,
-            Range::POSITIVE,
+            Range::closed(
+                1e-7,
+                0.1,
+                "m^3/s",
+                "admissible: up to 6,000 L/min; the class has 214.5 L/min per pump (CAT 320)",
+            ),
         )?;
         check(
             &f("pump_standby_flow_m3ps"),
             self.pump_standby_flow_m3ps,
-            Range::POSITIVE,
+            Range::closed(
+                1e-7,
+                0.1,
+                "m^3/s",
+                "admissible: up to 6,000 L/min; the class has 214.5 L/min per pump (CAT 320)",
+            ),
         )?;
         check(
             &f("pump_standby_flow_m3ps"),
@@ -197,18 +247,29 @@ impl HydraulicParams {
             Range::new(
                 End::Unbounded,
                 End::Closed(self.pump_max_flow_m3ps),
+                "m^3/s",
                 "must not exceed pump_max_flow_m3ps",
             ),
         )?;
         check(
             &f("pump_time_constant_s"),
             self.pump_time_constant_s,
-            Range::POSITIVE,
+            Range::closed(
+                1e-3,
+                10.0,
+                "s",
+                "admissible: 1 ms to 10 s; 50-150 ms for servo-piston regulators",
+            ),
         )?;
         check(
             &f("pump_total_power_w"),
             self.pump_total_power_w,
-            Range::POSITIVE,
+            Range::closed(
+                1e3,
+                1e7,
+                "W",
+                "admissible: 1 kW to 10 MW; the class has 110 kW",
+            ),
         )?;
         self.confluence.validate()?;
         self.regeneration.validate()?;
@@ -216,22 +277,37 @@ impl HydraulicParams {
         check(
             &f("pump_line_volume_m3"),
             self.pump_line_volume_m3,
-            Range::POSITIVE,
+            Range::closed(
+                1e-5,
+                0.1,
+                "m^3",
+                "admissible: 10 mL to 100 L; 3 L estimated",
+            ),
         )?;
         check(
             &f("negative_control_orifice_m2"),
             self.negative_control_orifice_m2,
-            Range::POSITIVE,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
         )?;
         check(
             &f("negative_control_destroke_pa"),
             self.negative_control_destroke_pa,
-            Range::POSITIVE,
+            Range::closed(
+                1e3,
+                1e8,
+                "Pa",
+                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
+            ),
         )?;
         check(
             &f("negative_control_full_pa"),
             self.negative_control_full_pa,
-            Range::NON_NEGATIVE,
+            Range::up_to(1e8, "Pa", "admissible: up to 1,000 bar"),
         )?;
         check(
             &f("negative_control_full_pa"),
@@ -239,13 +315,19 @@ impl HydraulicParams {
             Range::new(
                 End::Unbounded,
                 End::Open(self.negative_control_destroke_pa),
+                "Pa",
                 "must be below negative_control_destroke_pa",
             ),
         )?;
         check(
             &f("negative_control_relief_pa"),
             self.negative_control_relief_pa,
-            Range::POSITIVE,
+            Range::closed(
+                1e3,
+                1e8,
+                "Pa",
+                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
+            ),
         )?;
         for (name, r) in [
             ("main_relief", &self.main_relief),

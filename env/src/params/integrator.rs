@@ -31,12 +31,17 @@ impl IntegratorParams {
         check(
             "integrator.control_period_s",
             self.control_period_s,
-            Range::POSITIVE,
+            Range::closed(
+                1e-4,
+                0.1,
+                "s",
+                "admissible: 10 kHz to 10 Hz; the paper's 100 Hz",
+            ),
         )?;
         check(
             "integrator.substeps",
             self.substeps as f64,
-            Range::new(End::Unbounded, End::Closed(100_000.0), "must be <= 100000"),
+            Range::new(End::Closed(0.0), End::Closed(100_000.0), "1", "admissible: 0 = chosen by the plant; the server admits at most its own substep limit"),
         )
     }
 }

@@ -73,18 +73,33 @@ impl LineParams {
             check(
                 &format!("hydraulics.lines.head_area_m2[{i}] ({name})"),
                 self.head_area_m2[i],
-                Range::POSITIVE,
+                Range::closed(
+                    1e-8,
+                    1e-2,
+                    "m^2",
+                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+                ),
             )?;
             check(
                 &format!("hydraulics.lines.rod_area_m2[{i}] ({name})"),
                 self.rod_area_m2[i],
-                Range::POSITIVE,
+                Range::closed(
+                    1e-8,
+                    1e-2,
+                    "m^2",
+                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+                ),
             )?;
         }
         check(
             "hydraulics.lines.return_area_m2",
             self.return_area_m2,
-            Range::POSITIVE,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
         )
     }
 }

@@ -68,23 +68,43 @@ impl LinkageParams {
             check(
                 &format!("actuators.linkage.{field}[0]"),
                 p[0],
-                Range::FINITE,
+                Range::closed(
+                    -20.0,
+                    20.0,
+                    "m",
+                    "admissible: within the longest admissible link",
+                ),
             )?;
             check(
                 &format!("actuators.linkage.{field}[1]"),
                 p[1],
-                Range::FINITE,
+                Range::closed(
+                    -20.0,
+                    20.0,
+                    "m",
+                    "admissible: within the longest admissible link",
+                ),
             )?;
         }
         check(
             "actuators.linkage.side_link_length_m",
             self.side_link_length_m,
-            Range::POSITIVE,
+            Range::closed(
+                0.05,
+                5.0,
+                "m",
+                "admissible: 5 cm to 5 m; the class has 0.6-0.7 m",
+            ),
         )?;
         check(
             "actuators.linkage.h_link_length_m",
             self.h_link_length_m,
-            Range::POSITIVE,
+            Range::closed(
+                0.05,
+                5.0,
+                "m",
+                "admissible: 5 cm to 5 m; the class has 0.6-0.7 m",
+            ),
         )
     }
 }

@@ -1,6 +1,6 @@
 //! The rigid-body front: links, payload and gravity.
 
-use super::check::{check, Range};
+use super::check::{check, End, Range};
 use super::constants::{GRAVITY, LINK_NAMES};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
@@ -87,27 +87,57 @@ impl MechanicsParams {
     pub(crate) fn validate(&self) -> Result<(), ParamError> {
         for (name, link) in LINK_NAMES.iter().zip(self.links()) {
             let f = |s: &str| format!("mechanics.{name}.{s}");
-            check(&f("length_m"), link.length_m, Range::POSITIVE)?;
-            check(&f("mass_kg"), link.mass_kg, Range::POSITIVE)?;
-            check(&f("inertia_kgm2"), link.inertia_kgm2, Range::POSITIVE)?;
-            check(&f("com_m[0]"), link.com_m[0], Range::FINITE)?;
-            check(&f("com_m[1]"), link.com_m[1], Range::FINITE)?;
+            check(&f("length_m"), link.length_m, LENGTH)?;
+            check(&f("mass_kg"), link.mass_kg, MASS)?;
+            check(&f("inertia_kgm2"), link.inertia_kgm2, INERTIA)?;
+            check(&f("com_m[0]"), link.com_m[0], COM)?;
+            check(&f("com_m[1]"), link.com_m[1], COM)?;
         }
-        check("mechanics.payload_kg", self.payload_kg, Range::NON_NEGATIVE)?;
-        check(
-            "mechanics.payload_com_m[0]",
-            self.payload_com_m[0],
-            Range::FINITE,
-        )?;
-        check(
-            "mechanics.payload_com_m[1]",
-            self.payload_com_m[1],
-            Range::FINITE,
-        )?;
-        check(
-            "mechanics.gravity_mps2",
-            self.gravity_mps2,
-            Range::NON_NEGATIVE,
-        )
+        check("mechanics.payload_kg", self.payload_kg, PAYLOAD)?;
+        check("mechanics.payload_com_m[0]", self.payload_com_m[0], COM)?;
+        check("mechanics.payload_com_m[1]", self.payload_com_m[1], COM)?;
+        check("mechanics.gravity_mps2", self.gravity_mps2, GRAVITY_RANGE)
     }
 }
+
+/// Link length: 0.1-20 m (admissible: a 21 t front's links are 1.5-6 m; from a tenth of a
+/// metre to a 20 m long-reach boom).
+const LENGTH: Range = Range::closed(
+    0.1,
+    20.0,
+    "m",
+    "admissible: 0.1 to 20 m, around a 21 t front's 1.5-6 m links",
+);
+/// Link mass: (0, 20,000] kg.
+const MASS: Range = Range::new(
+    End::Closed(1.0),
+    End::Closed(2e4),
+    "kg",
+    "admissible: 1 kg to 20 t, around the 21 t class's 600-1,400 kg links",
+);
+/// Link inertia about its centre of mass: (0, 1e6] kg m^2.
+const INERTIA: Range = Range::new(
+    End::Closed(1e-3),
+    End::Closed(1e6),
+    "kg m^2",
+    "admissible: 20 t on a 20 m link, m L^2 / 12 < 1e6",
+);
+/// A centre of mass in its link's frame: within 20 m.
+const COM: Range = Range::closed(
+    -20.0,
+    20.0,
+    "m",
+    "admissible: within the longest admissible link",
+);
+/// Payload in the bucket: [0, 10,000] kg.
+const PAYLOAD: Range = Range::up_to(
+    5000.0,
+    "kg",
+    "admissible: a 0.92 m^3 bucket of 2 t/m^3 soil holds about 1.9 t; 5 t bounds it with room",
+);
+/// Gravity: [0, 100] m/s^2.
+const GRAVITY_RANGE: Range = Range::up_to(
+    100.0,
+    "m/s^2",
+    "admissible: from none to about 10 g; standard gravity 9.80665",
+);

@@ -24,7 +24,7 @@
 //! `check.rs`, and [`PlantParams::validate`] runs them in order.
 
 mod actuators;
-mod check;
+pub mod check;
 mod circuit;
 mod constants;
 mod cylinders;

@@ -38,22 +38,24 @@ impl PilotParams {
         check(
             "pilot.max_pilot_pressure_pa",
             self.max_pilot_pressure_pa,
-            Range::POSITIVE,
+            Range::closed(
+                1e5,
+                1e7,
+                "Pa",
+                "admissible: 1-100 bar; the class's pilot pump 3.9 MPa",
+            ),
         )?;
         check(
             "pilot.eppr_time_constant_s",
             self.eppr_time_constant_s,
-            Range::POSITIVE,
+            Range::closed(1e-4, 1.0, "s", "admissible: 0.1 ms to 1 s; 45 ms estimated"),
         )?;
         check(
-            "pilot.spool_natural_frequency_radps",
-            self.spool_natural_frequency_radps,
-            Range::POSITIVE,
-        )?;
+            "pilot.spool_natural_frequency_radps", self.spool_natural_frequency_radps, Range::closed(1.0, 1e4, "rad/s", "admissible: 1 rad/s to 10 krad/s; admission's substep ceiling bounds the stiff end"))?;
         check(
             "pilot.spool_damping_ratio",
             self.spool_damping_ratio,
-            Range::POSITIVE,
+            Range::closed(0.01, 10.0, "1", "admissible: 0.01-10; 0.9 estimated"),
         )
     }
 }

@@ -1,6 +1,6 @@
 //! The sensors: resolvers and pressure transducers.
 
-use super::check::{check, End, Range};
+use super::check::{check, Range};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
@@ -33,17 +33,14 @@ impl SensorParams {
         check(
             "sensors.resolver_bits",
             self.resolver_bits as f64,
-            Range::new(End::Closed(1.0), End::Closed(24.0), "must be 1..=24"),
+            Range::closed(1.0, 24.0, "bits", "admissible: 1-24 bits; 14-bit resolvers"),
         )?;
         check(
-            "sensors.angle_noise_rad",
-            self.angle_noise_rad,
-            Range::NON_NEGATIVE,
-        )?;
+            "sensors.angle_noise_rad", self.angle_noise_rad, Range::up_to(0.0175, "rad", "admissible: up to 1 deg, far above a 14-bit resolver's 0.38 mrad step; admission also bounds it against the joint ranges"))?;
         check(
             "sensors.pressure_noise_pa",
             self.pressure_noise_pa,
-            Range::NON_NEGATIVE,
+            Range::up_to(1e6, "Pa", "admissible: up to 10 bar"),
         )
     }
 }

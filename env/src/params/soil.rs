@@ -106,27 +106,58 @@ impl SoilParams {
             Range::new(
                 End::Open(-FRAC_PI_2),
                 End::Open(FRAC_PI_2),
-                "must be within (-pi/2, pi/2)",
+                "rad",
+                "admissible: a surface that is not vertical",
             ),
         )?;
-        check("soil.point_m[0]", self.point_m[0], Range::FINITE)?;
-        check("soil.point_m[1]", self.point_m[1], Range::FINITE)?;
-        check("soil.stiffness_npm", self.stiffness_npm, Range::POSITIVE)?;
-        check("soil.damping_nspm", self.damping_nspm, Range::NON_NEGATIVE)?;
+        check(
+            "soil.point_m[0]",
+            self.point_m[0],
+            Range::closed(-50.0, 50.0, "m", "admissible: within 50 m of the boom foot"),
+        )?;
+        check(
+            "soil.point_m[1]",
+            self.point_m[1],
+            Range::closed(-50.0, 50.0, "m", "admissible: within 50 m of the boom foot"),
+        )?;
+        check(
+            "soil.stiffness_npm",
+            self.stiffness_npm,
+            Range::closed(
+                1e3,
+                1e10,
+                "N/m",
+                "admissible: 1 kN/m to 10 GN/m; admission's substep ceiling bounds the stiff end",
+            ),
+        )?;
+        check(
+            "soil.damping_nspm",
+            self.damping_nspm,
+            Range::up_to(1e8, "N s/m", "admissible: up to 100 MN s/m"),
+        )?;
         check(
             "soil.friction_coefficient",
             self.friction_coefficient,
-            Range::NON_NEGATIVE,
+            Range::up_to(2.0, "1", "admissible: 0-2; steel on gravel ~0.4"),
         )?;
         check(
             "soil.friction_smoothing_mps",
             self.friction_smoothing_mps,
-            Range::POSITIVE,
+            Range::closed(
+                1e-4,
+                1.0,
+                "m/s",
+                "admissible: 0.1 mm/s to 1 m/s; 5 cm/s estimated",
+            ),
         )?;
         check(
             "soil.unit_weight_npm3",
             self.unit_weight_npm3,
-            Range::NON_NEGATIVE,
+            Range::up_to(
+                3e4,
+                "N/m^3",
+                "admissible: up to 30 kN/m^3, above rock fill (~22)",
+            ),
         )?;
         check(
             "soil.friction_angle_rad",
@@ -134,7 +165,8 @@ impl SoilParams {
             Range::new(
                 End::Open(0.0),
                 End::Open(1.2),
-                "must be within (0, 1.2) rad",
+                "rad",
+                "admissible: 0-69 deg; gravel 35-45 deg",
             ),
         )?;
         // Both are finite here (checked above).
@@ -144,22 +176,40 @@ impl SoilParams {
             self.friction_coefficient,
             "atan of it plus friction_angle_rad must be below 2 rad",
         )?;
-        check("soil.surcharge_pa", self.surcharge_pa, Range::NON_NEGATIVE)?;
+        check(
+            "soil.surcharge_pa",
+            self.surcharge_pa,
+            Range::up_to(1e6, "Pa", "admissible: up to 10 bar"),
+        )?;
         check(
             "soil.cutting_width_m",
             self.cutting_width_m,
-            Range::POSITIVE,
+            Range::closed(
+                0.1,
+                5.0,
+                "m",
+                "admissible: 0.1-5 m; the class's bucket 0.95 m",
+            ),
         )?;
-        check("soil.cut_length_m", self.cut_length_m, Range::POSITIVE)?;
+        check(
+            "soil.cut_length_m",
+            self.cut_length_m,
+            Range::closed(0.01, 5.0, "m", "admissible: 1 cm to 5 m"),
+        )?;
         check(
             "soil.bucket_capacity_m3",
             self.bucket_capacity_m3,
-            Range::POSITIVE,
+            Range::closed(
+                0.01,
+                10.0,
+                "m^3",
+                "admissible: 10 L to 10 m^3; the class's bucket 0.92 m^3",
+            ),
         )?;
         check(
             "soil.swell_factor",
             self.swell_factor,
-            Range::new(End::Closed(1.0), End::Unbounded, "must be >= 1"),
+            Range::closed(1.0, 3.0, "1", "admissible: 1-3; gravel 1.12"),
         )
     }
 }

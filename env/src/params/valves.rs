@@ -71,34 +71,94 @@ impl ValveParams {
     /// Checks one main spool; `prefix` names it (`hydraulics.valves.boom`).
     pub(crate) fn validate(&self, prefix: &str) -> Result<(), ParamError> {
         let f = |s: &str| format!("{prefix}.{s}");
-        check(&f("overlap"), self.overlap, Range::FRACTION)?;
+        check(
+            &f("overlap"),
+            self.overlap,
+            Range::new(
+                End::Open(0.0),
+                End::Open(1.0),
+                "1",
+                "admissible: the dead band as a fraction of the spool travel; the paper's ~0.3",
+            ),
+        )?;
         check(
             &f("meter_in_area_m2"),
             self.meter_in_area_m2,
-            Range::POSITIVE,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
         )?;
         check(
             &f("meter_out_area_m2"),
             self.meter_out_area_m2,
-            Range::POSITIVE,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
         )?;
         check(
             &f("extend_meter_out_fraction"),
             self.extend_meter_out_fraction,
-            Range::new(End::Open(0.0), End::Closed(1.0), "must be in (0, 1]"),
+            Range::new(
+                End::Open(0.0),
+                End::Closed(1.0),
+                "1",
+                "admissible: a fraction of the meter-out area",
+            ),
         )?;
         check(
             &f("parallel_feed_area_m2"),
             self.parallel_feed_area_m2,
-            Range::POSITIVE,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
         )?;
-        check(&f("area_exponent"), self.area_exponent, Range::POSITIVE)?;
-        check(&f("bypass_area_m2"), self.bypass_area_m2, Range::POSITIVE)?;
-        check(&f("bypass_residual"), self.bypass_residual, Range::FRACTION)?;
+        check(
+            &f("area_exponent"),
+            self.area_exponent,
+            Range::closed(
+                0.1,
+                10.0,
+                "1",
+                "admissible: 0.1-10; 2 for the class's notches",
+            ),
+        )?;
+        check(
+            &f("bypass_area_m2"),
+            self.bypass_area_m2,
+            Range::closed(
+                1e-8,
+                1e-2,
+                "m^2",
+                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+            ),
+        )?;
+        check(
+            &f("bypass_residual"),
+            self.bypass_residual,
+            Range::new(
+                End::Open(0.0),
+                End::Open(1.0),
+                "1",
+                "admissible: a fraction of the bypass area left open at full stroke",
+            ),
+        )?;
         check(
             &f("leakage_m3pspa"),
             self.leakage_m3pspa,
-            Range::NON_NEGATIVE,
+            Range::up_to(
+                1e-9,
+                "m^3/(s Pa)",
+                "admissible: up to 60 L/min at 1 MPa; 1.5e-14 estimated",
+            ),
         )
     }
 }
@@ -109,12 +169,22 @@ impl ReliefParams {
         check(
             &format!("{prefix}.cracking_pa"),
             self.cracking_pa,
-            Range::POSITIVE,
+            Range::closed(
+                1e3,
+                1e8,
+                "Pa",
+                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
+            ),
         )?;
         check(
             &format!("{prefix}.gain_m3pspa"),
             self.gain_m3pspa,
-            Range::POSITIVE,
+            Range::closed(
+                1e-14,
+                1e-6,
+                "m^3/(s Pa)",
+                "admissible: up to 60 m^3/s at 1 bar; the class's 1e-9 to 3.6e-9",
+            ),
         )
     }
 }

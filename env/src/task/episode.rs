@@ -42,6 +42,79 @@ pub enum TaskError {
     /// The episode has ended (terminated or truncated); call reset.
     #[error("the episode has ended; reset it before stepping")]
     EpisodeOver,
+    /// A stage of the step (or of the episode's start) produced a value that is not
+    /// finite. Nothing non-finite is returned: a step that meets one ends the episode
+    /// (later steps get [`TaskError::EpisodeOver`]); a start that meets one is no episode.
+    #[error(transparent)]
+    NonFinite(#[from] crate::error::NonFiniteError),
+}
+
+/// A plant parameter's error with the field named from the scenario's root. A linkage
+/// that does not close over its stroke (`actuators.linkage (arm)`) names the fields
+/// that set that link's mounting.
+fn in_plant(e: ParamError) -> ParamError {
+    match e {
+        ParamError::NonPhysical {
+            field,
+            value,
+            mut reason,
+        } => {
+            let mounting: &[&str] = match field.as_str() {
+                "actuators.linkage (boom)" => &["boom_cyl_base_m", "boom_cyl_rod_m"],
+                "actuators.linkage (arm)" => &["arm_cyl_base_m", "arm_cyl_rod_m"],
+                "actuators.linkage (bucket)" => &[
+                    "bucket_cyl_base_m",
+                    "side_link_pivot_m",
+                    "h_link_pin_m",
+                    "side_link_length_m",
+                    "h_link_length_m",
+                ],
+                _ => &[],
+            };
+            if !mounting.is_empty() {
+                let link = field.trim_start_matches("actuators.linkage (");
+                let link = link.trim_end_matches(')');
+                let names: Vec<String> = mounting
+                    .iter()
+                    .map(|m| format!("plant.actuators.linkage.{m}"))
+                    .collect();
+                reason = format!(
+                    "{reason}; set by {} and plant.actuators.{link}.stroke_m, retracted_length_m",
+                    names.join(", ")
+                );
+            }
+            ParamError::NonPhysical {
+                field: format!("plant.{field}"),
+                value,
+                reason,
+            }
+        }
+        other => other,
+    }
+}
+
+/// `e` with its field prefixed by `prefix`.
+fn in_section(prefix: &str, e: ParamError) -> ParamError {
+    match e {
+        ParamError::NonPhysical {
+            field,
+            value,
+            reason,
+        } => ParamError::NonPhysical {
+            field: format!("{prefix}{field}"),
+            value,
+            reason,
+        },
+        other => other,
+    }
+}
+
+/// The first non-finite value of `values`, as `name[i] = v`.
+fn first_non_finite(name: &str, values: &[f64]) -> Option<String> {
+    values
+        .iter()
+        .position(|v| !v.is_finite())
+        .map(|i| format!("{name}[{i}] = {}", values[i]))
 }
 
 /// Per-step details.
@@ -108,16 +181,10 @@ pub struct Episode {
 impl Episode {
     /// Builds an episode of `scenario` with `seed` (randomisation and sensor noise).
     pub fn new(scenario: Scenario, seed: u64) -> Result<(Self, Observation), TaskError> {
-        scenario.validate()?;
+        let params = Self::validate_scenario(&scenario)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut params = scenario.plant.clone();
-        params.mechanics.payload_kg += scenario.payload_kg;
-        params.sensors.angle_noise_rad = scenario.angle_noise_rad;
-        params.sensors.pressure_noise_pa = scenario.pressure_noise_pa;
-        params.soil = None;
-        params.validate()?;
         let params = scenario.randomization.apply(&params, &mut rng);
-        let mut plant = Plant::new(params.clone())?;
+        let mut plant = Plant::new(params.clone()).map_err(in_plant)?;
         let margin = scenario.joint_margin_deg.to_radians();
         let reference = Reference::new(
             &scenario.line,
@@ -137,7 +204,10 @@ impl Episode {
                 ],
                 ..*soil
             };
-            plant.set_soil(Some(s))?;
+            // The soil's fields are the scenario's `contact.soil.*`.
+            plant
+                .set_soil(Some(s))
+                .map_err(|e| in_section("contact.", e))?;
         }
         plant.reset(reference.points[0].q)?;
         let meas = plant.measure(&mut rng);
@@ -156,7 +226,86 @@ impl Episode {
             ended: false,
         };
         let obs = ep.observe();
+        ep.check_finite(&obs, None)?;
         Ok((ep, obs))
+    }
+
+    /// The stage that produced a non-finite value among the latest measurement, the
+    /// true state's derived values, the reward (if a step was taken) and the observation.
+    fn check_finite(
+        &self,
+        obs: &Observation,
+        step: Option<(&StepInfo, f64)>,
+    ) -> Result<(), crate::error::NonFiniteError> {
+        use crate::error::{NonFiniteError, Stage};
+        let m = &self.meas;
+        let sensing = first_non_finite("q", &m.q)
+            .or_else(|| first_non_finite("piston", &m.piston))
+            .or_else(|| first_non_finite("p_head", &m.p_head))
+            .or_else(|| first_non_finite("p_rod", &m.p_rod))
+            .or_else(|| first_non_finite("p_pump", &m.p_pump));
+        let found = sensing.map(|w| (Stage::Sensing, w)).or_else(|| {
+            let (info, reward) = step?;
+            let p = &info.pins;
+            first_non_finite("joint_error_rad", &info.joint_error_rad)
+                .or_else(|| first_non_finite("arm_pin", &p.arm_pin))
+                .or_else(|| first_non_finite("bucket_pin", &p.bucket_pin))
+                .or_else(|| first_non_finite("tip", &p.tip))
+                .or_else(|| first_non_finite("vertical_error_m", &[info.vertical_error_m]))
+                .map(|w| (Stage::Plant, w))
+                .or_else(|| {
+                    first_non_finite("reward_terms", &info.reward_terms)
+                        .or_else(|| first_non_finite("reward", &[reward]))
+                        .map(|w| (Stage::Reward, w))
+                })
+        });
+        let found = found.or_else(|| {
+            first_non_finite("observation", obs.as_slice()).map(|w| (Stage::Observation, w))
+        });
+        match found {
+            None => Ok(()),
+            Some((stage, what)) => Err(NonFiniteError {
+                stage,
+                time_s: self.plant.state().time_s,
+                what,
+            }),
+        }
+    }
+
+    /// Ends the episode because a stage outside it (a controller driving it) produced a
+    /// non-finite value: later steps get [`TaskError::EpisodeOver`]. Returns the error
+    /// that says so.
+    pub fn end_non_finite(
+        &mut self,
+        stage: crate::error::Stage,
+        what: String,
+    ) -> crate::error::NonFiniteError {
+        self.ended = true;
+        crate::error::NonFiniteError {
+            stage,
+            time_s: self.plant.state().time_s,
+            what,
+        }
+    }
+
+    /// Checks every field of `scenario` against its declared range (the scenario's own
+    /// fields, its line, and its plant's parameters with the scenario's payload and sensor
+    /// noise in them), without building anything; returns the plant parameters before
+    /// randomisation. The error names the field from the scenario's root
+    /// (`plant.mechanics.gravity_mps2`) and its range. [`Self::new`] runs it first.
+    pub fn validate_scenario(scenario: &Scenario) -> Result<crate::PlantParams, TaskError> {
+        scenario.validate()?;
+        let mut params = scenario.plant.clone();
+        params.mechanics.payload_kg += scenario.payload_kg;
+        params.sensors.angle_noise_rad = scenario.angle_noise_rad;
+        params.sensors.pressure_noise_pa = scenario.pressure_noise_pa;
+        params.soil = None;
+        // The plant's fields are named from the scenario's root (`plant.mechanics...`).
+        params.validate().map_err(in_plant)?;
+        if let Contact::Scraping { soil, .. } = &scenario.contact {
+            soil.validate().map_err(|e| in_section("contact.", e))?;
+        }
+        Ok(params)
     }
 
     /// Starts a new episode with `seed` and, if given, a new scenario (else the current
@@ -228,7 +377,7 @@ impl Episode {
         let terminated = termination.is_some();
         let truncated = !terminated && self.k + 1 >= self.reference.points.len();
         self.ended = terminated || truncated;
-        Ok(StepResult {
+        let result = StepResult {
             obs: self.observe(),
             reward,
             terminated,
@@ -243,7 +392,13 @@ impl Episode {
                 reward_terms,
                 termination,
             },
-        })
+        };
+        if let Err(e) = self.check_finite(&result.obs, Some((&result.info, result.reward))) {
+            // No value of this step is returned: the episode is over, and says why.
+            self.ended = true;
+            return Err(e.into());
+        }
+        Ok(result)
     }
 
     /// The observation after the latest step.

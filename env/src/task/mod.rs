@@ -21,4 +21,4 @@ pub use reference::{
     default_attack, default_start, inverse_kinematics, FlowDemand, LineSpec, RefPoint, Reference,
     ReferenceError, PLACEMENTS,
 };
-pub use scenario::{Contact, Scenario, ScenarioError};
+pub use scenario::{Contact, Scenario, ScenarioError, SCENARIO_RANGES};

@@ -267,31 +267,35 @@ impl Reference {
             })
         };
         if !(spec.incline_deg.is_finite() && spec.incline_deg.abs() <= 45.0) {
-            return bad("incline_deg", spec.incline_deg, "must be within [-45, 45]");
+            return bad(
+                "line.incline_deg",
+                spec.incline_deg,
+                "must be within [-45, 45]",
+            );
         }
         if !(spec.length_m.is_finite() && spec.length_m > 0.0 && spec.length_m <= 20.0) {
-            return bad("length_m", spec.length_m, "must be in (0, 20]");
+            return bad("line.length_m", spec.length_m, "must be in (0, 20]");
         }
         if !(spec.duration_s.is_finite() && spec.duration_s > 0.0 && spec.duration_s <= 600.0) {
-            return bad("duration_s", spec.duration_s, "must be in (0, 600]");
+            return bad("line.duration_s", spec.duration_s, "must be in (0, 600]");
         }
         if !(spec.ramp_s.is_finite() && spec.ramp_s > 0.0 && spec.ramp_s <= 0.5 * spec.duration_s) {
-            return bad("ramp_s", spec.ramp_s, "must be in (0, duration_s / 2]");
+            return bad("line.ramp_s", spec.ramp_s, "must be in (0, duration_s / 2]");
         }
         let attack_deg = spec
             .attack_deg
             .unwrap_or_else(|| default_attack(spec.incline_deg));
         if !(attack_deg.is_finite() && attack_deg.abs() <= 180.0) {
-            return bad("attack_deg", attack_deg, "must be within [-180, 180]");
+            return bad("line.attack_deg", attack_deg, "must be within [-180, 180]");
         }
-        if !(settle_s.is_finite() && (0.0..=60.0).contains(&settle_s)) {
-            return bad("settle_s", settle_s, "must be in [0, 60]");
+        if !(settle_s.is_finite() && (0.0..=30.0).contains(&settle_s)) {
+            return bad("settle_s", settle_s, "must be in [0, 30] s");
         }
         let start = spec
             .start_m
             .unwrap_or_else(|| default_start(spec.incline_deg));
         if !(start[0].is_finite() && start[1].is_finite()) {
-            return bad("start_m", f64::NAN, "must be finite");
+            return bad("line.start_m", f64::NAN, "must be finite");
         }
         let a = spec.incline_deg.to_radians();
         let direction = [-a.cos(), -a.sin()];

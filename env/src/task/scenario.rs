@@ -1,6 +1,8 @@
 //! Scenarios: everything that defines an episode of the scraping task, as serde data.
 
 use super::reference::LineSpec;
+use crate::error::ParamError;
+use crate::params::check::{check, End, Range};
 use crate::params::{PlantParams, SoilParams};
 use crate::randomize::Randomization;
 use serde::{Deserialize, Serialize};
@@ -143,15 +145,15 @@ pub enum ScenarioError {
         /// Message (names the field for parse errors).
         message: String,
     },
-    /// A field is out of range.
+    /// A field is out of its declared range.
     #[error("invalid scenario field `{field}` = {value}: {reason}")]
     Field {
-        /// Field name.
-        field: &'static str,
+        /// Field name (dotted path from the scenario's root).
+        field: String,
         /// Value.
         value: f64,
-        /// Constraint.
-        reason: &'static str,
+        /// Its range: ends, unit and source.
+        reason: String,
     },
     /// A scenario document that does not match the schema (the parser's message names
     /// the field), or whose `preset` is not a string.
@@ -267,86 +269,290 @@ impl Scenario {
                 )))
             }
         };
-        let mut merged = serde_json::to_value(&base).map_err(json)?;
-        merge(&mut merged, doc);
-        serde_json::from_value(merged).map_err(json)
+        let base_doc = serde_json::to_value(&base).map_err(json)?;
+        let mut merged = base_doc.clone();
+        merge(&mut merged, doc.clone());
+        Scenario::deserialize(&merged).map_err(|e| match culprit(&base_doc, &doc) {
+            Some(path) => ScenarioError::Json(format!("at `{path}`: {e}")),
+            None => json(e),
+        })
     }
 
-    /// Checks the fields that are the scenario's own (the line and the plant are checked
-    /// when the episode is built).
+    /// Checks the fields that are the scenario's own and its line against their declared
+    /// ranges ([`SCENARIO_RANGES`]; the plant is checked when the episode is built); the
+    /// error names the field and its range.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let bad = |field, value, reason| {
-            Err(ScenarioError::Field {
+        self.check_fields().map_err(|e| match e {
+            ParamError::NonPhysical {
                 field,
                 value,
                 reason,
-            })
-        };
-        if !(self.payload_kg.is_finite() && self.payload_kg >= 0.0 && self.payload_kg <= 5000.0) {
-            return bad("payload_kg", self.payload_kg, "must be in [0, 5000]");
-        }
-        if !(self.angle_noise_rad.is_finite() && self.angle_noise_rad >= 0.0) {
-            return bad("angle_noise_rad", self.angle_noise_rad, "must be >= 0");
-        }
-        if !(self.pressure_noise_pa.is_finite() && self.pressure_noise_pa >= 0.0) {
-            return bad("pressure_noise_pa", self.pressure_noise_pa, "must be >= 0");
-        }
-        if !(self.joint_margin_deg.is_finite() && (0.0..=20.0).contains(&self.joint_margin_deg)) {
-            return bad(
-                "joint_margin_deg",
-                self.joint_margin_deg,
-                "must be in [0, 20]",
-            );
-        }
+            } => ScenarioError::Field {
+                field,
+                value,
+                reason,
+            },
+            other => ScenarioError::Json(other.to_string()),
+        })
+    }
+
+    fn check_fields(&self) -> Result<(), ParamError> {
         let r = &self.reward;
-        for (field, v) in [
-            ("reward.vertical_scale_m", r.vertical_scale_m),
-            ("reward.joint_scale_deg", r.joint_scale_deg),
-            ("reward.command_rate_scale", r.command_rate_scale),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, v, "must be > 0");
-            }
+        let l = &self.limits;
+        let line = &self.line;
+        let mut values = vec![
+            self.payload_kg,
+            self.angle_noise_rad,
+            self.pressure_noise_pa,
+            self.settle_s,
+            self.joint_margin_deg,
+            r.vertical_weight,
+            r.vertical_scale_m,
+            r.joint_weight,
+            r.joint_scale_deg,
+            r.command_rate_weight,
+            r.command_rate_scale,
+            l.max_tracking_error_m,
+            l.max_dig_depth_m,
+            line.incline_deg,
+            line.length_m,
+            line.duration_s,
+        ];
+        debug_assert_eq!(values.len(), SCENARIO_RANGES.len() - 1);
+        values.push(match &self.contact {
+            Contact::Scraping { depth_m, .. } => *depth_m,
+            Contact::FreeSpace => 0.0,
+        });
+        for ((field, range), v) in SCENARIO_RANGES.iter().zip(values) {
+            check(field, v, *range)?;
         }
-        for (field, v) in [
-            ("reward.vertical_weight", r.vertical_weight),
-            ("reward.joint_weight", r.joint_weight),
-            ("reward.command_rate_weight", r.command_rate_weight),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(field, v, "must be >= 0");
-            }
+        check(
+            "line.ramp_s",
+            line.ramp_s,
+            Range::new(
+                End::Open(0.0),
+                End::Closed(0.5 * line.duration_s),
+                "s",
+                "at most line.duration_s / 2: a ramp up and a ramp down",
+            ),
+        )?;
+        if let Some(a) = line.attack_deg {
+            check("line.attack_deg", a, ATTACK)?;
+        }
+        if let Some([x, y]) = line.start_m {
+            check("line.start_m[0]", x, START)?;
+            check("line.start_m[1]", y, START)?;
         }
         let total = r.vertical_weight + r.joint_weight + r.command_rate_weight;
-        if total > 1.0 + 1e-12 {
-            return bad(
-                "reward weights",
-                total,
-                "must sum to at most 1 (the reward then lies in [0, 1])",
-            );
-        }
-        let l = &self.limits;
-        for (field, v) in [
-            ("limits.max_tracking_error_m", l.max_tracking_error_m),
-            ("limits.max_dig_depth_m", l.max_dig_depth_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, v, "must be > 0");
-            }
-        }
-        if let Contact::Scraping { depth_m, .. } = &self.contact {
-            if !(depth_m.is_finite() && depth_m.abs() <= 0.5) {
-                return bad("contact.depth_m", *depth_m, "must be within [-0.5, 0.5]");
-            }
-        }
-        self.randomization
-            .validate()
-            .map_err(|_| ScenarioError::Field {
-                field: "randomization",
-                value: f64::NAN,
-                reason: "ranges must be in [0, 1) and payload 0 <= min <= max",
-            })
+        check(
+            "reward weights (vertical_weight + joint_weight + command_rate_weight)",
+            total,
+            Range::up_to(
+                1.0 + 1e-12,
+                "1",
+                "must sum to at most 1: the reward then lies in [0, 1]",
+            ),
+        )?;
+        self.randomization.validate()
     }
+}
+
+/// The attack angle's range: [-180, 180] deg (any direction of the bucket line).
+const ATTACK: Range = Range::closed(-180.0, 180.0, "deg", "admissible: any direction");
+/// A start point's coordinates: within 20 m of the boom foot (the front reaches 10 m).
+const START: Range = Range::closed(
+    -20.0,
+    20.0,
+    "m",
+    "admissible: twice the front's 10.06 m reach",
+);
+
+/// The declared ranges of the scenario's own numeric fields (in [`Scenario::validate`]'s
+/// order; `contact.depth_m` only for a scraping contact). The line's `ramp_s`,
+/// `attack_deg` and `start_m`, the reward weights' sum and the randomisation are checked
+/// after them; the plant's fields have their own declarations in [`crate::params`].
+pub const SCENARIO_RANGES: [(&str, Range); 17] = [
+    (
+        "payload_kg",
+        Range::up_to(
+            5000.0,
+            "kg",
+            "admissible: a 0.92 m^3 bucket of 2 t/m^3 soil holds about 1.9 t",
+        ),
+    ),
+    (
+        "angle_noise_rad",
+        Range::up_to(
+            0.0175,
+            "rad",
+            "admissible: up to 1 deg, far above a 14-bit resolver's 0.38 mrad step",
+        ),
+    ),
+    (
+        "pressure_noise_pa",
+        Range::up_to(1e6, "Pa", "admissible: up to 10 bar"),
+    ),
+    (
+        "settle_s",
+        Range::up_to(
+            30.0,
+            "s",
+            "admissible: a served episode (line.duration_s + settle_s) is at most 30 s; default 1",
+        ),
+    ),
+    (
+        "joint_margin_deg",
+        Range::up_to(20.0, "deg", "admissible: a margin inside the stroke range"),
+    ),
+    (
+        "reward.vertical_weight",
+        Range::up_to(1.0, "1", "weights sum to at most 1"),
+    ),
+    (
+        "reward.vertical_scale_m",
+        Range::closed(1e-4, 10.0, "m", "admissible: 0.1 mm to 10 m; default 2 cm"),
+    ),
+    (
+        "reward.joint_weight",
+        Range::up_to(1.0, "1", "weights sum to at most 1"),
+    ),
+    (
+        "reward.joint_scale_deg",
+        Range::closed(1e-3, 180.0, "deg", "admissible: 0.001-180 deg; default 2"),
+    ),
+    (
+        "reward.command_rate_weight",
+        Range::up_to(1.0, "1", "weights sum to at most 1"),
+    ),
+    (
+        "reward.command_rate_scale",
+        Range::closed(
+            1e-4,
+            10.0,
+            "1",
+            "admissible: the command changes by at most 2 sqrt 3",
+        ),
+    ),
+    (
+        "limits.max_tracking_error_m",
+        Range::closed(
+            1e-3,
+            1e3,
+            "m",
+            "admissible: 1 mm to 1 km (no limit in practice); default 1 m",
+        ),
+    ),
+    (
+        "limits.max_dig_depth_m",
+        Range::closed(
+            1e-3,
+            1e3,
+            "m",
+            "admissible: 1 mm to 1 km (no limit in practice); default 0.3 m",
+        ),
+    ),
+    (
+        "line.incline_deg",
+        Range::closed(
+            -45.0,
+            45.0,
+            "deg",
+            "the placements' table (the paper: -30, 0, 30)",
+        ),
+    ),
+    (
+        "line.length_m",
+        Range::closed(0.01, 20.0, "m", "admissible: 1 cm to 20 m; the paper's 4 m"),
+    ),
+    (
+        "line.duration_s",
+        Range::closed(
+            0.1,
+            600.0,
+            "s",
+            "admissible: 0.1-600 s (served: at most 30 s with settle_s); the paper's 8 s",
+        ),
+    ),
+    (
+        "contact.depth_m",
+        Range::closed(-0.5, 0.5, "m", "admissible: the bucket's height"),
+    ),
+];
+
+/// The first leaf of `over` that, written alone onto `base` (a scenario that reads), makes
+/// it fail to read: the field a parse error is about, as a dotted path with `[i]` for
+/// array elements (serde_json's errors on a value name no field). At most 512 leaves are
+/// tried, so a refusal costs a bounded number of reads.
+fn culprit(base: &serde_json::Value, over: &serde_json::Value) -> Option<String> {
+    use serde_json::Value;
+    fn walk(v: &Value, path: &mut Vec<Value>, out: &mut Vec<Vec<Value>>) {
+        match v {
+            Value::Object(m) if !m.is_empty() => {
+                for (k, x) in m {
+                    path.push(Value::String(k.clone()));
+                    walk(x, path, out);
+                    path.pop();
+                }
+            }
+            Value::Array(a) if !a.is_empty() => {
+                for (i, x) in a.iter().enumerate() {
+                    path.push(Value::from(i));
+                    walk(x, path, out);
+                    path.pop();
+                }
+            }
+            _ => out.push(path.clone()),
+        }
+    }
+    let mut leaves = Vec::new();
+    walk(over, &mut Vec::new(), &mut leaves);
+    /// Writes `over`'s leaf at `path` into `doc`; false where `doc` has no such field.
+    fn set_at(doc: &mut Value, over: &Value, path: &[Value]) -> bool {
+        let mut slot = doc;
+        let mut src = over;
+        for k in path {
+            let (next, from) = match k {
+                Value::String(f) => (slot.get_mut(f.as_str()), src.get(f.as_str())),
+                i => {
+                    let i = i.as_u64().unwrap_or(0) as usize;
+                    (slot.get_mut(i), src.get(i))
+                }
+            };
+            match (next, from) {
+                (Some(n), Some(f)) => {
+                    slot = n;
+                    src = f;
+                }
+                _ => return false,
+            }
+        }
+        *slot = src.clone();
+        true
+    }
+    for path in leaves.iter().take(512) {
+        let mut doc = base.clone();
+        // A leaf that is not a field of the base (an unknown key, another contact mode)
+        // is named by the parser's own message.
+        if !set_at(&mut doc, over, path) {
+            continue;
+        }
+        if Scenario::deserialize(&doc).is_err() {
+            let mut name = String::new();
+            for k in path {
+                match k {
+                    Value::String(f) => {
+                        if !name.is_empty() {
+                            name.push('.');
+                        }
+                        name.push_str(f);
+                    }
+                    i => name.push_str(&format!("[{i}]")),
+                }
+            }
+            return Some(name);
+        }
+    }
+    None
 }
 
 /// Writes `over` onto `base`: objects key by key (recursively), anything else replaces. An

@@ -1,0 +1,316 @@
+//! The schema sweep of issue 20: every numeric leaf of the scenario schema (the default
+//! scenario serialised to JSON, the nested plant parameters included, and the scraping
+//! contact's soil of the gravel preset), set in turn to 1e308, -1e308, 0, 1e-300 and 1e9,
+//! is sent as a create in direct and in residual mode to an in-process [`Sessions`]. Each
+//! create is either refused (`InvalidScenario` or `LimitExceeded`) with a message naming
+//! the field, or its episode is stepped to its end with a zero action and every value of
+//! every reply is finite. No request may end in `Internal`.
+
+use excavator_baselines::BaselineConfig;
+use excavator_env::task::Scenario;
+use excavator_protocol::*;
+use excavator_server::{Limits, Sessions};
+use serde_json::Value;
+
+/// The values every leaf is set to.
+const VALUES: [f64; 5] = [1e308, -1e308, 0.0, 1e-300, 1e9];
+
+/// One step of a JSON path: an object key or an array index.
+#[derive(Clone, Debug)]
+enum Key {
+    Field(String),
+    Index(usize),
+}
+
+/// The paths of every number in `v`, depth first.
+fn leaves(v: &Value, path: &mut Vec<Key>, out: &mut Vec<Vec<Key>>) {
+    match v {
+        Value::Number(_) => out.push(path.clone()),
+        Value::Object(m) => {
+            for (k, x) in m {
+                path.push(Key::Field(k.clone()));
+                leaves(x, path, out);
+                path.pop();
+            }
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                path.push(Key::Index(i));
+                leaves(x, path, out);
+                path.pop();
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The field's name as the server's messages spell it: dotted keys, `[i]` for an index
+/// into an array of numbers, the link name for an index into the array of the three
+/// valves.
+fn field_name(path: &[Key]) -> String {
+    const LINKS: [&str; 3] = ["boom", "arm", "bucket"];
+    let mut s = String::new();
+    for (n, k) in path.iter().enumerate() {
+        match k {
+            Key::Field(f) => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(f);
+            }
+            Key::Index(i) if n + 1 < path.len() => {
+                s.push('.');
+                s.push_str(LINKS.get(*i).copied().unwrap_or("?"));
+            }
+            Key::Index(i) => s.push_str(&format!("[{i}]")),
+        }
+    }
+    s
+}
+
+/// A document that sets the leaf `path` of `base` (an object) to `x`, holding only that
+/// leaf (every other field takes the base's value when the server merges it).
+fn override_doc(path: &[Key], base: &Value, x: f64) -> Value {
+    // An integer field gets an integer where the value is one (as a client writes 0 or
+    // 1e9 for a count), else the float (1e308, 1e-300: a type error the server names).
+    let leaf = path.iter().fold(base, |v, k| match k {
+        Key::Field(f) => &v[f.as_str()],
+        Key::Index(i) => &v[*i],
+    });
+    let x = if leaf.is_u64() && x >= 0.0 && x.fract() == 0.0 && x < 1.8e19 {
+        serde_json::json!(x as u64)
+    } else {
+        serde_json::json!(x)
+    };
+    fn build(path: &[Key], base: &Value, x: &Value) -> Value {
+        match path.split_first() {
+            None => x.clone(),
+            Some((Key::Field(f), rest)) => {
+                let mut m = serde_json::Map::new();
+                m.insert(f.clone(), build(rest, &base[f.as_str()], x));
+                Value::Object(m)
+            }
+            // An array is replaced whole (the merge does not merge arrays): the base's
+            // elements with one leaf changed.
+            Some((Key::Index(i), rest)) => {
+                let mut a = base.clone();
+                set_leaf(&mut a[*i], rest, x);
+                a
+            }
+        }
+    }
+    build(path, base, &x)
+}
+
+fn set_leaf(v: &mut Value, path: &[Key], x: &Value) {
+    match path.split_first() {
+        None => *v = x.clone(),
+        Some((Key::Field(f), rest)) => set_leaf(&mut v[f.as_str()], rest, x),
+        Some((Key::Index(i), rest)) => set_leaf(&mut v[*i], rest, x),
+    }
+}
+
+fn req(id: u64, body: RequestBody) -> Request {
+    Request {
+        version: PROTOCOL_VERSION,
+        id,
+        body,
+    }
+}
+
+/// The first non-finite value of a reset reply, by name.
+fn reset_non_finite(r: &ResetReply) -> Option<String> {
+    let t = &r.task;
+    for (name, v) in [
+        ("obs", &r.obs),
+        ("line_start_m", &t.line_start_m),
+        ("line_end_m", &t.line_end_m),
+        ("pins_m", &t.pins_m),
+    ] {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Some(format!("{name}[{i}] = {}", v[i]));
+        }
+    }
+    (!t.duration_s.is_finite()).then(|| format!("duration_s = {}", t.duration_s))
+}
+
+/// The first non-finite value of a step reply, by name.
+fn step_non_finite(r: &StepReply) -> Option<String> {
+    for (name, v) in [
+        ("reward", r.reward),
+        ("time_s", r.time_s),
+        ("vertical_error_m", r.vertical_error_m),
+    ] {
+        if !v.is_finite() {
+            return Some(format!("{name} = {v}"));
+        }
+    }
+    for (name, v) in [
+        ("obs", &r.obs),
+        ("joint_error_rad", &r.joint_error_rad),
+        ("command", &r.command),
+        ("pins_m", &r.pins_m),
+        ("reward_terms", &r.reward_terms),
+    ] {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Some(format!("{name}[{i}] = {}", v[i]));
+        }
+    }
+    None
+}
+
+/// What became of one create.
+#[derive(Debug)]
+enum Outcome {
+    /// Refused, naming the field.
+    Refused,
+    /// Stepped to the end of its episode with finite replies only.
+    Stepped,
+    /// Anything else, with what went wrong (printed).
+    Failed(#[allow(dead_code)] String),
+}
+
+/// Creates a session of `scenario` in `mode` and steps it to the end with zero actions.
+fn run(s: &Sessions, scenario: &str, mode: ActionMode, field: &str) -> Outcome {
+    let created = s.handle(
+        req(
+            1,
+            RequestBody::CreateSession {
+                scenario_json: scenario.to_string(),
+                mode,
+                seed: 0,
+            },
+        ),
+        0.0,
+    );
+    let (id, first) = match created.body {
+        ResponseBody::Created { session, episode } => (session, episode),
+        ResponseBody::Error(e)
+            if matches!(
+                e.kind,
+                ErrorKind::InvalidScenario | ErrorKind::LimitExceeded
+            ) =>
+        {
+            // A field inside an array may be named by its array (`payload_kg[1]` as
+            // `randomization.payload_kg`).
+            let array = field.split('[').next().unwrap_or(field);
+            return if e.message.contains(array) {
+                Outcome::Refused
+            } else {
+                Outcome::Failed(format!("refused without naming {field}: {e:?}"))
+            };
+        }
+        other => return Outcome::Failed(format!("create: {other:?}")),
+    };
+    let mut outcome = match reset_non_finite(&first) {
+        Some(bad) => Outcome::Failed(format!("create reply: {bad}")),
+        None => Outcome::Stepped,
+    };
+    if matches!(outcome, Outcome::Stepped) {
+        for k in 0..10_000u64 {
+            let r = s.handle(
+                req(
+                    2 + k,
+                    RequestBody::Step {
+                        session: id,
+                        seq: k,
+                        action: vec![0.0; 3],
+                    },
+                ),
+                0.0,
+            );
+            match r.body {
+                ResponseBody::Step(r) => {
+                    if let Some(bad) = step_non_finite(&r) {
+                        outcome = Outcome::Failed(format!("step {k}: {bad}"));
+                        break;
+                    }
+                    if r.terminated || r.truncated {
+                        break;
+                    }
+                }
+                other => {
+                    outcome = Outcome::Failed(format!("step {k}: {other:?}"));
+                    break;
+                }
+            }
+        }
+    }
+    s.handle(req(0, RequestBody::Close { session: id }), 0.0);
+    outcome
+}
+
+/// Every create of the sweep: the field's name and the scenario text.
+fn creates() -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let default = serde_json::to_value(Scenario::default()).unwrap();
+    let mut paths = Vec::new();
+    leaves(&default, &mut Vec::new(), &mut paths);
+    for p in &paths {
+        for x in VALUES {
+            out.push((field_name(p), override_doc(p, &default, x).to_string()));
+        }
+    }
+    // The contact's leaves exist in a scraping scenario only: over the gravel preset.
+    let gravel = serde_json::to_value(Scenario::preset("gravel-0").unwrap()).unwrap();
+    let mut paths = Vec::new();
+    leaves(&gravel["contact"], &mut Vec::new(), &mut paths);
+    for p in &paths {
+        let mut full = vec![Key::Field("contact".into())];
+        full.extend(p.iter().cloned());
+        for x in VALUES {
+            let mut doc = override_doc(&full, &gravel, x);
+            doc["preset"] = "gravel-0".into();
+            out.push((field_name(&full), doc.to_string()));
+        }
+    }
+    out
+}
+
+#[test]
+fn every_numeric_leaf_at_five_extremes_is_refused_by_name_or_simulates_finitely() {
+    let creates = creates();
+    assert!(creates.len() >= 820, "{} creates", creates.len());
+    let s = Sessions::new("sweep", Limits::default(), BaselineConfig::default());
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let chunk = creates.len().div_ceil(threads);
+    let results: Vec<(String, String, ActionMode, Outcome)> = std::thread::scope(|sc| {
+        let handles: Vec<_> = creates
+            .chunks(chunk)
+            .map(|part| {
+                let s = &s;
+                sc.spawn(move || {
+                    let mut out = Vec::new();
+                    for (field, text) in part {
+                        for mode in [ActionMode::Direct, ActionMode::Residual] {
+                            let o = run(s, text, mode, field);
+                            out.push((field.clone(), text.clone(), mode, o));
+                        }
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    let count = |f: fn(&Outcome) -> bool| results.iter().filter(|r| f(&r.3)).count();
+    let refused = count(|o| matches!(o, Outcome::Refused));
+    let stepped = count(|o| matches!(o, Outcome::Stepped));
+    let failed: Vec<_> = results
+        .iter()
+        .filter(|r| matches!(r.3, Outcome::Failed(_)))
+        .collect();
+    eprintln!(
+        "sweep: {} creates ({} scenarios x 2 modes): {refused} refused by name, {stepped} stepped, {} failing",
+        results.len(),
+        creates.len(),
+        failed.len()
+    );
+    for (field, text, mode, o) in &failed {
+        eprintln!("  {field} {mode:?} {text}: {o:?}");
+    }
+    assert!(failed.is_empty(), "{} creates failed", failed.len());
+}
