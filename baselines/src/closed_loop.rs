@@ -344,3 +344,55 @@ fn shifted_pistons(
     }
     l
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ControlOutput;
+    use excavator_env::error::Stage;
+
+    /// A controller whose command turns NaN at its third update.
+    struct FailsAtThird(u32);
+
+    impl Controller for FailsAtThird {
+        fn name(&self) -> &'static str {
+            "fails-at-third"
+        }
+        fn reset(&mut self) {
+            self.0 = 0;
+        }
+        fn update(&mut self, _input: &ControlInput) -> ControlOutput {
+            self.0 += 1;
+            let v = if self.0 >= 3 { f64::NAN } else { 0.0 };
+            ControlOutput {
+                u: [0.0, v, 0.0],
+                ..ControlOutput::default()
+            }
+        }
+    }
+
+    #[test]
+    fn a_non_finite_controller_command_ends_the_episode_as_the_controllers_failure() {
+        for residual in [Residual::default(), Residual::Command { scale: 0.2 }] {
+            let (mut lp, _) = ClosedLoop::new(
+                Scenario::default(),
+                0,
+                Some(Box::new(FailsAtThird(0))),
+                residual,
+            )
+            .unwrap();
+            lp.step(&[0.0; 3]).unwrap();
+            lp.step(&[0.0; 3]).unwrap();
+            match lp.step(&[0.0; 3]) {
+                Err(TaskError::NonFinite(e)) => {
+                    assert_eq!(e.stage, Stage::Controller);
+                    assert!(e.what.contains("fails-at-third command for arm = NaN"));
+                }
+                other => panic!("{residual:?}: {other:?}"),
+            }
+            // The episode is over; a zero action is no client error.
+            assert_eq!(lp.step(&[0.0; 3]), Err(TaskError::EpisodeOver));
+            assert!(lp.episode().ended());
+        }
+    }
+}

@@ -314,3 +314,131 @@ fn every_numeric_leaf_at_five_extremes_is_refused_by_name_or_simulates_finitely(
     }
     assert!(failed.is_empty(), "{} creates failed", failed.len());
 }
+
+/// The error reply of a create of `scenario`.
+fn refusal(s: &Sessions, scenario: &str, mode: ActionMode) -> ErrorReply {
+    match s
+        .handle(
+            req(
+                1,
+                RequestBody::CreateSession {
+                    scenario_json: scenario.into(),
+                    mode,
+                    seed: 0,
+                },
+            ),
+            0.0,
+        )
+        .body
+    {
+        ResponseBody::Error(e) => e,
+        other => panic!("{scenario} admitted: {other:?}"),
+    }
+}
+
+#[test]
+fn the_issue_cases_are_refused_with_the_field_and_its_range() {
+    let s = Sessions::new("sweep", Limits::default(), BaselineConfig::default());
+    for (scenario, field, range) in [
+        (
+            r#"{"plant":{"mechanics":{"gravity_mps2":1e9}}}"#,
+            "`plant.mechanics.gravity_mps2`",
+            "[0, 100] m/s^2",
+        ),
+        (
+            r#"{"angle_noise_rad":1e308}"#,
+            "`angle_noise_rad`",
+            "[0, 0.0175] rad",
+        ),
+        (
+            r#"{"angle_noise_rad":1e9}"#,
+            "`angle_noise_rad`",
+            "[0, 0.0175] rad",
+        ),
+        (
+            r#"{"reward":{"vertical_scale_m":1e-300}}"#,
+            "`reward.vertical_scale_m`",
+            "[1e-4, 10] m",
+        ),
+        (r#"{"settle_s":-1}"#, "`settle_s`", "[0, 30] s"),
+        (
+            r#"{"line":{"duration_s":1e-9}}"#,
+            "`line.duration_s`",
+            "[0.1, 600] s",
+        ),
+        (
+            r#"{"plant":{"integrator":{"substeps":1e308}}}"#,
+            "`plant.integrator.substeps`",
+            "u32",
+        ),
+    ] {
+        for mode in [ActionMode::Direct, ActionMode::Residual] {
+            let e = refusal(&s, scenario, mode);
+            assert_eq!(e.kind, ErrorKind::InvalidScenario, "{scenario}: {e:?}");
+            assert!(
+                e.message.contains(field) && e.message.contains(range),
+                "{scenario}: {}",
+                e.message
+            );
+        }
+    }
+    // A settle time beyond the episode limit is that limit's (the same 30 s).
+    let e = refusal(&s, r#"{"settle_s":45}"#, ActionMode::Direct);
+    assert_eq!(e.kind, ErrorKind::LimitExceeded);
+    assert!(
+        e.message.contains("settle_s 45") && e.message.contains("30 s limit"),
+        "{}",
+        e.message
+    );
+    // The one ramp message is about the ramp, with the duration it depends on.
+    let e = refusal(&s, r#"{"line":{"duration_s":1}}"#, ActionMode::Direct);
+    assert!(
+        e.message.contains("`line.ramp_s`") && e.message.contains("line.duration_s / 2"),
+        "{}",
+        e.message
+    );
+    assert!(s.is_empty());
+}
+
+#[test]
+fn a_non_finite_action_is_non_finite_before_out_of_range_over_the_whole_action() {
+    let s = Sessions::new("sweep", Limits::default(), BaselineConfig::default());
+    let session = match s
+        .handle(
+            req(
+                1,
+                RequestBody::CreateSession {
+                    scenario_json: String::new(),
+                    mode: ActionMode::Direct,
+                    seed: 0,
+                },
+            ),
+            0.0,
+        )
+        .body
+    {
+        ResponseBody::Created { session, .. } => session,
+        other => panic!("{other:?}"),
+    };
+    for (action, kind) in [
+        (vec![2.0, f64::NAN, 0.0], ErrorKind::NonFiniteAction),
+        (vec![f64::INFINITY, 2.0, 0.0], ErrorKind::NonFiniteAction),
+        (vec![0.0, 2.0, -3.0], ErrorKind::ActionOutOfRange),
+    ] {
+        let r = s.handle(
+            req(
+                2,
+                RequestBody::Step {
+                    session,
+                    seq: 0,
+                    action: action.clone(),
+                },
+            ),
+            0.0,
+        );
+        match r.body {
+            ResponseBody::Error(e) => assert_eq!(e.kind, kind, "{action:?}: {}", e.message),
+            other => panic!("{action:?}: {other:?}"),
+        }
+    }
+}
