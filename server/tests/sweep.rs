@@ -442,3 +442,245 @@ fn a_non_finite_action_is_non_finite_before_out_of_range_over_the_whole_action()
         }
     }
 }
+
+/// A declared field's JSON path in a scenario document, from its name in the
+/// declaration (`mechanics.boom.com_m[0]` is `plant.mechanics.boom.com_m[0]`,
+/// `soil.*` is `contact.soil.*`, the valves' link names are indices); `None` for a check
+/// that is no leaf of its own (the reward weights' sum).
+fn leaf_of(name: &str, doc: &Value) -> Option<Vec<Key>> {
+    const TOP: [&str; 9] = [
+        "payload_kg",
+        "angle_noise_rad",
+        "pressure_noise_pa",
+        "settle_s",
+        "joint_margin_deg",
+        "reward",
+        "limits",
+        "line",
+        "randomization",
+    ];
+    let name = name.split(" (").next().unwrap_or(name);
+    let first = name.split(['.', '[']).next().unwrap_or("");
+    let full = if TOP.contains(&first) || first == "contact" {
+        name.to_string()
+    } else if first == "soil" {
+        format!("contact.{name}")
+    } else {
+        format!("plant.{name}")
+    };
+    let mut path = Vec::new();
+    for part in full.split('.') {
+        let (key, index) = match part.split_once('[') {
+            Some((k, i)) => (k, i.trim_end_matches(']').parse::<usize>().ok()),
+            None => (part, None),
+        };
+        match ["boom", "arm", "bucket"].iter().position(|l| *l == key) {
+            // A link's entry of the valves' array.
+            Some(i)
+                if path
+                    .last()
+                    .is_some_and(|k| matches!(k, Key::Field(f) if f == "valves")) =>
+            {
+                path.push(Key::Index(i))
+            }
+            _ => path.push(Key::Field(key.to_string())),
+        }
+        if let Some(i) = index {
+            path.push(Key::Index(i));
+        }
+    }
+    let leaf = path.iter().try_fold(doc, |v, k| match k {
+        Key::Field(f) => v.get(f.as_str()),
+        Key::Index(i) => v.get(*i),
+    })?;
+    leaf.is_number().then_some(path)
+}
+
+/// A value for a field of declared range `r`: inside it (log-uniform over a wide
+/// positive range), at an end, just beyond an end, or one of the sweep's extremes.
+fn draw(rng: &mut rand_chacha::ChaCha8Rng, r: &excavator_env::params::check::Range) -> f64 {
+    use excavator_env::params::check::End;
+    use rand::Rng;
+    let end = |e: End, far: f64| match e {
+        End::Unbounded => far,
+        End::Open(v) | End::Closed(v) => v,
+    };
+    let (lo, hi) = (end(r.lo(), -1e3), end(r.hi(), 1e3));
+    let beyond = |v: f64, up: bool| {
+        let d = v.abs() * 1e-9 + 1e-12;
+        if up {
+            v + d
+        } else {
+            v - d
+        }
+    };
+    match rng.random_range(0..10) {
+        0..=5 => {
+            if lo > 0.0 && hi / lo > 100.0 {
+                (lo.ln() + rng.random::<f64>() * (hi / lo).ln()).exp()
+            } else {
+                lo + rng.random::<f64>() * (hi - lo)
+            }
+        }
+        6 => lo,
+        7 => hi,
+        8 => {
+            if rng.random_bool(0.5) {
+                beyond(lo, false)
+            } else {
+                beyond(hi, true)
+            }
+        }
+        _ => VALUES[rng.random_range(0..VALUES.len())],
+    }
+}
+
+/// 20,000 random scenarios (ChaCha8, fixed seed): one to four fields of the default
+/// scenario or of the gravel preset set from their declared ranges, their ends and just
+/// beyond; each is created (direct or residual) and stepped a few steps with random
+/// actions (some out of range, some not finite). Every reply is typed and finite, and
+/// no panic happens (a panic hook counts them; the server turns a handler's panic into
+/// `Internal`, which is counted too).
+#[test]
+fn twenty_thousand_random_scenarios_from_the_declared_ranges_answer_typed_and_finite() {
+    use excavator_env::params::check::declared;
+    use excavator_env::task::Episode;
+    use rand::{Rng, SeedableRng};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static PANICS: AtomicUsize = AtomicUsize::new(0);
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        PANICS.fetch_add(1, Ordering::SeqCst);
+        previous(info);
+    }));
+    type Declared = Vec<(Vec<Key>, excavator_env::params::check::Range)>;
+    let bases: Vec<(Value, Declared)> = ["free-0", "gravel-0"]
+        .iter()
+        .map(|p| {
+            let sc = Scenario::preset(p).unwrap();
+            let doc = serde_json::to_value(&sc).unwrap();
+            let fields: Vec<_> = declared(|| Episode::validate_scenario(&sc))
+                .into_iter()
+                .filter_map(|(name, r)| leaf_of(&name, &doc).map(|p| (p, r)))
+                .collect();
+            (doc, fields)
+        })
+        .collect();
+    assert!(
+        bases[0].1.len() >= 150 && bases[1].1.len() > bases[0].1.len(),
+        "declared leaves: {} free, {} gravel",
+        bases[0].1.len(),
+        bases[1].1.len()
+    );
+    let s = Sessions::new("ranges", Limits::default(), BaselineConfig::default());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20);
+    let (mut created, mut refused, mut steps, mut internal) = (0, 0, 0, 0);
+    let mut failures = Vec::new();
+    let n = 20_000;
+    for k in 0..n {
+        let (base, fields) = &bases[rng.random_range(0..bases.len())];
+        let mut doc = base.clone();
+        for _ in 0..rng.random_range(1..=4) {
+            let (path, r) = &fields[rng.random_range(0..fields.len())];
+            let x = draw(&mut rng, r);
+            set_leaf(&mut doc, path, &serde_json::json!(x));
+        }
+        let text = doc.to_string();
+        let mode = if rng.random_bool(0.5) {
+            ActionMode::Direct
+        } else {
+            ActionMode::Residual
+        };
+        let r = s.handle(
+            req(
+                k,
+                RequestBody::CreateSession {
+                    scenario_json: text.clone(),
+                    mode,
+                    seed: rng.random(),
+                },
+            ),
+            0.0,
+        );
+        let id = match r.body {
+            ResponseBody::Created { session, episode } => {
+                created += 1;
+                if let Some(bad) = reset_non_finite(&episode) {
+                    failures.push(format!("{text}: create reply {bad}"));
+                }
+                session
+            }
+            ResponseBody::Error(e) => {
+                refused += 1;
+                if e.kind == ErrorKind::Internal {
+                    internal += 1;
+                    failures.push(format!("{text}: {e:?}"));
+                }
+                continue;
+            }
+            other => {
+                failures.push(format!("{text}: untyped {other:?}"));
+                continue;
+            }
+        };
+        let mut seq = 0;
+        for _ in 0..rng.random_range(1..=8) {
+            let mut action: Vec<f64> = (0..3).map(|_| rng.random_range(-1.0..=1.0)).collect();
+            match rng.random_range(0..20) {
+                0 => action[rng.random_range(0..3)] = f64::NAN,
+                1 => action[rng.random_range(0..3)] = 1.5,
+                _ => {}
+            }
+            let r = s.handle(
+                req(
+                    k,
+                    RequestBody::Step {
+                        session: id,
+                        seq,
+                        action,
+                    },
+                ),
+                0.0,
+            );
+            match r.body {
+                ResponseBody::Step(st) => {
+                    steps += 1;
+                    seq += 1;
+                    if let Some(bad) = step_non_finite(&st) {
+                        failures.push(format!("{text}: step {bad}"));
+                    }
+                    if st.terminated || st.truncated {
+                        break;
+                    }
+                }
+                ResponseBody::Error(e) => {
+                    if e.kind == ErrorKind::Internal {
+                        internal += 1;
+                        failures.push(format!("{text}: step {e:?}"));
+                    }
+                    if e.kind == ErrorKind::EpisodeOver {
+                        break;
+                    }
+                }
+                other => failures.push(format!("{text}: untyped step {other:?}")),
+            }
+        }
+        s.handle(req(k, RequestBody::Close { session: id }), 0.0);
+    }
+    let panics = PANICS.load(Ordering::SeqCst);
+    eprintln!(
+        "{n} random scenarios: {created} created ({steps} steps), {refused} refused, \
+         {internal} Internal, {panics} panics, {} failures",
+        failures.len()
+    );
+    for f in failures.iter().take(20) {
+        eprintln!("  {f}");
+    }
+    assert!(failures.is_empty(), "{} failures", failures.len());
+    assert_eq!((panics, internal), (0, 0), "panics caught");
+    // Both sides of the ranges are exercised.
+    assert!(
+        created > n / 10 && refused > n / 10,
+        "{created} created, {refused} refused"
+    );
+}

@@ -58,6 +58,26 @@ impl Range {
         Self::new(End::Closed(lo), End::Closed(hi), unit, why)
     }
 
+    /// The lower end.
+    pub fn lo(&self) -> End {
+        self.lo
+    }
+
+    /// The upper end.
+    pub fn hi(&self) -> End {
+        self.hi
+    }
+
+    /// The unit.
+    pub fn unit(&self) -> &'static str {
+        self.unit
+    }
+
+    /// The source, or "admissible: why".
+    pub fn why(&self) -> &'static str {
+        self.why
+    }
+
     /// Whether `v` is finite and within both ends.
     pub fn contains(&self, v: f64) -> bool {
         let above = match self.lo {
@@ -94,9 +114,29 @@ impl Range {
     }
 }
 
+std::thread_local! {
+    /// The checks seen while [`declared`] runs a validation.
+    static SEEN: std::cell::RefCell<Option<Vec<(String, Range)>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Every `(field, range)` that `validate` checks, in order: the declaration as validation
+/// uses it (for a validation that passes, every field it checks; one that fails stops at
+/// its first error). For tests and generated documentation.
+pub fn declared<T>(validate: impl FnOnce() -> T) -> Vec<(String, Range)> {
+    SEEN.with(|s| *s.borrow_mut() = Some(Vec::new()));
+    validate();
+    SEEN.with(|s| s.borrow_mut().take().unwrap_or_default())
+}
+
 /// `field` = `value` must lie in `range`: the error names the field, the value and the
 /// range (ends, unit, source).
 pub(crate) fn check(field: &str, value: f64, range: Range) -> Result<(), ParamError> {
+    SEEN.with(|s| {
+        if let Some(v) = s.borrow_mut().as_mut() {
+            v.push((field.to_string(), range));
+        }
+    });
     if range.contains(value) {
         Ok(())
     } else {
