@@ -684,3 +684,66 @@ fn twenty_thousand_random_scenarios_from_the_declared_ranges_answer_typed_and_fi
         "{created} created, {refused} refused"
     );
 }
+
+/// The table of WIRE.md's "Scenario and parameter ranges", built from the declaration
+/// (`params::check::declared` over the gravel preset, whose scraping contact adds the
+/// soil): one row per field, links and array elements folded where their ranges agree.
+fn ranges_table() -> String {
+    use excavator_env::params::check::declared;
+    use excavator_env::task::Episode;
+    let sc = Scenario::preset("gravel-0").unwrap();
+    let doc = serde_json::to_value(&sc).unwrap();
+    let mut rows: Vec<String> = Vec::new();
+    for (name, r) in declared(|| Episode::validate_scenario(&sc)) {
+        let Some(path) = leaf_of(&name, &doc) else {
+            continue;
+        };
+        let mut field = field_name(&path);
+        for link in ["boom", "arm", "bucket"] {
+            field = field.replace(&format!(".{link}."), ".<link>.");
+        }
+        for i in 0..3 {
+            field = field.replace(&format!("[{i}]"), "[i]");
+        }
+        // A range whose end is another field (rod below bore) says so instead.
+        let coupled = r.why().starts_with("must") || r.why().starts_with("at most");
+        let row = if coupled {
+            format!(
+                "| `{field}` | {} | {} | {} |",
+                "see source",
+                r.unit(),
+                r.why()
+            )
+        } else {
+            format!(
+                "| `{field}` | {} | {} | {} |",
+                r.interval(),
+                r.unit(),
+                r.why()
+            )
+        };
+        if !rows.contains(&row) {
+            rows.push(row);
+        }
+    }
+    let mut t = String::from("| field | range | unit | source |\n|---|---|---|---|\n");
+    for r in rows {
+        t.push_str(&r);
+        t.push('\n');
+    }
+    t
+}
+
+#[test]
+fn wire_md_lists_every_declared_range() {
+    let wire = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocol/WIRE.md"),
+    )
+    .unwrap();
+    let table = ranges_table();
+    assert!(table.lines().count() > 100, "{table}");
+    assert!(
+        wire.contains(&table),
+        "protocol/WIRE.md's \"Scenario and parameter ranges\" table is not the declaration's; it is:\n{table}"
+    );
+}

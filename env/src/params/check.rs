@@ -93,8 +93,8 @@ impl Range {
         v.is_finite() && above && below
     }
 
-    /// What a value outside is told: `must be in [lo, hi] unit (why)`.
-    pub fn describe(&self) -> String {
+    /// The interval, e.g. `(0, 100]`.
+    pub fn interval(&self) -> String {
         let lo = match self.lo {
             End::Unbounded => "(-inf".to_string(),
             End::Open(v) => format!("({}", num(v)),
@@ -105,12 +105,21 @@ impl Range {
             End::Open(v) => format!("{})", num(v)),
             End::Closed(v) => format!("{}]", num(v)),
         };
+        format!("{lo}, {hi}")
+    }
+
+    /// What a value outside is told: `must be in [lo, hi] unit (why)`.
+    pub fn describe(&self) -> String {
         let unit = if self.unit.is_empty() {
             String::new()
         } else {
             format!(" {}", self.unit)
         };
-        format!("must be finite and in {lo}, {hi}{unit} ({})", self.why)
+        format!(
+            "must be finite and in {}{unit} ({})",
+            self.interval(),
+            self.why
+        )
     }
 }
 
