@@ -33,32 +33,38 @@ fn factor<R: Rng + ?Sized>(rng: &mut R, r: f64) -> f64 {
 }
 
 impl Randomization {
-    /// Checks the ranges: relative ranges in [0, 1), payload range ordered and >= 0.
+    /// Checks the ranges against their declarations: relative ranges in [0, 1), the
+    /// payload range `[min, max]` within [0, 5000] kg and ordered.
     pub fn validate(&self) -> Result<(), crate::ParamError> {
+        use crate::params::check::{check, End, Range};
+        const REL: Range = Range::new(
+            End::Closed(0.0),
+            End::Open(1.0),
+            "1",
+            "admissible: a factor in [1 - r, 1 + r] stays positive",
+        );
+        const PAYLOAD: Range = Range::up_to(5000.0, "kg", "the scenario's payload_kg range");
         for (field, r) in [
             ("front_mass_rel", self.front_mass_rel),
             ("bulk_modulus_rel", self.bulk_modulus_rel),
             ("valve_gain_rel", self.valve_gain_rel),
             ("friction_rel", self.friction_rel),
         ] {
-            if !(r.is_finite() && (0.0..1.0).contains(&r)) {
-                return Err(crate::ParamError::NonPhysical {
-                    field: format!("randomization.{field}"),
-                    value: r,
-                    reason: "must be in [0, 1)".into(),
-                });
-            }
+            check(&format!("randomization.{field}"), r, REL)?;
         }
         let [a, b] = self.payload_kg;
-        if !(a.is_finite() && b.is_finite() && a >= 0.0 && b >= a && b <= 5000.0) {
-            return Err(crate::ParamError::NonPhysical {
-                field: "randomization.payload_kg".into(),
-                value: b,
-                reason: "must be 0 <= min <= max <= 5000 kg (the scenario's payload_kg range)"
-                    .into(),
-            });
-        }
-        Ok(())
+        check("randomization.payload_kg[0]", a, PAYLOAD)?;
+        check("randomization.payload_kg[1]", b, PAYLOAD)?;
+        check(
+            "randomization.payload_kg[1]",
+            b,
+            Range::new(
+                End::Closed(a),
+                End::Unbounded,
+                "kg",
+                "must be >= payload_kg[0]",
+            ),
+        )
     }
 
     /// A copy of `base` with parameters drawn from these ranges. Always draws the same
