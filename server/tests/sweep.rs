@@ -747,3 +747,29 @@ fn wire_md_lists_every_declared_range() {
         "protocol/WIRE.md's \"Scenario and parameter ranges\" table is not the declaration's; it is:\n{table}"
     );
 }
+
+#[test]
+fn every_numeric_leaf_has_a_declared_range() {
+    use excavator_env::params::check::declared;
+    use excavator_env::task::Episode;
+    for preset in ["free-0", "gravel-0"] {
+        let sc = Scenario::preset(preset).unwrap();
+        let doc = serde_json::to_value(&sc).unwrap();
+        let declared: Vec<String> = declared(|| Episode::validate_scenario(&sc))
+            .iter()
+            .filter_map(|(name, _)| leaf_of(name, &doc).map(|p| field_name(&p)))
+            .collect();
+        let mut all = Vec::new();
+        leaves(&doc, &mut Vec::new(), &mut all);
+        let missing: Vec<String> = all
+            .iter()
+            .map(|p| field_name(p))
+            // The episode seed is any u64 (the request's seed decides in the server).
+            .filter(|f| f != "seed" && !declared.contains(f))
+            .collect();
+        assert!(
+            missing.is_empty(),
+            "{preset}: no declared range for {missing:?}"
+        );
+    }
+}
