@@ -215,7 +215,9 @@ impl ClosedLoop {
     /// One control period. With a controller `action` is the residual (zero: the
     /// controller alone, bit for bit), else the valve command. A wrong length, a
     /// non-finite or out-of-range element, or an ended episode is an error and changes
-    /// nothing.
+    /// nothing. A non-finite value inside the step (the controller's command, the plant,
+    /// sensing, reward, observation) is [`TaskError::NonFinite`] naming its stage, and
+    /// the episode is over.
     pub fn step(&mut self, action: &[f64]) -> Result<LoopStep, TaskError> {
         if action.len() != 3 {
             return Err(TaskError::ActionLength {
@@ -273,6 +275,20 @@ impl ClosedLoop {
                 out
             }
         };
+        // The controller's own output is no action of the client's: a non-finite command
+        // ends the episode as the controller's failure, not as a `NonFinite` action.
+        if let Some(i) = out.u.iter().position(|v| !v.is_finite()) {
+            let what = format!(
+                "{} command for {} = {}",
+                c.name(),
+                excavator_env::params::LINK_NAMES[i],
+                out.u[i]
+            );
+            return Err(self
+                .episode
+                .end_non_finite(excavator_env::error::Stage::Controller, what)
+                .into());
+        }
         let result = self.episode.step(&out.u)?;
         Ok(LoopStep {
             result,
@@ -327,4 +343,56 @@ fn shifted_pistons(
         *li += j * dq[i];
     }
     l
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ControlOutput;
+    use excavator_env::error::Stage;
+
+    /// A controller whose command turns NaN at its third update.
+    struct FailsAtThird(u32);
+
+    impl Controller for FailsAtThird {
+        fn name(&self) -> &'static str {
+            "fails-at-third"
+        }
+        fn reset(&mut self) {
+            self.0 = 0;
+        }
+        fn update(&mut self, _input: &ControlInput) -> ControlOutput {
+            self.0 += 1;
+            let v = if self.0 >= 3 { f64::NAN } else { 0.0 };
+            ControlOutput {
+                u: [0.0, v, 0.0],
+                ..ControlOutput::default()
+            }
+        }
+    }
+
+    #[test]
+    fn a_non_finite_controller_command_ends_the_episode_as_the_controllers_failure() {
+        for residual in [Residual::default(), Residual::Command { scale: 0.2 }] {
+            let (mut lp, _) = ClosedLoop::new(
+                Scenario::default(),
+                0,
+                Some(Box::new(FailsAtThird(0))),
+                residual,
+            )
+            .unwrap();
+            lp.step(&[0.0; 3]).unwrap();
+            lp.step(&[0.0; 3]).unwrap();
+            match lp.step(&[0.0; 3]) {
+                Err(TaskError::NonFinite(e)) => {
+                    assert_eq!(e.stage, Stage::Controller);
+                    assert!(e.what.contains("fails-at-third command for arm = NaN"));
+                }
+                other => panic!("{residual:?}: {other:?}"),
+            }
+            // The episode is over; a zero action is no client error.
+            assert_eq!(lp.step(&[0.0; 3]), Err(TaskError::EpisodeOver));
+            assert!(lp.episode().ended());
+        }
+    }
 }
