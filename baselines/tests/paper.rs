@@ -44,7 +44,7 @@ fn iss_has_a_smaller_dc_component_than_tdc_and_pdss_improves_on_tdc() {
     // Fig. 16: the ISS error's PSD has the smallest DC part, on every incline. The
     // offset (|mean|) is smallest for ISS at 0 and +30 deg; at -30 deg all three offsets
     // are below 0.1 cm and ISS's is the largest (0.07 vs TDC 0.02 cm): the paper's
-    // "smallest offset" is not reproduced there (README, paper reproduction table).
+    // "smallest offset" is not reproduced there (docs/results.md, paper reproduction table).
     for inc in [-30.0, 0.0, 30.0] {
         let m = free_metrics(inc);
         eprintln!(
@@ -112,7 +112,7 @@ fn compensators_reduce_the_error_at_motion_start() {
     // Both compensators together against each one off, over the first 2 s. The dead-zone
     // compensator matters on every incline; the time-lag compensator at -30 and 0 deg and
     // over the three inclines together, but not at +30 deg, where the line starts with the
-    // boom and arm barely moving (with 1.46 cm, without 1.24 cm: README, paper
+    // boom and arm barely moving (with 1.46 cm, without 1.24 cm: docs/results.md, paper
     // reproduction table).
     let mut no_dz = cfg();
     no_dz.compensators.dead_zone_on = false;

@@ -3,7 +3,7 @@
 //! effort (issue 10, item 5).
 //!
 //! `cargo test --release -p excavator-baselines --test soil_cut -- --nocapture` prints the
-//! README's figures: mean arm effort (time mean of u_arm^2) free vs cut at 10 cm, and free
+//! figures of docs/model.md: mean arm effort (time mean of u_arm^2) free vs cut at 10 cm, and free
 //! vs scraping on the paper's three surface lines.
 
 use excavator_baselines::eval::run_named;
@@ -116,7 +116,7 @@ fn arm_effort_rises_with_the_tangential_cutting_force() {
     // the arm's load pressure, so more of the pump's flow leaves through the centre bypass
     // and TDCSA-ISS must open the arm spool further for the same speed. The surcharge `q`
     // (the law's `q d N_q` term) is used here only as a knob on the force: it prints how
-    // large a tangential resistance a +10 % arm effort takes (the README's profile).
+    // large a tangential resistance a +10 % arm effort takes (docs/model.md's profile).
     let free = arm_effort(&Scenario::free_space(0.0));
     let mut last = free;
     for q in [0.0, 5e3, 1e4, 2e4] {
@@ -140,7 +140,7 @@ fn arm_effort_rises_with_the_tangential_cutting_force() {
 
 #[test]
 fn scraping_the_papers_surface_lines_costs_the_arm_little_effort() {
-    // The README ("Soil and effort"): scraping the gravel surface changes the mean arm
+    // docs/model.md ("Soil and effort"): scraping the gravel surface changes the mean arm
     // effort by +0.7 / +0.2 / -0.4 % on the -30 / 0 / +30 deg lines (measured with this
     // test's `--nocapture`, commit ec05d08). Asserted: within +/-2 % of free space on every
     // line (the cohesionless gravel's passive wedge at the surface is small), and on the

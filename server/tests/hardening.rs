@@ -168,7 +168,7 @@ fn the_longest_admitted_episode_has_a_bounded_reference() {
     let steps = (limits.admission.max_episode_s / 0.01).round() as usize;
     assert_eq!(e.reference().points.len(), steps + 1);
     let bytes = e.reference().points.capacity() * std::mem::size_of_val(&e.reference().points[0]);
-    // 3,001 points of 184 bytes: 0.55 MB, the bound README.md documents per session.
+    // 3,001 points of 184 bytes: 0.55 MB, the bound docs/serve.md documents per session.
     assert!(
         bytes <= 600_000,
         "reference of the longest episode: {bytes} bytes"

@@ -80,7 +80,7 @@ pub struct RegenerationParams {
     /// notch, checked against reverse flow), m^2. Default 0.8e-4 (identified against the
     /// class's boom-down time with seal-only piston damping: 2.1 s stop to stop, the
     /// middle of CAT 323F 1.8 s and R300LC-9S 2.5 s; 0.4e-4 gives 2.5 s, 1.6e-4 2.0 s;
-    /// see README "The circuit").
+    /// see docs/model.md "The circuit").
     pub boom_area_m2: f64,
     /// Arm in: rod-to-head passage area at full stroke, m^2. Default 0.2e-4 (identified
     /// with the arm's restricted arm-in return notch, `extend_meter_out_fraction` 0.3,

@@ -43,7 +43,7 @@ pub struct ValveParams {
     pub parallel_feed_area_m2: f64,
     /// Meter-out (rod-to-tank) area when extending, as a fraction of `meter_out_area_m2`,
     /// 1 (in (0, 1]). Default 1 for boom and bucket; 0.3 for the arm (identified, see
-    /// README "The circuit": the paper circuit's arm in from the out stop then takes
+    /// docs/model.md "The circuit": the paper circuit's arm in from the out stop then takes
     /// 6.6 s, no faster than its pump fills the head side, 6.4 s; 0.5 would let the arm's
     /// weight overrun it to 5.9 s with seal-only damping): the arm-in return notch of excavator arm spools is
     /// restricted, because from the out stop the arm's weight overruns the arm-in motion;

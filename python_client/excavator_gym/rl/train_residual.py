@@ -12,7 +12,7 @@ stroke's progress and a bias, and (``--highpass``, by default the joint velociti
 pressures) observations less their 0.5 s moving average, all normalised by running
 statistics (ARS V2). The bumps let a linear policy learn a feed-forward correction by
 phase of the stroke (TDCSA-ISS's start transient and its stop; feedback of the measured
-error through the reference makes things worse, see the README). The high-passed inputs
+error through the reference makes things worse, see docs/python.md). The high-passed inputs
 let it damp the 3-6 Hz oscillation of the stroke, which is most of what remains once the
 start is corrected: a single-scenario policy learns that from the raw pressures and
 velocities, but their levels (the load's, the line's) differ from one scenario to the

@@ -1,5 +1,5 @@
 """Trains a residual policy on top of TDCSA-ISS with stable-baselines3 PPO or SAC
-(``pip install 'excavator-gym[sb3]'``; torch on CPU is enough, see the README).
+(``pip install 'excavator-gym[sb3]'``; torch on CPU is enough, see docs/python.md).
 
     excavator-train-sb3 --algo ppo [--budget-s 1200] [--num-envs 64] [--out out/ppo_policy.zip]
 
