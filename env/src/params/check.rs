@@ -123,6 +123,22 @@ impl Range {
     }
 }
 
+/// The range of every flow passage's area (orifices, bypasses, feeds, lines), m^2.
+pub(crate) const PASSAGE_AREA: Range = Range::closed(
+    1e-8,
+    1e-2,
+    "m^2",
+    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
+);
+
+/// The range of every circuit pressure setting (reliefs, cut-offs, standby), Pa.
+pub(crate) const CIRCUIT_PRESSURE: Range = Range::closed(
+    1e3,
+    1e8,
+    "Pa",
+    "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
+);
+
 std::thread_local! {
     /// The checks seen while [`declared`] runs a validation.
     static SEEN: std::cell::RefCell<Option<Vec<(String, Range)>>> =

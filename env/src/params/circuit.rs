@@ -1,7 +1,7 @@
 //! The circuit the valves form: the variant, and the production circuit's confluence
 //! sections and regeneration passages.
 
-use super::check::{check, End, Range};
+use super::check::{check, End, Range, CIRCUIT_PRESSURE, PASSAGE_AREA};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
@@ -113,36 +113,13 @@ impl ConfluenceParams {
     pub(crate) fn validate(&self) -> Result<(), ParamError> {
         for (name, c) in [("boom", &self.boom), ("arm", &self.arm)] {
             let f = |s: &str| format!("hydraulics.confluence.{name}.{s}");
-            check(
-                &f("meter_in_area_m2"),
-                c.meter_in_area_m2,
-                Range::closed(
-                    1e-8,
-                    1e-2,
-                    "m^2",
-                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-                ),
-            )?;
+            check(&f("meter_in_area_m2"), c.meter_in_area_m2, PASSAGE_AREA)?;
             check(
                 &f("parallel_feed_area_m2"),
                 c.parallel_feed_area_m2,
-                Range::closed(
-                    1e-8,
-                    1e-2,
-                    "m^2",
-                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-                ),
+                PASSAGE_AREA,
             )?;
-            check(
-                &f("bypass_area_m2"),
-                c.bypass_area_m2,
-                Range::closed(
-                    1e-8,
-                    1e-2,
-                    "m^2",
-                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-                ),
-            )?;
+            check(&f("bypass_area_m2"), c.bypass_area_m2, PASSAGE_AREA)?;
             check(
                 &f("bypass_residual"),
                 c.bypass_residual,
@@ -171,45 +148,13 @@ impl RegenerationParams {
     /// Checks the section; fields are named `hydraulics.regeneration.*`.
     pub(crate) fn validate(&self) -> Result<(), ParamError> {
         let f = |s: &str| format!("hydraulics.regeneration.{s}");
-        check(
-            &f("boom_area_m2"),
-            self.boom_area_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
-        )?;
-        check(
-            &f("arm_area_m2"),
-            self.arm_area_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
-        )?;
-        check(
-            &f("arm_cut_pa"),
-            self.arm_cut_pa,
-            Range::closed(
-                1e3,
-                1e8,
-                "Pa",
-                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
-            ),
-        )?;
+        check(&f("boom_area_m2"), self.boom_area_m2, PASSAGE_AREA)?;
+        check(&f("arm_area_m2"), self.arm_area_m2, PASSAGE_AREA)?;
+        check(&f("arm_cut_pa"), self.arm_cut_pa, CIRCUIT_PRESSURE)?;
         check(
             &f("arm_cut_span_pa"),
             self.arm_cut_span_pa,
-            Range::closed(
-                1e3,
-                1e8,
-                "Pa",
-                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
-            ),
+            CIRCUIT_PRESSURE,
         )
     }
 }

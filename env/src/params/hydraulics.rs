@@ -1,7 +1,7 @@
 //! The hydraulic circuit: oil, pumps and their negative flow control, reliefs; it holds
 //! the sections of `valves.rs`, `circuit.rs` and `lines.rs`.
 
-use super::check::{check, End, Range};
+use super::check::{check, End, Range, CIRCUIT_PRESSURE, PASSAGE_AREA};
 use super::circuit::{CircuitVariant, ConfluenceParams, RegenerationParams};
 use super::constants::{LINK_NAMES, P_ATM};
 use super::lines::LineParams;
@@ -287,22 +287,12 @@ impl HydraulicParams {
         check(
             &f("negative_control_orifice_m2"),
             self.negative_control_orifice_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
+            PASSAGE_AREA,
         )?;
         check(
             &f("negative_control_destroke_pa"),
             self.negative_control_destroke_pa,
-            Range::closed(
-                1e3,
-                1e8,
-                "Pa",
-                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
-            ),
+            CIRCUIT_PRESSURE,
         )?;
         check(
             &f("negative_control_full_pa"),
@@ -322,12 +312,7 @@ impl HydraulicParams {
         check(
             &f("negative_control_relief_pa"),
             self.negative_control_relief_pa,
-            Range::closed(
-                1e3,
-                1e8,
-                "Pa",
-                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
-            ),
+            CIRCUIT_PRESSURE,
         )?;
         for (name, r) in [
             ("main_relief", &self.main_relief),

@@ -1,6 +1,6 @@
 //! Flow-squared pressure losses of lines, hoses and the return line.
 
-use super::check::{check, Range};
+use super::check::{check, PASSAGE_AREA};
 use super::constants::LINK_NAMES;
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
@@ -73,33 +73,18 @@ impl LineParams {
             check(
                 &format!("hydraulics.lines.head_area_m2[{i}] ({name})"),
                 self.head_area_m2[i],
-                Range::closed(
-                    1e-8,
-                    1e-2,
-                    "m^2",
-                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-                ),
+                PASSAGE_AREA,
             )?;
             check(
                 &format!("hydraulics.lines.rod_area_m2[{i}] ({name})"),
                 self.rod_area_m2[i],
-                Range::closed(
-                    1e-8,
-                    1e-2,
-                    "m^2",
-                    "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-                ),
+                PASSAGE_AREA,
             )?;
         }
         check(
             "hydraulics.lines.return_area_m2",
             self.return_area_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
+            PASSAGE_AREA,
         )
     }
 }

@@ -1,6 +1,6 @@
 //! The main spool valves and the relief and make-up valves.
 
-use super::check::{check, End, Range};
+use super::check::{check, End, Range, CIRCUIT_PRESSURE, PASSAGE_AREA};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
@@ -81,25 +81,11 @@ impl ValveParams {
                 "admissible: the dead band as a fraction of the spool travel; the paper's ~0.3",
             ),
         )?;
-        check(
-            &f("meter_in_area_m2"),
-            self.meter_in_area_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
-        )?;
+        check(&f("meter_in_area_m2"), self.meter_in_area_m2, PASSAGE_AREA)?;
         check(
             &f("meter_out_area_m2"),
             self.meter_out_area_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
+            PASSAGE_AREA,
         )?;
         check(
             &f("extend_meter_out_fraction"),
@@ -114,12 +100,7 @@ impl ValveParams {
         check(
             &f("parallel_feed_area_m2"),
             self.parallel_feed_area_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
+            PASSAGE_AREA,
         )?;
         check(
             &f("area_exponent"),
@@ -131,16 +112,7 @@ impl ValveParams {
                 "admissible: 0.1-10; 2 for the class's notches",
             ),
         )?;
-        check(
-            &f("bypass_area_m2"),
-            self.bypass_area_m2,
-            Range::closed(
-                1e-8,
-                1e-2,
-                "m^2",
-                "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
-            ),
-        )?;
+        check(&f("bypass_area_m2"), self.bypass_area_m2, PASSAGE_AREA)?;
         check(
             &f("bypass_residual"),
             self.bypass_residual,
@@ -169,12 +141,7 @@ impl ReliefParams {
         check(
             &format!("{prefix}.cracking_pa"),
             self.cracking_pa,
-            Range::closed(
-                1e3,
-                1e8,
-                "Pa",
-                "admissible: 10 mbar to 1,000 bar; the main relief cracks at 34.3 MPa (CAT 320C)",
-            ),
+            CIRCUIT_PRESSURE,
         )?;
         check(
             &format!("{prefix}.gain_m3pspa"),
