@@ -81,6 +81,20 @@ impl Entry {
         r
     }
 
+    /// [`Self::with`] for a request at `now_s`: a success renews the session's idle clock
+    /// ([`Self::touch`]), a failure does not.
+    pub(crate) fn renewing<R, E>(
+        &self,
+        now_s: f64,
+        f: impl FnOnce(&mut Session) -> Result<R, E>,
+    ) -> Result<R, E> {
+        let r = self.with(f);
+        if r.is_ok() {
+            self.touch(now_s);
+        }
+        r
+    }
+
     /// What `ListSessions` shows of the session at time `now_s`.
     fn info(&self, id: SessionId, now_s: f64) -> SessionInfo {
         let m = self.summary().clone();

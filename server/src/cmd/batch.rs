@@ -17,7 +17,7 @@ impl Sessions {
     fn run_op(&self, entry: &Entry, op: &BatchOp, now_s: f64) -> BatchResult {
         let r = match op {
             BatchOp::Step { seq, action, .. } => self
-                .step_session(entry, *seq, action)
+                .step_session(entry, *seq, action, now_s)
                 .map(BatchResult::Step),
             BatchOp::Reset {
                 seq,
@@ -25,12 +25,9 @@ impl Sessions {
                 scenario_json,
                 ..
             } => self
-                .reset_session(entry, *seq, *seed, scenario_json.as_deref())
+                .reset_session(entry, *seq, *seed, scenario_json.as_deref(), now_s)
                 .map(BatchResult::Reset),
         };
-        if r.is_ok() {
-            entry.touch(now_s);
-        }
         r.unwrap_or_else(BatchResult::Err)
     }
 

@@ -6,15 +6,17 @@ use crate::table::Entry;
 use excavator_protocol::{ErrorReply, ResetReply, ResponseBody, SessionId};
 
 impl Sessions {
-    /// A reset of the session of `entry`, as a request or a batch op.
+    /// A reset of the session of `entry` at `now_s`, as a request or a batch op; a success
+    /// renews the session's idle clock ([`Entry::renewing`]).
     pub(crate) fn reset_session(
         &self,
         entry: &Entry,
         seq: u64,
         seed: Option<u64>,
         scenario_json: Option<&str>,
+        now_s: f64,
     ) -> Result<ResetReply, ErrorReply> {
-        entry.with(|s| {
+        entry.renewing(now_s, |s| {
             s.reset(
                 seq,
                 seed,
@@ -37,11 +39,7 @@ impl Sessions {
             .table
             .get(&id)
             .ok_or_else(unknown_session)
-            .and_then(|e| {
-                let r = self.reset_session(&e, seq, seed, scenario_json)?;
-                e.touch(now_s);
-                Ok(r)
-            });
+            .and_then(|e| self.reset_session(&e, seq, seed, scenario_json, now_s));
         match r {
             Ok(r) => ResponseBody::Reset(r),
             Err(e) => ResponseBody::Error(e),

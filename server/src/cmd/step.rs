@@ -6,14 +6,16 @@ use crate::table::Entry;
 use excavator_protocol::{ErrorReply, ResponseBody, SessionId, StepReply};
 
 impl Sessions {
-    /// A step of the session of `entry`, as a request or a batch op.
+    /// A step of the session of `entry` at `now_s`, as a request or a batch op; a success
+    /// renews the session's idle clock ([`Entry::renewing`]).
     pub(crate) fn step_session(
         &self,
         entry: &Entry,
         seq: u64,
         action: &[f64],
+        now_s: f64,
     ) -> Result<StepReply, ErrorReply> {
-        entry.with(|s| s.step(seq, action))
+        entry.renewing(now_s, |s| s.step(seq, action))
     }
 
     pub(crate) fn on_step(
@@ -27,11 +29,7 @@ impl Sessions {
             .table
             .get(&id)
             .ok_or_else(unknown_session)
-            .and_then(|e| {
-                let r = self.step_session(&e, seq, action)?;
-                e.touch(now_s);
-                Ok(r)
-            });
+            .and_then(|e| self.step_session(&e, seq, action, now_s));
         match r {
             Ok(r) => ResponseBody::Step(r),
             Err(e) => ResponseBody::Error(e),
