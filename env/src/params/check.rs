@@ -131,6 +131,15 @@ pub(crate) const PASSAGE_AREA: Range = Range::closed(
     "admissible: 0.01 mm^2 to 100 cm^2; the class's passages are 0.2-3 cm^2",
 );
 
+/// The range of a bypass residual: the fraction of a centre bypass's area left open at
+/// full stroke, 1.
+pub(crate) const BYPASS_RESIDUAL: Range = Range::new(
+    End::Open(0.0),
+    End::Open(1.0),
+    "1",
+    "admissible: a fraction of the bypass area left open at full stroke",
+);
+
 /// The range of every circuit pressure setting (reliefs, cut-offs, standby), Pa.
 pub(crate) const CIRCUIT_PRESSURE: Range = Range::closed(
     1e3,

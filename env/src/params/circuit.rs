@@ -1,7 +1,7 @@
 //! The circuit the valves form: the variant, and the production circuit's confluence
 //! sections and regeneration passages.
 
-use super::check::{check, End, Range, CIRCUIT_PRESSURE, PASSAGE_AREA};
+use super::check::{check, Range, BYPASS_RESIDUAL, CIRCUIT_PRESSURE, PASSAGE_AREA};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
@@ -120,16 +120,7 @@ impl ConfluenceParams {
                 PASSAGE_AREA,
             )?;
             check(&f("bypass_area_m2"), c.bypass_area_m2, PASSAGE_AREA)?;
-            check(
-                &f("bypass_residual"),
-                c.bypass_residual,
-                Range::new(
-                    End::Open(0.0),
-                    End::Open(1.0),
-                    "1",
-                    "admissible: a fraction of the bypass area left open at full stroke",
-                ),
-            )?;
+            check(&f("bypass_residual"), c.bypass_residual, BYPASS_RESIDUAL)?;
         }
         check(
             "hydraulics.confluence.boom_priority",

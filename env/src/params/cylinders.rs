@@ -131,24 +131,13 @@ impl CylinderParams {
                 "admissible: 10 mL to 50 L; the class has 2-3 L of cylinder and hose",
             ),
         )?;
-        check(
-            &f("coulomb_friction_n"),
-            self.coulomb_friction_n,
-            Range::up_to(
-                1e6,
-                "N",
-                "admissible: up to 1 MN, above the boom's 770 kN stall force",
-            ),
-        )?;
-        check(
-            &f("static_friction_n"),
-            self.static_friction_n,
-            Range::up_to(
-                1e6,
-                "N",
-                "admissible: up to 1 MN, above the boom's 770 kN stall force",
-            ),
-        )?;
+        let friction = Range::up_to(
+            1e6,
+            "N",
+            "admissible: up to 1 MN, above the boom's 770 kN stall force",
+        );
+        check(&f("coulomb_friction_n"), self.coulomb_friction_n, friction)?;
+        check(&f("static_friction_n"), self.static_friction_n, friction)?;
         check(
             &f("static_friction_n"),
             self.static_friction_n,

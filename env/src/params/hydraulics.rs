@@ -221,25 +221,17 @@ impl HydraulicParams {
                 "admissible: 10 mbar to 100 bar; 5 bar estimated",
             ),
         )?;
-        check(
-            &f("pump_max_flow_m3ps"),
-            self.pump_max_flow_m3ps,
-            Range::closed(
-                1e-7,
-                0.1,
-                "m^3/s",
-                "admissible: up to 6,000 L/min; the class has 214.5 L/min per pump (CAT 320)",
-            ),
-        )?;
+        let pump_flow = Range::closed(
+            1e-7,
+            0.1,
+            "m^3/s",
+            "admissible: up to 6,000 L/min; the class has 214.5 L/min per pump (CAT 320)",
+        );
+        check(&f("pump_max_flow_m3ps"), self.pump_max_flow_m3ps, pump_flow)?;
         check(
             &f("pump_standby_flow_m3ps"),
             self.pump_standby_flow_m3ps,
-            Range::closed(
-                1e-7,
-                0.1,
-                "m^3/s",
-                "admissible: up to 6,000 L/min; the class has 214.5 L/min per pump (CAT 320)",
-            ),
+            pump_flow,
         )?;
         check(
             &f("pump_standby_flow_m3ps"),

@@ -65,26 +65,18 @@ impl LinkageParams {
             ("side_link_pivot_m", self.side_link_pivot_m),
             ("h_link_pin_m", self.h_link_pin_m),
         ] {
-            check(
-                &format!("actuators.linkage.{field}[0]"),
-                p[0],
-                Range::closed(
-                    -20.0,
-                    20.0,
-                    "m",
-                    "admissible: within the longest admissible link",
-                ),
-            )?;
-            check(
-                &format!("actuators.linkage.{field}[1]"),
-                p[1],
-                Range::closed(
-                    -20.0,
-                    20.0,
-                    "m",
-                    "admissible: within the longest admissible link",
-                ),
-            )?;
+            for (k, v) in p.iter().enumerate() {
+                check(
+                    &format!("actuators.linkage.{field}[{k}]"),
+                    *v,
+                    Range::closed(
+                        -20.0,
+                        20.0,
+                        "m",
+                        "admissible: within the longest admissible link",
+                    ),
+                )?;
+            }
         }
         check(
             "actuators.linkage.side_link_length_m",

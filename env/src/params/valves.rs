@@ -1,6 +1,6 @@
 //! The main spool valves and the relief and make-up valves.
 
-use super::check::{check, End, Range, CIRCUIT_PRESSURE, PASSAGE_AREA};
+use super::check::{check, End, Range, BYPASS_RESIDUAL, CIRCUIT_PRESSURE, PASSAGE_AREA};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
@@ -113,16 +113,7 @@ impl ValveParams {
             ),
         )?;
         check(&f("bypass_area_m2"), self.bypass_area_m2, PASSAGE_AREA)?;
-        check(
-            &f("bypass_residual"),
-            self.bypass_residual,
-            Range::new(
-                End::Open(0.0),
-                End::Open(1.0),
-                "1",
-                "admissible: a fraction of the bypass area left open at full stroke",
-            ),
-        )?;
+        check(&f("bypass_residual"), self.bypass_residual, BYPASS_RESIDUAL)?;
         check(
             &f("leakage_m3pspa"),
             self.leakage_m3pspa,
