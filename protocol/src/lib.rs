@@ -94,6 +94,17 @@ pub struct Request {
     pub body: RequestBody,
 }
 
+impl Request {
+    /// A request of this [`PROTOCOL_VERSION`] with the id `id`.
+    pub fn new(id: u64, body: RequestBody) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            id,
+            body,
+        }
+    }
+}
+
 /// The requests.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum RequestBody {

@@ -8,14 +8,6 @@ use excavator_protocol::*;
 use excavator_server::fair::with_between_slices;
 use excavator_server::{ClientId, FairQueue, InFlight, Limits, Sessions};
 
-fn req(id: u64, body: RequestBody) -> Request {
-    Request {
-        version: PROTOCOL_VERSION,
-        id,
-        body,
-    }
-}
-
 fn server(limits: Limits) -> Sessions {
     Sessions::new("test", limits, BaselineConfig::default())
 }
@@ -27,7 +19,7 @@ fn client(name: &str) -> ClientId {
 fn create_as(s: &Sessions, c: &ClientId, seed: u64, now: f64) -> ResponseBody {
     s.handle_as(
         c,
-        req(
+        Request::new(
             1,
             RequestBody::CreateSession {
                 scenario_json: String::new(),
@@ -55,7 +47,10 @@ fn error(b: &ResponseBody) -> &ErrorReply {
 }
 
 fn list(s: &Sessions, c: &ClientId) -> Vec<SessionInfo> {
-    match s.handle_as(c, req(2, RequestBody::ListSessions), 0.0).body {
+    match s
+        .handle_as(c, Request::new(2, RequestBody::ListSessions), 0.0)
+        .body
+    {
         ResponseBody::Sessions(v) => v,
         other => panic!("{other:?}"),
     }
@@ -63,7 +58,7 @@ fn list(s: &Sessions, c: &ClientId) -> Vec<SessionInfo> {
 
 fn step(s: &Sessions, id: SessionId, seq: u64, action: Vec<f64>, now: f64) -> ResponseBody {
     s.handle(
-        req(
+        Request::new(
             3,
             RequestBody::Step {
                 session: id,
@@ -91,7 +86,11 @@ fn a_client_at_its_session_quota_is_refused_and_another_is_not() {
     // Another client is not refused.
     let theirs = created(create_as(&s, &b, 10, 0.0));
     // Closing one of a's sessions frees a place in a's quota.
-    let closed = s.handle_as(&a, req(4, RequestBody::Close { session: mine[0] }), 0.0);
+    let closed = s.handle_as(
+        &a,
+        Request::new(4, RequestBody::Close { session: mine[0] }),
+        0.0,
+    );
     assert_eq!(closed.body, ResponseBody::Closed);
     created(create_as(&s, &a, 11, 0.0));
     // A full server says ServerFull, which comes before the client's quota.
@@ -144,7 +143,7 @@ fn a_failing_request_does_not_renew_a_sessions_idle_clock() {
         let e = step(&s, lapsed, seq, action.clone(), 8.0);
         assert!(matches!(e, ResponseBody::Error(_)), "{e:?}");
         let b = s.handle(
-            req(
+            Request::new(
                 5,
                 RequestBody::Batch {
                     ops: vec![
@@ -210,7 +209,7 @@ fn sequence_mismatch_carries_the_sessions_seq_in_its_field() {
     assert_eq!(error(&b).expected_seq, Some(3));
     // A reset that repeats a step's number is a mismatch too, with the field set.
     let r = s.handle(
-        req(
+        Request::new(
             6,
             RequestBody::Reset {
                 session: id,
@@ -338,7 +337,7 @@ fn a_long_batch_runs_in_slices_and_serves_the_hook_between_them() {
         .map(|k| created(create_as(&s, &c, k, 0.0)))
         .collect();
     let batch = |n: usize, seq: u64| {
-        req(
+        Request::new(
             7,
             RequestBody::Batch {
                 ops: ids[..n]

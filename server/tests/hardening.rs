@@ -15,14 +15,6 @@ mod common {
 }
 use common::hostile::hostile_scenarios;
 
-fn req(id: u64, body: RequestBody) -> Request {
-    Request {
-        version: PROTOCOL_VERSION,
-        id,
-        body,
-    }
-}
-
 fn server(limits: Limits) -> Sessions {
     Sessions::new("hard", limits, BaselineConfig::default())
 }
@@ -30,7 +22,7 @@ fn server(limits: Limits) -> Sessions {
 fn create(s: &Sessions, scenario: &str, seed: u64) -> SessionId {
     match s
         .handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: scenario.into(),
@@ -74,7 +66,7 @@ fn hostile_scenarios_get_typed_errors_on_arrival() {
     for (what, json, want) in cases {
         let before = built.load(Ordering::SeqCst);
         let r = s.handle(
-            req(
+            Request::new(
                 2,
                 RequestBody::CreateSession {
                     scenario_json: json.clone(),
@@ -89,7 +81,7 @@ fn hostile_scenarios_get_typed_errors_on_arrival() {
         assert!(e.message.len() <= MAX_TEXT_BYTES, "{what}: message bounded");
         // The same in a reset of a live session, which stays as it was.
         let r = s.handle(
-            req(
+            Request::new(
                 3,
                 RequestBody::Reset {
                     session: good,
@@ -122,7 +114,7 @@ fn hostile_scenarios_get_typed_errors_on_arrival() {
     );
     let id = create(&s, &at, 0);
     let r = s.handle(
-        req(
+        Request::new(
             4,
             RequestBody::Step {
                 session: id,
@@ -142,7 +134,7 @@ fn hostile_scenarios_get_typed_errors_on_arrival() {
     );
     assert!(matches!(
         s.handle(
-            req(
+            Request::new(
                 5,
                 RequestBody::Step {
                     session: stiff,
@@ -186,7 +178,7 @@ fn a_retried_step_is_applied_once() {
     for k in 0..40u64 {
         let a = vec![0.3 * (k as f64 * 0.1).sin(), 0.4, -0.2];
         let first = s.handle(
-            req(
+            Request::new(
                 10 + k,
                 RequestBody::Step {
                     session: id,
@@ -198,7 +190,7 @@ fn a_retried_step_is_applied_once() {
         );
         // The reply is "lost": the client sends the same request again with a new id.
         let retry = s.handle(
-            req(
+            Request::new(
                 1000 + k,
                 RequestBody::Step {
                     session: id,
@@ -223,7 +215,7 @@ fn a_retried_step_is_applied_once() {
     // Anything but the session's number or the last one is refused, saying where it is.
     for bad in [0u64, 38, 41, u64::MAX] {
         let e = error(&s.handle(
-            req(
+            Request::new(
                 5,
                 RequestBody::Step {
                     session: id,
@@ -239,7 +231,7 @@ fn a_retried_step_is_applied_once() {
     }
     // A reset is exactly-once too; a retry of it as a step is a mismatch.
     let r1 = s.handle(
-        req(
+        Request::new(
             6,
             RequestBody::Reset {
                 session: id,
@@ -251,7 +243,7 @@ fn a_retried_step_is_applied_once() {
         0.0,
     );
     let r2 = s.handle(
-        req(
+        Request::new(
             7,
             RequestBody::Reset {
                 session: id,
@@ -266,7 +258,7 @@ fn a_retried_step_is_applied_once() {
     assert_eq!(r1.body, r2.body);
     assert_eq!(
         error(&s.handle(
-            req(
+            Request::new(
                 8,
                 RequestBody::Step {
                     session: id,
@@ -283,7 +275,7 @@ fn a_retried_step_is_applied_once() {
     // A failed request does not move the number: the same seq then succeeds.
     assert_eq!(
         error(&s.handle(
-            req(
+            Request::new(
                 9,
                 RequestBody::Step {
                     session: id,
@@ -298,7 +290,7 @@ fn a_retried_step_is_applied_once() {
     );
     assert!(matches!(
         s.handle(
-            req(
+            Request::new(
                 9,
                 RequestBody::Step {
                     session: id,
@@ -325,8 +317,11 @@ fn a_retried_step_is_applied_once() {
             action: vec![0.1; 3],
         },
     ];
-    let b1 = s.handle(req(11, RequestBody::Batch { ops: ops.clone() }), 0.0);
-    let b2 = s.handle(req(12, RequestBody::Batch { ops }), 0.0);
+    let b1 = s.handle(
+        Request::new(11, RequestBody::Batch { ops: ops.clone() }),
+        0.0,
+    );
+    let b2 = s.handle(Request::new(12, RequestBody::Batch { ops }), 0.0);
     assert_eq!(b1.body, b2.body);
     assert_eq!((s.seq_of(&id), s.seq_of(&other)), (Some(43), Some(1)));
 }
@@ -343,7 +338,7 @@ fn a_panicking_handler_gets_an_internal_error_and_the_server_goes_on() {
     let a = create(&s, "", 0);
     let b = create(&s, "", 1);
     let r = s.handle(
-        req(
+        Request::new(
             1,
             RequestBody::CreateSession {
                 scenario_json: String::new(),
@@ -357,7 +352,7 @@ fn a_panicking_handler_gets_an_internal_error_and_the_server_goes_on() {
     assert_eq!(s.len(), 2);
     // A reset that panics while holding session a's lock: a is closed, b is untouched.
     let r = s.handle(
-        req(
+        Request::new(
             2,
             RequestBody::Reset {
                 session: a,
@@ -376,7 +371,7 @@ fn a_panicking_handler_gets_an_internal_error_and_the_server_goes_on() {
     );
     assert_eq!(
         error(&s.handle(
-            req(
+            Request::new(
                 3,
                 RequestBody::Step {
                     session: a,
@@ -391,7 +386,7 @@ fn a_panicking_handler_gets_an_internal_error_and_the_server_goes_on() {
     );
     assert!(matches!(
         s.handle(
-            req(
+            Request::new(
                 4,
                 RequestBody::Step {
                     session: b,
@@ -420,7 +415,7 @@ fn a_panicking_handler_gets_an_internal_error_and_the_server_goes_on() {
         seed: Some(666),
         scenario_json: None,
     };
-    let r = s.handle(req(5, RequestBody::Batch { ops }), 0.0);
+    let r = s.handle(Request::new(5, RequestBody::Batch { ops }), 0.0);
     assert_eq!(error(&r).kind, ErrorKind::Internal);
     assert_eq!(s.seq_of(&ids[7]), None, "the poisoned session is closed");
     // The reaper still reclaims.
@@ -445,7 +440,7 @@ fn replies_that_could_exceed_the_wire_limit_are_refused() {
         };
         20_000
     ];
-    let bytes = s.handle_bytes(&encode(&req(1, RequestBody::Batch { ops })), 0.0);
+    let bytes = s.handle_bytes(&encode(&Request::new(1, RequestBody::Batch { ops })), 0.0);
     assert!(bytes.len() <= MAX_MESSAGE_BYTES);
     let r = decode_response(&bytes).unwrap();
     assert_eq!(error(&r).kind, ErrorKind::ReplyTooLarge);
@@ -474,7 +469,7 @@ fn replies_that_could_exceed_the_wire_limit_are_refused() {
             scenario_json: None,
         })
         .collect();
-    let bytes = s.handle_bytes(&encode(&req(2, RequestBody::Batch { ops })), 0.0);
+    let bytes = s.handle_bytes(&encode(&Request::new(2, RequestBody::Batch { ops })), 0.0);
     assert!(bytes.len() <= MAX_MESSAGE_BYTES);
     assert!(
         matches!(decode_response(&bytes).unwrap().body, ResponseBody::Batch(v) if v.iter().all(|r| matches!(r, BatchResult::Reset(_))))
@@ -503,7 +498,7 @@ fn the_version_is_checked_before_the_body() {
     assert_eq!((r.id, error(&r).kind), (0, ErrorKind::MalformedMessage));
     // An empty batch gets an empty batch.
     assert_eq!(
-        s.handle(req(3, RequestBody::Batch { ops: vec![] }), 0.0)
+        s.handle(Request::new(3, RequestBody::Batch { ops: vec![] }), 0.0)
             .body,
         ResponseBody::Batch(vec![])
     );
@@ -544,7 +539,7 @@ fn a_long_batch_does_not_hold_the_table_or_other_sessions() {
                     scenario_json: None,
                 })
                 .collect();
-            s.handle(req(1, RequestBody::Batch { ops }), 0.0)
+            s.handle(Request::new(1, RequestBody::Batch { ops }), 0.0)
         })
     };
     // The batch is inside its first op.
@@ -552,7 +547,7 @@ fn a_long_batch_does_not_hold_the_table_or_other_sessions() {
     for k in 0..200u64 {
         assert!(s.table_is_unlocked(), "the table is locked at probe {k}");
         let r = s.handle(
-            req(
+            Request::new(
                 k,
                 RequestBody::Step {
                     session: mine,
@@ -716,7 +711,7 @@ fn fuzz_100k_requests_every_reply_typed() {
             if pool.len() < 32 {
                 pool.push(session);
             } else {
-                s.handle(req(0, RequestBody::Close { session }), 0.0);
+                s.handle(Request::new(0, RequestBody::Close { session }), 0.0);
             }
         }
         pool.retain(|id| s.seq_of(id).is_some());
@@ -727,7 +722,7 @@ fn fuzz_100k_requests_every_reply_typed() {
         if k % 50 == 0 && !local.ended() {
             let a = [0.2 * (k as f64 * 1e-3).sin(), 0.3, -0.1];
             let r = s.handle(
-                req(
+                Request::new(
                     k,
                     RequestBody::Step {
                         session: watched,

@@ -6,14 +6,6 @@ use excavator_env::task::{Episode, Scenario};
 use excavator_protocol::*;
 use excavator_server::{Limits, Sessions};
 
-fn req(id: u64, body: RequestBody) -> Request {
-    Request {
-        version: PROTOCOL_VERSION,
-        id,
-        body,
-    }
-}
-
 /// The session's sequence number (0 for an unknown session).
 fn seq(s: &Sessions, id: &SessionId) -> u64 {
     s.seq_of(id).unwrap_or(0)
@@ -26,7 +18,7 @@ fn server(limits: Limits) -> Sessions {
 fn create(s: &Sessions, scenario: &str, mode: ActionMode, seed: u64) -> (SessionId, Vec<f64>) {
     match s
         .handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: scenario.into(),
@@ -48,7 +40,7 @@ fn create(s: &Sessions, scenario: &str, mode: ActionMode, seed: u64) -> (Session
 fn step(s: &Sessions, id: &SessionId, action: &[f64], k: u64, now: f64) -> StepReply {
     match s
         .handle(
-            req(
+            Request::new(
                 k,
                 RequestBody::Step {
                     session: *id,
@@ -138,7 +130,7 @@ fn every_error_kind_is_typed_and_changes_nothing() {
     let (id, _) = create(&s, "", ActionMode::Direct, 0);
     let step = |s: &Sessions, a: Vec<f64>| {
         s.handle(
-            req(
+            Request::new(
                 9,
                 RequestBody::Step {
                     session: id,
@@ -160,7 +152,7 @@ fn every_error_kind_is_typed_and_changes_nothing() {
     );
     assert_eq!(
         kind(&s.handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::Step {
                     session: [7; 16],
@@ -185,7 +177,7 @@ fn every_error_kind_is_typed_and_changes_nothing() {
     );
     assert_eq!(
         kind(&s.handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: "gravel-99".into(),
@@ -199,7 +191,7 @@ fn every_error_kind_is_typed_and_changes_nothing() {
     );
     assert_eq!(
         kind(&s.handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: r#"{"line": {"start_m": [12.0, 0.0]}}"#.into(),
@@ -213,7 +205,7 @@ fn every_error_kind_is_typed_and_changes_nothing() {
     );
     assert_eq!(
         kind(&s.handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: "{not json".into(),
@@ -236,7 +228,7 @@ fn every_error_kind_is_typed_and_changes_nothing() {
     create(&s, "", ActionMode::Direct, 1);
     assert_eq!(
         kind(&s.handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: String::new(),
@@ -270,7 +262,7 @@ fn every_error_kind_is_typed_and_changes_nothing() {
             action: vec![0.0],
         },
     ];
-    let batch = s.handle(req(3, RequestBody::Batch { ops }), 1.0);
+    let batch = s.handle(Request::new(3, RequestBody::Batch { ops }), 1.0);
     match batch.body {
         ResponseBody::Batch(v) => {
             assert!(matches!(v[0], BatchResult::Step(_)));
@@ -288,12 +280,12 @@ fn every_error_kind_is_typed_and_changes_nothing() {
         1025
     ];
     assert_eq!(
-        kind(&s.handle(req(4, RequestBody::Batch { ops: too_big }), 1.0)),
+        kind(&s.handle(Request::new(4, RequestBody::Batch { ops: too_big }), 1.0)),
         ErrorKind::BatchTooLarge
     );
     // Close, then the id is unknown.
     assert!(matches!(
-        s.handle(req(5, RequestBody::Close { session: id }), 1.0)
+        s.handle(Request::new(5, RequestBody::Close { session: id }), 1.0)
             .body,
         ResponseBody::Closed
     ));
@@ -311,7 +303,7 @@ fn idle_sessions_are_reclaimed_after_the_ttl() {
     // b is used at t = 8, a is not.
     assert!(matches!(
         s.handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::Step {
                     session: b,
@@ -324,7 +316,10 @@ fn idle_sessions_are_reclaimed_after_the_ttl() {
         .body,
         ResponseBody::Step(_)
     ));
-    match s.handle(req(2, RequestBody::ListSessions), 12.0).body {
+    match s
+        .handle(Request::new(2, RequestBody::ListSessions), 12.0)
+        .body
+    {
         ResponseBody::Sessions(v) => {
             assert_eq!(v.len(), 1, "a (idle 12 s) reclaimed, b (idle 4 s) kept")
         }
@@ -332,7 +327,7 @@ fn idle_sessions_are_reclaimed_after_the_ttl() {
     }
     assert_eq!(
         kind(&s.handle(
-            req(
+            Request::new(
                 3,
                 RequestBody::Step {
                     session: a,
@@ -369,7 +364,7 @@ fn reset_restarts_with_the_same_seed_and_a_new_scenario() {
     let s = server(Limits::default());
     let (id, obs0) = create(&s, "free-0", ActionMode::Direct, 3);
     s.handle(
-        req(
+        Request::new(
             1,
             RequestBody::Step {
                 session: id,
@@ -381,7 +376,7 @@ fn reset_restarts_with_the_same_seed_and_a_new_scenario() {
     );
     match s
         .handle(
-            req(
+            Request::new(
                 2,
                 RequestBody::Reset {
                     session: id,
@@ -399,7 +394,7 @@ fn reset_restarts_with_the_same_seed_and_a_new_scenario() {
     }
     match s
         .handle(
-            req(
+            Request::new(
                 3,
                 RequestBody::Reset {
                     session: id,
@@ -417,7 +412,7 @@ fn reset_restarts_with_the_same_seed_and_a_new_scenario() {
     }
     assert_eq!(
         kind(&s.handle(
-            req(
+            Request::new(
                 4,
                 RequestBody::Reset {
                     session: id,
@@ -459,7 +454,10 @@ fn a_large_batch_steps_in_parallel_and_matches_in_process_episodes() {
                 action: a.clone(),
             })
             .collect();
-        let results = match s.handle(req(step, RequestBody::Batch { ops }), 0.0).body {
+        let results = match s
+            .handle(Request::new(step, RequestBody::Batch { ops }), 0.0)
+            .body
+        {
             ResponseBody::Batch(v) => v,
             other => panic!("{other:?}"),
         };
@@ -512,7 +510,10 @@ fn batch_ops_reset_and_step_like_single_requests() {
                     }
                 })
                 .collect();
-            let batch = match a.handle(req(round, RequestBody::Batch { ops }), 0.0).body {
+            let batch = match a
+                .handle(Request::new(round, RequestBody::Batch { ops }), 0.0)
+                .body
+            {
                 ResponseBody::Batch(v) => v,
                 other => panic!("{other:?}"),
             };
@@ -532,7 +533,7 @@ fn batch_ops_reset_and_step_like_single_requests() {
                         action: action(k),
                     }
                 };
-                match (got, b.handle(req(round, single), 0.0).body) {
+                match (got, b.handle(Request::new(round, single), 0.0).body) {
                     (BatchResult::Step(x), ResponseBody::Step(y)) => {
                         assert_eq!(x, y, "op {k} round {round}")
                     }
@@ -569,7 +570,10 @@ fn batch_ops_reset_and_step_like_single_requests() {
                 scenario_json: None,
             },
         ];
-        match a.handle(req(99, RequestBody::Batch { ops }), 0.0).body {
+        match a
+            .handle(Request::new(99, RequestBody::Batch { ops }), 0.0)
+            .body
+        {
             ResponseBody::Batch(v) => {
                 assert!(
                     matches!(&v[0], BatchResult::Err(e) if e.kind == ErrorKind::UnknownSession)
@@ -655,7 +659,7 @@ fn a_constant_residual_keeps_acting_on_the_plant() {
     for k in 0..60u64 {
         let cmd = |id: SessionId, a: f64| match s
             .handle(
-                req(
+                Request::new(
                     k,
                     RequestBody::Step {
                         session: id,

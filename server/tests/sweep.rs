@@ -110,14 +110,6 @@ fn set_leaf(v: &mut Value, path: &[Key], x: &Value) {
     }
 }
 
-fn req(id: u64, body: RequestBody) -> Request {
-    Request {
-        version: PROTOCOL_VERSION,
-        id,
-        body,
-    }
-}
-
 /// The first non-finite value of a reset reply, by name.
 fn reset_non_finite(r: &ResetReply) -> Option<String> {
     let t = &r.task;
@@ -173,7 +165,7 @@ enum Outcome {
 /// Creates a session of `scenario` in `mode` and steps it to the end with zero actions.
 fn run(s: &Sessions, scenario: &str, mode: ActionMode, field: &str) -> Outcome {
     let created = s.handle(
-        req(
+        Request::new(
             1,
             RequestBody::CreateSession {
                 scenario_json: scenario.to_string(),
@@ -209,7 +201,7 @@ fn run(s: &Sessions, scenario: &str, mode: ActionMode, field: &str) -> Outcome {
     if matches!(outcome, Outcome::Stepped) {
         for k in 0..10_000u64 {
             let r = s.handle(
-                req(
+                Request::new(
                     2 + k,
                     RequestBody::Step {
                         session: id,
@@ -236,7 +228,7 @@ fn run(s: &Sessions, scenario: &str, mode: ActionMode, field: &str) -> Outcome {
             }
         }
     }
-    s.handle(req(0, RequestBody::Close { session: id }), 0.0);
+    s.handle(Request::new(0, RequestBody::Close { session: id }), 0.0);
     outcome
 }
 
@@ -319,7 +311,7 @@ fn every_numeric_leaf_at_five_extremes_is_refused_by_name_or_simulates_finitely(
 fn refusal(s: &Sessions, scenario: &str, mode: ActionMode) -> ErrorReply {
     match s
         .handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: scenario.into(),
@@ -405,7 +397,7 @@ fn a_non_finite_action_is_non_finite_before_out_of_range_over_the_whole_action()
     let s = Sessions::new("sweep", Limits::default(), BaselineConfig::default());
     let session = match s
         .handle(
-            req(
+            Request::new(
                 1,
                 RequestBody::CreateSession {
                     scenario_json: String::new(),
@@ -426,7 +418,7 @@ fn a_non_finite_action_is_non_finite_before_out_of_range_over_the_whole_action()
         (vec![0.0, 2.0, -3.0], ErrorKind::ActionOutOfRange),
     ] {
         let r = s.handle(
-            req(
+            Request::new(
                 2,
                 RequestBody::Step {
                     session,
@@ -592,7 +584,7 @@ fn twenty_thousand_random_scenarios_from_the_declared_ranges_answer_typed_and_fi
             ActionMode::Residual
         };
         let r = s.handle(
-            req(
+            Request::new(
                 k,
                 RequestBody::CreateSession {
                     scenario_json: text.clone(),
@@ -632,7 +624,7 @@ fn twenty_thousand_random_scenarios_from_the_declared_ranges_answer_typed_and_fi
                 _ => {}
             }
             let r = s.handle(
-                req(
+                Request::new(
                     k,
                     RequestBody::Step {
                         session: id,
@@ -665,7 +657,7 @@ fn twenty_thousand_random_scenarios_from_the_declared_ranges_answer_typed_and_fi
                 other => failures.push(format!("{text}: untyped step {other:?}")),
             }
         }
-        s.handle(req(k, RequestBody::Close { session: id }), 0.0);
+        s.handle(Request::new(k, RequestBody::Close { session: id }), 0.0);
     }
     let panics = PANICS.load(Ordering::SeqCst);
     eprintln!(
