@@ -293,18 +293,7 @@ fn golden_vectors_match_the_checked_in_file() {
             serde_json::json!({ "name": name, "kind": kind, "meaning": meaning, "hex": hex(&bytes_of(m)) })
         })
         .collect();
-    if std::env::var_os("UPDATE_GOLDEN").is_some() {
-        std::fs::write(
-            &path,
-            serde_json::to_string_pretty(&vectors).unwrap() + "\n",
-        )
-        .unwrap();
-    }
-    let file: Vec<serde_json::Value> = serde_json::from_str(
-        &std::fs::read_to_string(&path)
-            .expect("golden/vectors.json is checked in (UPDATE_GOLDEN=1 regenerates it)"),
-    )
-    .unwrap();
+    let file = checked_in(&path, &vectors);
     assert_eq!(
         file, vectors,
         "the encoding changed: regenerate with UPDATE_GOLDEN=1 and bump PROTOCOL_VERSION"
@@ -647,6 +636,20 @@ fn malformed() -> Vec<(&'static str, Vec<u8>, ErrorKind, u64, &'static str)> {
     ]
 }
 
+/// The vectors of a checked-in golden file (`UPDATE_GOLDEN=1` first writes `vectors` there).
+fn checked_in(path: &std::path::Path, vectors: &[serde_json::Value]) -> Vec<serde_json::Value> {
+    if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        std::fs::write(path, serde_json::to_string_pretty(vectors).unwrap() + "\n").unwrap();
+    }
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| {
+        panic!(
+            "{} is checked in (UPDATE_GOLDEN=1 regenerates it): {e}",
+            path.display()
+        )
+    });
+    serde_json::from_str(&text).unwrap()
+}
+
 #[test]
 fn malformed_vectors_match_the_checked_in_file_and_get_their_replies() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/malformed.json");
@@ -656,16 +659,7 @@ fn malformed_vectors_match_the_checked_in_file_and_get_their_replies() {
             serde_json::json!({ "name": name, "hex": hex(b), "reply_kind": format!("{kind:?}"), "reply_id": id, "why": why })
         })
         .collect();
-    if std::env::var_os("UPDATE_GOLDEN").is_some() {
-        std::fs::write(
-            &path,
-            serde_json::to_string_pretty(&vectors).unwrap() + "\n",
-        )
-        .unwrap();
-    }
-    let file: Vec<serde_json::Value> =
-        serde_json::from_str(&std::fs::read_to_string(&path).expect("golden/malformed.json"))
-            .unwrap();
+    let file = checked_in(&path, &vectors);
     assert_eq!(file, vectors, "regenerate with UPDATE_GOLDEN=1");
     for (name, b, kind, id, _) in malformed() {
         // The reply a server derives: no header, id 0; another version, VersionMismatch
