@@ -1,12 +1,14 @@
 //! `excavator eval`: baselines x scenarios, the paper's tables and figures.
 
-use excavator_baselines::eval::{default_grid, run_named, RunResult};
+use excavator_baselines::eval::{
+    default_grid, machine_ranges, run_named, RunResult, TRAINING_SEED_BASE,
+};
 use excavator_baselines::transfer::{log_grid, magnitude, Loop};
 use excavator_baselines::{BaselineConfig, CONTROLLERS};
 use excavator_env::csvfmt::write_row;
 use excavator_env::randomize::FittedRanges;
 use excavator_env::task::{welch_psd, Scenario};
-use excavator_env::{PlantParams, Randomization};
+use excavator_env::PlantParams;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -28,8 +30,10 @@ pub struct Args {
     /// Scenario file (JSON or TOML) or preset name; replaces the incline/contact grid.
     #[arg(long)]
     scenario: Option<String>,
-    /// Number of randomised parameter variations per run (seeds 1..=N; front mass +/-20 %,
-    /// payload 0-500 kg, bulk modulus +/-30 %, valve gains +/-10 %, friction +/-20 %).
+    /// Number of randomised parameter variations per run (seeds 1..=N, N at most 1000: the
+    /// tuning's training machines are seeds 1001 on; front mass +/-20 %, payload 0-500 kg,
+    /// bulk modulus +/-25 %, valve gains +/-10 %, friction +/-20 %: the baselines' valid
+    /// range).
     #[arg(long, default_value_t = 0)]
     seeds: u64,
     /// Controller configuration file (JSON or TOML); missing fields default.
@@ -54,18 +58,14 @@ pub struct Args {
     randomize_scale: f64,
 }
 
-/// The randomisation used by `--seeds`.
-pub fn seed_ranges() -> Randomization {
-    Randomization {
-        front_mass_rel: 0.2,
-        payload_kg: [0.0, 500.0],
-        bulk_modulus_rel: 0.3,
-        valve_gain_rel: 0.1,
-        friction_rel: 0.2,
-    }
-}
-
 fn plan(args: &Args) -> Result<Vec<(String, Scenario, u64)>, String> {
+    if args.seeds > TRAINING_SEED_BASE {
+        return Err(format!(
+            "--seeds {} is over {TRAINING_SEED_BASE}: seeds above it are the tuning's training \
+             machines, never used to judge a controller",
+            args.seeds
+        ));
+    }
     for c in &args.controller {
         if !CONTROLLERS.contains(&c.as_str()) {
             return Err(format!(
@@ -147,7 +147,7 @@ fn plan(args: &Args) -> Result<Vec<(String, Scenario, u64)>, String> {
                             .apply(&s.plant, args.randomize_scale, &mut rng)
                             .map_err(|e| format!("--randomize-from: {e}"))?;
                     }
-                    None => s.randomization = seed_ranges(),
+                    None => s.randomization = machine_ranges(),
                 }
                 out.push((c.clone(), s, seed));
             }

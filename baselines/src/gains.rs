@@ -75,12 +75,12 @@ pub struct Gains {
 impl Default for Gains {
     fn default() -> Self {
         Self {
-            m_bar: [0.003; 3],
+            m_bar: [0.005; 3],
             zeta: [1.0; 3],
-            omega: [16.0; 3],
-            kw: [0.0005; 3],
-            phi: [0.15; 3],
-            lambda: [16.0; 3],
+            omega: [8.0; 3],
+            kw: [0.00005; 3],
+            phi: [0.05; 3],
+            lambda: [8.0; 3],
             iss_conditional_integration: true,
         }
     }

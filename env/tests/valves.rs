@@ -1,6 +1,6 @@
 //! The lowering stroke's valves (issue 18, item 7): the boom and arm holding valves'
 //! poppets opening at their pilot pressure, and the EPPR and main-spool hysteresis
-//! loops at their stated widths (the class's, switched on: they are off by default);
+//! loops at their stated widths (the class's, on by default);
 //! each is absent from the paper's simplified circuit.
 
 use excavator_env::params::{CircuitVariant, PilotParams, ARM, BOOM};
@@ -13,7 +13,7 @@ fn params(variant: CircuitVariant) -> PlantParams {
     p
 }
 
-/// As [`params`] with the class's EPPR and spool hysteresis switched on.
+/// As [`params`] with the class's EPPR and spool hysteresis (the defaults) set explicitly.
 fn with_hysteresis(variant: CircuitVariant) -> PlantParams {
     let mut p = params(variant);
     p.pilot.eppr_hysteresis = PilotParams::CLASS_EPPR_HYSTERESIS;
@@ -212,11 +212,14 @@ fn slow_pilot_sweep_shows_the_hysteresis_loops_at_their_widths() {
         } else {
             (0.0, 0.0)
         };
-        // Off by default: the loops are the lags alone.
-        let [up, down] = sweep(params(variant), BOOM, peak, half_s, at);
+        // Switched off (0): the loops are the lags alone.
+        let mut off = params(variant);
+        off.pilot.eppr_hysteresis = 0.0;
+        off.pilot.spool_hysteresis = 0.0;
+        let [up, down] = sweep(off, BOOM, peak, half_s, at);
         assert!(
             (down[0] - up[0] - lag_eppr).abs() < 1e-3,
-            "{variant:?}: default pilot loop {:.4}",
+            "{variant:?}: pilot loop without hysteresis {:.4}",
             down[0] - up[0]
         );
         for link in [BOOM, ARM] {

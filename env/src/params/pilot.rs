@@ -21,19 +21,16 @@ pub struct PilotParams {
     pub spool_damping_ratio: f64,
     /// Width of the EPPR's hysteresis loop (pilot pressure against command, the same
     /// command approached from below and from above), as a fraction of the maximum pilot
-    /// pressure, 1. Default 0: switched off. The class's value is
-    /// [`Self::CLASS_EPPR_HYSTERESIS`], 0.03; it is off by default because with it the
-    /// baselines, tuned without it, leave the paper's error bounds (docs/model.md "The
-    /// lowering stroke": their re-tuning is issue 18's item 10). The loop closes at zero
+    /// pressure, 1. Default [`Self::CLASS_EPPR_HYSTERESIS`], 0.03 (the class's value; 0
+    /// switches it off). The loop closes at zero
     /// command (the valve vents) and at full command (it passes the pilot supply).
     /// Production circuit only: the paper's simplified model (`hydraulics.circuit =
     /// "paper"`) has no hysteresis whatever this says.
     pub eppr_hysteresis: f64,
     /// Width of the main spool's hysteresis loop (spool position against pilot pressure:
     /// spool friction against the centring springs), as a fraction of the one-sided
-    /// stroke, 1. Default 0: switched off; the class's value is
-    /// [`Self::CLASS_SPOOL_HYSTERESIS`], 0.02, off by default for the reason
-    /// `eppr_hysteresis` gives. The loop closes at neutral (the preloaded centring
+    /// stroke, 1. Default [`Self::CLASS_SPOOL_HYSTERESIS`], 0.02 (the class's value; 0
+    /// switches it off). The loop closes at neutral (the preloaded centring
     /// springs recentre the spool) and at full stroke (the stop). Production circuit
     /// only, as `eppr_hysteresis`.
     pub spool_hysteresis: f64,
@@ -59,8 +56,8 @@ impl Default for PilotParams {
             eppr_time_constant_s: 0.045,
             spool_natural_frequency_radps: 2.0 * std::f64::consts::PI * 12.0,
             spool_damping_ratio: 0.9,
-            eppr_hysteresis: 0.0,
-            spool_hysteresis: 0.0,
+            eppr_hysteresis: Self::CLASS_EPPR_HYSTERESIS,
+            spool_hysteresis: Self::CLASS_SPOOL_HYSTERESIS,
         }
     }
 }

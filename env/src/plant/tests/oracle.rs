@@ -617,7 +617,7 @@ fn derivative_matches_the_reference_transcription() {
         params.hydraulics.circuit = circuit;
         // The base free on the production machine, fixed on the paper's.
         params.switches.base_pitch = circuit == CircuitVariant::Production;
-        // The class's hysteresis on (off by default; the paper circuit has none).
+        // The class's hysteresis, set explicitly (the default; the paper circuit has none).
         params.pilot.eppr_hysteresis = crate::params::PilotParams::CLASS_EPPR_HYSTERESIS;
         params.pilot.spool_hysteresis = crate::params::PilotParams::CLASS_SPOOL_HYSTERESIS;
         let mut plant = Plant::new(params).unwrap();
