@@ -1,7 +1,7 @@
 //! The paper's incline trend (Lee & Chang 2002, section 4.3: TDC within 3 cm at -30 deg,
 //! 6 cm at +30 deg) with and without the lowering stroke's valves (issue 18, item 7): the
-//! boom and arm holding valves (on by default) and the class's EPPR and spool hysteresis
-//! (off by default), each alone and together, on the free-space lines at -30, 0 and
+//! boom and arm holding valves and the class's EPPR and spool hysteresis (all on by
+//! default), each alone and together, on the free-space lines at -30, 0 and
 //! +30 deg. Prints each controller's max and RMS vertical error, cm.
 //!
 //! `cargo run --release -p excavator-baselines --example lowering_stroke`
@@ -20,10 +20,10 @@ fn main() {
     // (name, holding valves, EPPR hysteresis, spool hysteresis)
     let variants = [
         ("no holding valves", false, 0.0, 0.0),
-        ("holding valves (default)", true, 0.0, 0.0),
+        ("holding valves", true, 0.0, 0.0),
         ("holding + EPPR hysteresis", true, he, 0.0),
         ("holding + spool hysteresis", true, 0.0, hs),
-        ("holding + both hysteresis", true, he, hs),
+        ("holding + both (default)", true, he, hs),
         ("both hysteresis, no holding", false, he, hs),
     ];
     println!("max / RMS vertical error, cm, free space (production circuit)");

@@ -2,18 +2,19 @@
 //! defaults from one tuning procedure.
 //!
 //! Tuning procedure (one procedure, the same values for every scenario; nothing is tuned
-//! per incline or contact): `cargo run --release -p excavator-baselines --example tune`
-//! repeats it. It runs on the training scenarios only
-//! ([`crate::eval::training_scenarios`]: free-space lines at -20, -10, +10 and +20 deg,
-//! each with the nominal plant and three training variations, front mass +10 %, a 250 kg
-//! payload, bulk modulus -15 %); the paper's grid, its robustness variations and the
-//! held-out set ([`crate::eval::held_out`]) are for evaluation only. A controller's
-//! objective is its mean RMS vertical error plus a quarter of its worst max |error|; a
-//! gain shared by several controllers is tuned on the sum of their objectives, so that no
-//! controller is favoured:
+//! per incline, contact or soil): `cargo run --release -p excavator-baselines --example
+//! tune` repeats it. It runs on the training runs only ([`crate::eval::training_runs`]:
+//! free-space lines at -20, -10, +10 and +20 deg and the training cuts, 5 and 15 cm into
+//! loose sand and gravel; each with the nominal machine and on 8 randomised training
+//! machines, [`crate::eval::training_ranges`], episode seeds 1001-1008). The paper's grid,
+//! its robustness variations, the held-out set, the validation cuts and the judging seeds
+//! of `excavator eval --seeds` (1 to 1000) are for evaluation only. A controller's
+//! objective counts the worst case: its mean RMS vertical error over the 72 runs plus a
+//! quarter of its worst max |error| over them. A gain shared by several controllers is
+//! tuned on the sum of their objectives, so that no controller is favoured:
 //! 1. `M_bar` and `omega` (critically damped, `zeta = 1`) by grid search with TDC (the
 //!    desired error dynamics, identical for all three controllers as in the paper):
-//!    `M_bar` 0.002-0.008, `omega` 6-20 1/s; chosen 0.003 and 16 1/s;
+//!    `M_bar` 0.002-0.008, `omega` 6-16 1/s; chosen 0.005 and 8 1/s;
 //! 2. `lambda = omega`, derived, not tuned: with `zeta = 1` the desired error polynomial
 //!    is `(p + omega)^2`, so the PD surface `s = e' + omega e` satisfies
 //!    `s' + omega s = e'' + Kv e' + Kp e`; both sliding surfaces then encode the same
@@ -21,25 +22,40 @@
 //! 3. `Kw` and `phi` (the paper: "the switching gain of the TDCSA using an ISS is
 //!    identical with that of the TDCSA using a PDSS") on the sum of the TDCSA-PDSS and
 //!    TDCSA-ISS objectives, with the ISS integral under conditional integration
-//!    ([`Gains::iss_conditional_integration`]): `Kw` 1e-4-1.5e-3, `phi` 0.01-0.3 m/s;
-//!    chosen 5e-4 and 0.15 m/s;
+//!    ([`Gains::iss_conditional_integration`]): `Kw` 2e-5-5e-4, `phi` 0.05-1 m/s; chosen
+//!    5e-5 and 0.05 m/s;
 //! 4. the time-lag boost and its decay (compensators shared by all three) on the sum of
 //!    the TDC, TDCSA-PDSS and TDCSA-ISS objectives: chosen 0.05 and 1 s.
 //!
-//! The grids of steps 1 and 3 were widened (`omega` to 20 1/s, `phi` to 0.3 m/s, `Kw`
-//! down to 1e-4) where a first run of the procedure on this plant (issue 10: production
-//! circuit, seal-only damping, stick-slip friction) put the optimum on their edge. The
-//! previous plant's defaults (`M_bar` 0.008, `omega` 6, `Kw` 8e-4, `phi` 5 mm/s) were
-//! tuned on the paper's own free-space lines; on this plant they gave TDCSA-ISS 11 cm at
-//! -30 deg.
+//! What the procedure found (issue 18, item 10; its printout is in docs/task.md):
+//! - With the class's EPPR and spool hysteresis (on by default since this tuning), the
+//!   earlier gains (`M_bar` 0.003, `omega` 16, `Kw` 5e-4, `phi` 0.15, tuned on nominal
+//!   machines without hysteresis) leave the training runs above 6 cm (TDC: 69 of 72,
+//!   worst 44.7 cm): the pilot chain's play turns a stiff, fast loop into a limit cycle. A larger `M_bar` and half the
+//!   bandwidth hold it.
+//! - Step 3's objective is flat in `Kw` below 5e-4 (5.62-5.96 cm over the grid, within the
+//!   spread the draws of the 8 machines give) and rises above it: the switching term, an
+//!   integrator with gain `Kw / L` through the TDE's `u(t - L)`, adds hunting against the
+//!   hysteresis. With `Kw` this small the three controllers differ little, and the paper's
+//!   orderings between them are not reproduced (docs/results.md).
+//! - Step 3's first run (`Kw` 1e-4-1.5e-3, `phi` 0.02-0.3) put the optimum on the grid's
+//!   edge (1e-4, 0.3); the grid was moved to the one above, as the procedure's rule says.
+//! - The valid range: on the heavy corners of the machine (front mass x1.2, 500 kg
+//!   payload) with the bulk modulus x0.7, no (`M_bar`, `omega`) of step 1's grid holds
+//!   6 cm with TDC (the best, 0.005 and 6 1/s, 6.35 cm; `examples/valid_range.rs grid`):
+//!   a larger `M_bar` or `omega` sets the soft oil column oscillating, a smaller one
+//!   leaves the hysteresis's error. With the bulk modulus x0.75 the tuned gains hold
+//!   (TDCSA-ISS 5.80 cm on those corners). The judging preset of `eval --seeds`
+//!   ([`crate::eval::machine_ranges`]) therefore varies the bulk modulus +/-25 %.
 //!
 //! The dead zone is the valve overlap plus the stroke the open-centre bypass needs before
-//! the pump pressure lifts a typical load (0.33). Gravel runs are not used for tuning.
+//! the pump pressure lifts a typical load (0.33). Gravel (surface-line) runs are not used
+//! for tuning.
 //!
 //! Scale note: because the valve makes the plant velocity-like, the TDE's `u(t - L)`
 //! carries every previous switching term forward, so `Kw sat(s / phi)` acts as an
-//! integrator with gain `Kw / L`; useful `Kw` are of order 1e-3. With the tuned
-//! `phi` = 0.15 m/s, `Kw / (M_bar phi)` = 1.1 1/s.
+//! integrator with gain `Kw / L`. With the tuned `phi` = 0.05 m/s,
+//! `Kw / (M_bar phi)` = 0.2 1/s.
 
 use serde::{Deserialize, Serialize};
 
@@ -54,13 +70,13 @@ pub struct Gains {
     pub zeta: [f64; 3],
     /// Natural frequency of the desired error dynamics, rad/s.
     pub omega: [f64; 3],
-    /// Switching gain `Kw`, command units. Default 0.0005 from step 3 of the tuning
+    /// Switching gain `Kw`, command units. Default 5e-5 from step 3 of the tuning
     /// procedure.
     pub kw: [f64; 3],
-    /// Boundary-layer thickness `phi` of the sliding variable, m/s. Default 0.15 from
+    /// Boundary-layer thickness `phi` of the sliding variable, m/s. Default 0.05 from
     /// step 3 of the tuning procedure.
     pub phi: [f64; 3],
-    /// Slope `lambda` of the PD-type sliding surface `s = e' + lambda e`, 1/s. Default 16,
+    /// Slope `lambda` of the PD-type sliding surface `s = e' + lambda e`, 1/s. Default 8,
     /// equal to `omega` (step 2 of the tuning procedure: the PD surface is then a factor of
     /// the desired error dynamics); set it again if `omega` or `zeta` change.
     pub lambda: [f64; 3],

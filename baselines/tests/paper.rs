@@ -80,11 +80,8 @@ fn dead_zone_compensation_reduces_the_error_at_motion_start() {
 
 #[test]
 fn compensators_reduce_the_error_at_motion_start() {
-    // Both compensators together against each one off, over the first 2 s. The dead-zone
-    // compensator matters on every incline; the time-lag compensator at -30 and 0 deg and
-    // over the three inclines together (at +30 deg, where the line starts with the boom
-    // and arm barely moving, it is not asserted: docs/results.md, paper reproduction
-    // table).
+    // Both compensators together against each one off, over the first 2 s, on every
+    // incline (docs/results.md, paper reproduction table).
     let mut no_dz = cfg();
     no_dz.compensators.dead_zone_on = false;
     let mut no_lag = cfg();
@@ -101,9 +98,7 @@ fn compensators_reduce_the_error_at_motion_start() {
         );
         eprintln!("{inc:+} deg, max |e_v| in the first 2 s: both {a:.2} cm, without u_comp1 {b:.2} cm, without u_comp2 {c:.2} cm");
         assert!(b > a, "{inc}: both {a}, without u_comp1 {b}");
-        if inc != 30.0 {
-            assert!(c > a, "{inc}: both {a}, without u_comp2 {c}");
-        }
+        assert!(c > a, "{inc}: both {a}, without u_comp2 {c}");
         with += a;
         without_dz += b;
         without_lag += c;
