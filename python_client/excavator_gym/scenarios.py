@@ -19,7 +19,8 @@ Scenario = Union[str, dict]
 # Parameter variations drawn from each episode's seed: the range a residual policy is
 # trained on. Wide enough that a learned residual meets the load and oil conditions of the
 # held-out scenarios inside its training range (the baselines' robustness ranges are front
-# mass +/-20 %, payload 0-500 kg and bulk modulus -30 %): payload to 600 kg, oil +/-35 %.
+# mass +/-20 %, payload 0-500 kg and bulk modulus -25 %, their valid range): payload to
+# 600 kg, oil +/-35 %, so the residual also meets machines where the baseline is weak.
 # Not wider: with payloads to 1000 kg and oil to +/-40 % TDCSA-ISS itself terminated 2 of
 # 48 training episodes and its RMS error reached 6.8 cm, so a few extreme draws, which
 # carry no learning signal, dominated the training objective.
