@@ -12,11 +12,16 @@
 //! and its zenoh session share this process's runtimes with the good client and the
 //! server), or with `process` in a process of its own, started for each round.
 //!
+//! With `compare`, the odd rounds run with the scheduling classes before
+//! [`excavator_server::sched`] (heavy workers at nice 10, default slices; leaving
+//! `SCHED_IDLE` needs `CAP_SYS_NICE`) and the summary gives each setting's ratios.
+//!
 //! `cargo run --release -p excavator-server --example fair_p99 -- [rounds] [steps]
-//! [flood: reset|step] [pause_ms] [process]` (defaults 5, 2000, reset, 10, this process).
+//! [flood: reset|step] [pause_ms] [process] [compare]` (defaults 5, 2000, reset, 10, this
+//! process, no comparison).
 
 use excavator_protocol::*;
-use excavator_server::{profile, run, Client, Limits, NetConfig, ServeConfig};
+use excavator_server::{profile, run, sched, Client, Limits, NetConfig, ServeConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -120,6 +125,86 @@ fn cpu_by_thread() -> std::collections::BTreeMap<String, f64> {
         *out.entry(name).or_insert(0.0) += ticks / tick;
     }
     out
+}
+
+/// Run-queue waits of this process's threads so far, by thread name with its digits
+/// dropped: the time they were runnable but waiting for a core, s, and how many times they
+/// were put on a core, from `/proc/self/task/*/schedstat`.
+fn waits_by_thread() -> std::collections::BTreeMap<String, (f64, f64)> {
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return out;
+    };
+    for t in dir.flatten() {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        let name: String = comm
+            .trim()
+            .chars()
+            .filter(|c| !c.is_ascii_digit())
+            .collect();
+        let Ok(stat) = std::fs::read_to_string(t.path().join("schedstat")) else {
+            continue;
+        };
+        let v: Vec<f64> = stat
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        if let [_, wait_ns, slices] = v[..] {
+            let e = out.entry(name).or_insert((0.0, 0.0));
+            e.0 += wait_ns * 1e-9;
+            e.1 += slices;
+        }
+    }
+    out
+}
+
+/// The mean run-queue wait per time on a core between two [`waits_by_thread`] readings,
+/// us, of the threads that ran at least 100 times.
+fn waits_between(
+    a: &std::collections::BTreeMap<String, (f64, f64)>,
+    b: &std::collections::BTreeMap<String, (f64, f64)>,
+) -> String {
+    let parts: Vec<String> = b
+        .iter()
+        .filter_map(|(k, (w, n))| {
+            let (w0, n0) = a.get(k).copied().unwrap_or((0.0, 0.0));
+            let n = n - n0;
+            (n >= 100.0).then(|| format!("{k} {:.0}", (w - w0) / n * 1e6))
+        })
+        .collect();
+    parts.join(", ")
+}
+
+/// CPU time of process `pid` so far (all its threads), s, from `/proc/PID/stat`.
+fn cpu_of(pid: u32) -> f64 {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return 0.0;
+    };
+    let Some(close) = stat.rfind(')') else {
+        return 0.0;
+    };
+    let f: Vec<&str> = stat[close + 2..].split(' ').collect();
+    let t = |i: usize| f.get(i).and_then(|u| u.parse::<f64>().ok()).unwrap_or(0.0);
+    (t(11) + t(12)) / 100.0
+}
+
+/// The whole machine's busy CPU time so far (all cores, everything but idle and iowait), s,
+/// from `/proc/stat`.
+fn machine_busy() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/stat") else {
+        return 0.0;
+    };
+    let Some(line) = stat.lines().next() else {
+        return 0.0;
+    };
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    let total: f64 = v.iter().take(8).sum();
+    let idle = v.get(3).copied().unwrap_or(0.0) + v.get(4).copied().unwrap_or(0.0);
+    (total - idle) / 100.0
 }
 
 /// The CPU used between two [`cpu_by_thread`] readings, as cores (CPU s / wall s).
@@ -318,6 +403,9 @@ async fn main() {
     let pause_ms: u64 = args.get(3).map_or(10, |a| a.parse().expect("pause_ms"));
     // `process`: the hostile client in a process of its own (a round each), not in this one.
     let own_process = args.get(4).is_some_and(|a| a == "process");
+    // `compare`: every other round with the scheduling classes before `sched` (a setting
+    // the server leaves only with CAP_SYS_NICE).
+    let compare = args.get(5).is_some_and(|a| a == "compare");
     let limits = Limits::default();
     let quota = limits.max_sessions_per_client;
     let ep = format!("tcp/127.0.0.1:{}", free_port());
@@ -363,11 +451,30 @@ async fn main() {
     let mut ratios = Vec::new();
     let seqs = Arc::new(std::sync::Mutex::new(vec![0u64; 128]));
     let (mut all_resets, mut all_refused) = (0, 0);
+    let mut by_classes: Vec<(sched::Classes, Vec<f64>)> = Vec::new();
     for round in 0..rounds {
+        // `compare`: odd rounds with the setting before (heavy workers at nice 10, default
+        // slices), even ones as served.
+        let classes = if compare && round % 2 == 1 {
+            sched::Classes::Plain
+        } else {
+            sched::Classes::Split
+        };
+        if compare {
+            sched::apply(classes);
+        }
         profile::enable(true);
-        let (c0, t0) = (cpu_by_thread(), Instant::now());
+        let (c0, t0, m0, w0) = (
+            cpu_by_thread(),
+            Instant::now(),
+            machine_busy(),
+            waits_by_thread(),
+        );
         let (mut idle, _, _) = steps(&mut good, session, &mut seq, n).await;
-        let idle_cpu = cpu_used(&c0, &cpu_by_thread(), t0.elapsed().as_secs_f64());
+        let wall = t0.elapsed().as_secs_f64();
+        let idle_waits = waits_between(&w0, &waits_by_thread());
+        let idle_cpu = cpu_used(&c0, &cpu_by_thread(), wall);
+        let idle_machine = (machine_busy() - m0) / wall;
         let idle_profile = server_side(&good_id);
         let stop = Arc::new(AtomicBool::new(false));
         let (mut set, mut child) = (None, None);
@@ -402,9 +509,20 @@ async fn main() {
         }
         tokio::time::sleep(Duration::from_millis(300)).await;
         profile::enable(true);
-        let (c0, t0) = (cpu_by_thread(), Instant::now());
+        let child_pid = child.as_ref().map(|(ch, _)| ch.id());
+        let h0 = child_pid.map_or(0.0, cpu_of);
+        let (c0, t0, m0, w0) = (
+            cpu_by_thread(),
+            Instant::now(),
+            machine_busy(),
+            waits_by_thread(),
+        );
         let (mut loaded, resets, refused) = steps(&mut good, session, &mut seq, n).await;
-        let loaded_cpu = cpu_used(&c0, &cpu_by_thread(), t0.elapsed().as_secs_f64());
+        let wall = t0.elapsed().as_secs_f64();
+        let loaded_waits = waits_between(&w0, &waits_by_thread());
+        let loaded_cpu = cpu_used(&c0, &cpu_by_thread(), wall);
+        let loaded_machine = (machine_busy() - m0) / wall;
+        let hostile_cpu = child_pid.map_or(0.0, |p| (cpu_of(p) - h0) / wall);
         let loaded_profile = server_side(&good_id);
         stop.store(true, Ordering::Relaxed);
         let (mut applied, mut flood_refused) = (0, 0);
@@ -433,8 +551,14 @@ async fn main() {
         let (i50, i99) = (quantile(&mut idle, 0.5), quantile(&mut idle, 0.99));
         let (l50, l99) = (quantile(&mut loaded, 0.5), quantile(&mut loaded, 0.99));
         ratios.push(l99 / i99);
+        if let Some(c) = by_classes.iter_mut().find(|c| c.0 == classes) {
+            c.1.push(l99 / i99);
+        } else {
+            by_classes.push((classes, vec![l99 / i99]));
+        }
         println!(
-            "round {round}: idle p50 {:.0} us p99 {:.0} us | loaded p50 {:.0} us p99 {:.0} us = {:.2}x idle p99 | good resets {resets}, refused {refused} | hostile: {applied} applied, {flood_refused} refused",
+            "round {round}{}: idle p50 {:.0} us p99 {:.0} us | loaded p50 {:.0} us p99 {:.0} us = {:.2}x idle p99 | good resets {resets}, refused {refused} | hostile: {applied} applied, {flood_refused} refused",
+            if compare { format!(" ({classes:?})") } else { String::new() },
             i50 * 1e6,
             i99 * 1e6,
             l50 * 1e6,
@@ -443,8 +567,12 @@ async fn main() {
         );
         println!("  idle   server side: {idle_profile}");
         println!("  loaded server side: {loaded_profile}");
-        println!("  idle   CPU of this process: {idle_cpu}");
-        println!("  loaded CPU of this process: {loaded_cpu}");
+        println!("  idle   run-queue wait per run, us: {idle_waits}");
+        println!("  loaded run-queue wait per run, us: {loaded_waits}");
+        println!(
+            "  idle   CPU of this process: {idle_cpu}; whole machine busy {idle_machine:.2} cores"
+        );
+        println!("  loaded CPU of this process: {loaded_cpu}; hostile process {hostile_cpu:.2} cores; whole machine busy {loaded_machine:.2} cores");
     }
     let mut r = ratios.clone();
     println!(
@@ -453,6 +581,17 @@ async fn main() {
         quantile(&mut r, 0.5),
         quantile(&mut r, 1.0)
     );
+    if compare {
+        for (c, mut r) in by_classes {
+            println!(
+                "  {c:?}: min {:.2}x, median {:.2}x, max {:.2}x over {} rounds",
+                quantile(&mut r, 0.0),
+                quantile(&mut r, 0.5),
+                quantile(&mut r, 1.0),
+                r.len()
+            );
+        }
+    }
     let _ = tx.send(());
     server.await.unwrap().unwrap();
 }

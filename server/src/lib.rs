@@ -31,6 +31,7 @@ pub mod profile;
 pub mod ranges;
 mod reply;
 mod scenario;
+pub mod sched;
 mod sequence;
 mod server;
 mod session;

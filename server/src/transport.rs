@@ -280,7 +280,9 @@ pub async fn run_sessions(
                 .name(format!("excavator-{pool}-{w}"))
                 .spawn(move || {
                     if background {
-                        lower_priority();
+                        crate::sched::heavy_worker();
+                    } else {
+                        crate::sched::latency_thread();
                     }
                     serve_queue(&rx, &sessions, &key, &clock)
                 })
@@ -326,12 +328,16 @@ pub async fn run_sessions(
         .declare_token(alive_key(&cfg.server_id))
         .await
         .map_err(|e| format!("liveliness: {e}"))?;
+    crate::sched::zenoh_threads();
     tracing::info!(server_id = %cfg.server_id, key = %key, workers_per_queue = workers, max_sessions = cfg.limits.max_sessions, session_ttl_s = cfg.limits.session_ttl_s, "serving");
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
             _ = tick.tick() => {
+                // zenoh starts a runtime's threads when it is first used (a link's first
+                // query): the ones started since the last tick join the latency class.
+                crate::sched::zenoh_threads();
                 let now = clock.now_s();
                 // The reaper survives anything a handler did (reclaim does not panic on
                 // poisoned locks; this guards against the unforeseen).
@@ -369,22 +375,6 @@ impl Drop for CloseOnDrop {
     fn drop(&mut self) {
         for q in &self.0 {
             q.close();
-        }
-    }
-}
-
-/// Heavy workers (and the threads a parallel batch starts from them, which inherit it) run
-/// at nice 10, so that on a busy machine the scheduler gives the light requests' threads
-/// and zenoh's own threads the cores first: a stepping client's latency then barely
-/// depends on another client's large batches. Lowering one's own priority needs no
-/// privilege; a failure only loses the preference.
-fn lower_priority() {
-    #[cfg(target_os = "linux")]
-    // SAFETY: plain syscalls on the calling thread's own id; no memory is passed.
-    unsafe {
-        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-        if libc::setpriority(libc::PRIO_PROCESS, tid, 10) != 0 {
-            tracing::debug!("could not lower the priority of a heavy worker");
         }
     }
 }
