@@ -3,9 +3,13 @@ or on a Ray cluster of several.
 
     pip install -e 'python_client[rllib]' 'gymnasium==1.2.2'   # Ray, torch; Ray pins gymnasium
     excavator serve &                                          # tcp/127.0.0.1:7447
-    python examples/rl/rllib_ppo.py [--iterations 20] [--env-runners 2] [--envs-per-runner 32]
+    python examples/rl/rllib_ppo.py [--iterations 20] [--env-runners 2] [--envs-per-runner 128]
 
-(`make test-rllib` makes that venv, `.venv-rllib`, and runs this for a few iterations.)
+(`make test-rllib` makes that venv, `.venv-rllib`, and runs this for 10 iterations.) Each
+iteration prints one JSON line: the value loss and explained variance, the mean episode
+return (in the env's reward units), the episodes completed, and the env steps per second
+while sampling (steps of all runners over the slowest runner's ``sample()`` time, timed
+in the runners: RLlib's own ``sample`` timer is an exponential average over iterations).
 
 **The env.** Each env runner builds one ``ExcavatorVectorEnv`` of ``--envs-per-runner``
 sessions (``gym_env_vectorize_mode="VECTOR_ENTRY_POINT"``: one batched request per step
@@ -15,15 +19,43 @@ for all of them, not one request per sub-environment), in a process that never i
 started its node), else ``--endpoint``; ``EXCAVATOR_ZENOH_CONFIG`` names a zenoh JSON5
 file instead (a router, TLS).
 
+**Sampling throughput.** An env runner's time goes to RLlib's per-step Python work
+(connectors, the episode bookkeeping of every sub-environment) and to the server's
+stepping; the per-step part is fixed, so many sessions per runner amortise it, and two
+runners keep the server busy while each does its Python work. Measured on the 2-core
+development machine beside other jobs (a local runner, 100-step fragments): 32 sessions
+4,300 env steps/s, 64 7,600, 256 11,000-13,000; two runners of 128, 16,000-18,000. Three
+costs were removed: RLlib clips each row's action in Python (``clip_actions`` /
+``normalize_actions``, 2 ms a step at 32 sessions), here one ``np.clip`` of the batch
+does it (the same clip to [-1, 1]); RLlib keeps every step's ``infos`` dict in its
+episodes and ships them to the learner (it halved the rate), here the runner's env
+returns none (:class:`NoInfos`; ``excavator-compare`` reports the errors); and torch in
+the runners uses one thread (Ray sets ``OMP_NUM_THREADS`` from ``num_cpus_per_env_runner``).
+
 **Settings that matter here.**
-- ``rollout_fragment_length`` is at least one episode (``--fragment``, default 900 steps),
-  so every iteration completes episodes on every sub-environment (with RLlib's automatic
+- ``rollout_fragment_length`` is one episode (``--fragment``, 900 steps), so every
+  iteration completes an episode on every sub-environment (with RLlib's automatic
   fragment of 8192 / 16 = 512 steps, half the iterations finished none: ``nan`` returns).
-- ``vf_clip_param=inf``: RLlib clips each sample's squared value error at
-  ``vf_clip_param`` (default 10); episode returns here are hundreds, so the default pins
-  the value loss at 10 and the value function never learns (explained variance 0).
-  The value network is separate from the policy's (``vf_share_layers=False``, RLlib's
-  default), so its large early loss does not disturb the policy.
+  With 2 runners x 128 sessions an iteration is 230,400 steps: ``--epochs 2`` over
+  minibatches of 8,192 (56 gradient steps) keeps the learner's share of an iteration at
+  about half on two cores.
+- **The value target's scale.** The learner sees the reward times ``1 - gamma``
+  (``--reward-scale``), so a value, the discounted sum of rewards in [0, 1] per step, lies
+  in [0, 1]: a network at its initial scale fits it within the first iteration under Adam
+  at ``lr`` 3e-4, where unscaled values of about 40-70 (``0.4-0.7 / (1 - 0.99)``) took
+  Adam hundreds of steps to reach (each step moves an output by about ``lr`` per weight).
+  The value head's output starts at 0.5 (``--vf-bias-init``), the middle of that range,
+  so the first iteration's GAE targets are not bootstrapped from a critic at 0 (which
+  made them about ``r / (1 - gamma lambda)``, 7 instead of 40). ``vf_clip_param=inf``:
+  RLlib clips each sample's squared value error at ``vf_clip_param`` (default 10), which
+  pinned the unscaled loss at 10; ``vf_loss_coeff`` is left at 1: with separate value and
+  policy networks (``vf_share_layers=False``) and Adam, scaling the value loss changes no
+  step. RLlib's ``episode_return_mean`` is in the scaled units; the printed
+  ``episode_return_mean`` is divided back.
+- **Exploration.** A state-independent log std (``free_log_std``, as SB3's and CleanRL's
+  PPO), starting at std 0.3 (``--initial-std``, the SB3 recipe's ``log_std_init``); RLlib's
+  default starts at std 1, whose noise costs more return (about 220 of 900) than the
+  tracking that matters is worth (docs/task.md#reward).
 - The observation is the client's fixed normalisation plus the previous residual
   (``normalize=True``, ``last_action=True``), so no connector keeps running statistics.
 
@@ -51,16 +83,21 @@ import math
 import os
 import time
 
+import gymnasium
+
 
 def make_env(ctx):
     """The env creator RLlib calls in each env runner: an ``ExcavatorVectorEnv`` of
     ``ctx["num_envs"]`` sessions on the runner's own server (``EXCAVATOR_ENDPOINT``, or
-    ``EXCAVATOR_ZENOH_CONFIG``, else ``ctx["endpoint"]``)."""
+    ``EXCAVATOR_ZENOH_CONFIG``, else ``ctx["endpoint"]``), its actions clipped to [-1, 1]
+    as a batch, no ``infos``, and the reward times ``ctx["reward_scale"]``."""
     import excavator_gym  # registers the env, in the runner's process
     from excavator_gym.scenarios import TRAIN_SCENARIOS
+    from gymnasium.wrappers.vector import TransformAction, TransformReward
 
     cfg = dict(ctx)
     n = int(cfg.pop("num_envs", 1))
+    scale = float(cfg.pop("reward_scale", 1.0))
     scenario = cfg.pop("scenario", None)
     if scenario is None:
         scenario = [TRAIN_SCENARIOS[i % len(TRAIN_SCENARIOS)] for i in range(n)]
@@ -70,24 +107,102 @@ def make_env(ctx):
     cfg.pop("endpoint", None)
     config = os.environ.get("EXCAVATOR_ZENOH_CONFIG")
     conn = {"config": config} if config else {"endpoint": endpoint}
-    return excavator_gym.ExcavatorVectorEnv(n, scenario=scenario, max_episode_steps=excavator_gym.MAX_EPISODE_STEPS, **conn, **cfg)
+    venv = excavator_gym.ExcavatorVectorEnv(n, scenario=scenario, max_episode_steps=excavator_gym.MAX_EPISODE_STEPS, **conn, **cfg)
+    venv = NoInfos(TransformAction(venv, clip_to_unit))
+    return venv if scale == 1.0 else TransformReward(venv, lambda r: scale * r)
+
+
+def clip_to_unit(actions):
+    """The sampled Gaussian actions clipped to the action space's [-1, 1] (what RLlib's
+    ``normalize_actions`` does for a [-1, 1] box, row by row), the whole batch at once."""
+    import numpy as np
+
+    return np.clip(actions, -1.0, 1.0)
+
+
+class NoInfos(gymnasium.vector.VectorWrapper):
+    """The vector env without its ``infos``: RLlib keeps every step's info dict in its
+    episodes and ships them from the env runners to the learner, for nothing here."""
+
+    def reset(self, **kwargs):
+        obs, _ = self.env.reset(**kwargs)
+        return obs, {}
+
+    def step(self, actions):
+        obs, rewards, terminated, truncated, _ = self.env.step(actions)
+        return obs, rewards, terminated, truncated, {}
+
+
+def module_class():
+    """RLlib's default PPO module with a state-independent log std (``free_log_std``)
+    that starts at ``model_config["log_std_init"]`` and a value head whose output starts
+    at ``model_config["vf_bias_init"]`` (its last layer's bias)."""
+    import torch
+    from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import DefaultPPOTorchRLModule
+
+    class InitialisedPPOModule(DefaultPPOTorchRLModule):
+        def setup(self):
+            super().setup()
+            log_std = self.model_config.get("log_std_init")
+            bias = self.model_config.get("vf_bias_init")
+            with torch.no_grad():
+                if log_std is not None:
+                    self.pi.log_std.fill_(float(log_std))
+                if bias is not None and hasattr(self, "vf"):  # an inference-only module has none
+                    [m for m in self.vf.modules() if isinstance(m, torch.nn.Linear)][-1].bias.fill_(float(bias))
+
+    return InitialisedPPOModule
+
+
+def env_runner_class():
+    """RLlib's ``SingleAgentEnvRunner`` that records the env steps and wall seconds of
+    every ``sample()`` call (``pop_sample_log``)."""
+    from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
+
+    class TimedEnvRunner(SingleAgentEnvRunner):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.sample_log = []
+
+        def sample(self, *args, **kwargs):
+            t = time.perf_counter()
+            episodes = super().sample(*args, **kwargs)
+            self.sample_log.append((sum(len(e) for e in episodes), time.perf_counter() - t))
+            return episodes
+
+        def pop_sample_log(self):
+            log, self.sample_log = self.sample_log, []
+            return log
+
+    return TimedEnvRunner
+
+
+def reward_scale(args) -> float:
+    """The factor on the reward the learner sees: ``--reward-scale``, default ``1 - gamma``."""
+    return 1.0 - args.gamma if args.reward_scale is None else args.reward_scale
 
 
 def build(args) -> "object":
     """The PPO algorithm of these settings."""
     from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
     from ray.tune.registry import register_env
 
     register_env("excavator", make_env)
-    env_config = {"endpoint": args.endpoint, "mode": "residual", "normalize": True, "last_action": True}
+    env_config = {"endpoint": args.endpoint, "mode": "residual", "normalize": True, "last_action": True, "reward_scale": reward_scale(args)}
     if args.scenario:
         env_config["scenario"] = json.loads(args.scenario) if args.scenario.startswith(("{", "[")) else args.scenario
     runner_resources = {args.runner_resource: 1} if args.runner_resource else {}
-    batch = args.env_runners * args.envs_per_runner * args.fragment
+    batch = max(1, args.env_runners) * args.envs_per_runner * args.fragment
+    model_config = {
+        "fcnet_hiddens": [128, 128], "vf_share_layers": False, "free_log_std": True,
+        "log_std_init": math.log(args.initial_std), "vf_bias_init": args.vf_bias_init,
+    }
     return (
         PPOConfig()
-        .environment("excavator", env_config=env_config)
+        .environment("excavator", env_config=env_config, normalize_actions=False, clip_actions=False)
         .env_runners(
+            env_runner_cls=env_runner_class(),
             num_env_runners=args.env_runners,
             num_envs_per_env_runner=args.envs_per_runner,
             gym_env_vectorize_mode="vector_entry_point",
@@ -96,13 +211,40 @@ def build(args) -> "object":
             custom_resources_per_env_runner=runner_resources,
         )
         .training(
-            lr=3e-4, gamma=0.99, lambda_=0.95, train_batch_size_per_learner=batch,
-            minibatch_size=min(4096, batch), num_epochs=args.epochs, vf_clip_param=math.inf,
+            lr=args.lr, gamma=args.gamma, lambda_=args.gae_lambda, train_batch_size_per_learner=batch,
+            minibatch_size=min(args.minibatch, batch), num_epochs=args.epochs, vf_clip_param=math.inf,
             vf_loss_coeff=1.0, entropy_coeff=0.0,
         )
-        .rl_module(model_config={"fcnet_hiddens": [128, 128], "vf_share_layers": False})
+        .rl_module(rl_module_spec=RLModuleSpec(module_class=module_class(), model_config=model_config))
         .build_algo()
     )
+
+
+def sampling(algo) -> tuple[int, float]:
+    """Env steps sampled since the last call and the sampling seconds: the slowest
+    runner's total ``sample()`` time (the runners sample in parallel)."""
+    group = algo.env_runner_group
+    if group.num_remote_env_runners() > 0:
+        logs = group.foreach_env_runner(lambda w: w.pop_sample_log(), local_env_runner=False)
+    else:
+        logs = [algo.env_runner.pop_sample_log()]
+    steps = sum(n for log in logs for n, _ in log)
+    return steps, max(sum(s for _, s in log) for log in logs)
+
+
+def summarize(algo, result: dict, args) -> dict:
+    """One iteration's figures (see the module docstring)."""
+    er, lr = result["env_runners"], result["learners"]["default_policy"]
+    steps, seconds = sampling(algo)
+    return {
+        "vf_loss": float(lr["vf_loss"]),
+        "vf_explained_var": float(lr.get("vf_explained_var", math.nan)),
+        "episode_return_mean": float(er.get("episode_return_mean", math.nan)) / reward_scale(args),
+        "episodes": int(er.get("num_episodes", 0)),
+        "env_steps": steps,
+        "sample_s": seconds,
+        "env_steps_per_s_sampling": steps / seconds if seconds > 0 else math.nan,
+    }
 
 
 def parse_args(argv=None):
@@ -110,9 +252,16 @@ def parse_args(argv=None):
     p.add_argument("--endpoint", default="tcp/127.0.0.1:7447")
     p.add_argument("--iterations", type=int, default=20)
     p.add_argument("--env-runners", type=int, default=2)
-    p.add_argument("--envs-per-runner", type=int, default=32)
+    p.add_argument("--envs-per-runner", type=int, default=128)
     p.add_argument("--fragment", type=int, default=900, help="rollout_fragment_length: steps per sub-environment and iteration")
-    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--epochs", type=int, default=2)
+    p.add_argument("--minibatch", type=int, default=8192)
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--gamma", type=float, default=0.99)
+    p.add_argument("--gae-lambda", type=float, default=0.95)
+    p.add_argument("--reward-scale", type=float, default=None, help="the reward's factor for the learner (default 1 - gamma: values in [0, 1])")
+    p.add_argument("--initial-std", type=float, default=0.3, help="the Gaussian policy's initial std (the SB3 recipe's)")
+    p.add_argument("--vf-bias-init", type=float, default=0.5, help="the value head's initial output (the middle of [0, 1])")
     p.add_argument("--cpus-per-runner", type=float, default=1.0)
     p.add_argument("--runner-resource", default=None, help="a custom resource each env runner needs (one runner per node that has it)")
     p.add_argument("--scenario", default=None, help="a preset name or scenario JSON (default: the training scenarios)")
@@ -127,23 +276,9 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     ray.init(address=args.ray_address, include_dashboard=False, log_to_driver=False)
     algo = build(args)
-    rows = []
     for i in range(args.iterations):
         t0 = time.time()
-        r = algo.train()
-        er, lr = r["env_runners"], r["learners"]["default_policy"]
-        row = {
-            "iteration": i,
-            "vf_loss": float(lr["vf_loss"]),
-            "vf_explained_var": float(lr.get("vf_explained_var", float("nan"))),
-            "episode_return_mean": float(er.get("episode_return_mean", float("nan"))),
-            "episodes": int(er.get("num_episodes", 0)),
-            "env_steps": int(er.get("num_env_steps_sampled", 0)),
-            "sample_s": float(er.get("sample", float("nan"))),
-            "iteration_s": time.time() - t0,
-        }
-        row["env_steps_per_s_sampling"] = row["env_steps"] / row["sample_s"] if row["sample_s"] > 0 else float("nan")
-        rows.append(row)
+        row = {"iteration": i, **summarize(algo, algo.train(), args), "iteration_s": time.time() - t0}
         print(json.dumps(row), flush=True)
         if args.json:
             with open(args.json, "a") as f:

@@ -28,20 +28,14 @@ def example():
 
 
 def run(mod, argv, iterations):
-    algo = mod.build(mod.parse_args(argv))
+    """The example's algorithm of ``argv`` trained for ``iterations``: its per-iteration
+    figures (``summarize``) and, per env runner, the server ids its vector env used."""
+    args = mod.parse_args(argv)
+    algo = mod.build(args)
     rows = []
     try:
         for _ in range(iterations):
-            r = algo.train()
-            er, lr = r["env_runners"], r["learners"]["default_policy"]
-            rows.append({
-                "vf_loss": float(lr["vf_loss"]),
-                "vf_explained_var": float(lr.get("vf_explained_var", math.nan)),
-                "episodes": int(er.get("num_episodes", 0)),
-                "return": float(er.get("episode_return_mean", math.nan)),
-                "steps": int(er.get("num_env_steps_sampled", 0)),
-                "sample_s": float(er.get("sample", math.nan)),
-            })
+            rows.append(mod.summarize(algo, algo.train(), args))
             print(rows[-1], flush=True)
         servers = algo.env_runner_group.foreach_env_runner(lambda w: sorted({s.server_id for s in w.env.unwrapped.servers}), local_env_runner=False)
     finally:
