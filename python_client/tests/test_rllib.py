@@ -1,8 +1,11 @@
 """RLlib for real (opt-in, `make test-rllib`: Ray and torch in .venv-rllib): the example
-`examples/rl/rllib_ppo.py` runs PPO for 10 iterations, every iteration completes episodes
-and the value loss falls at least 3x; and on a Ray cluster of two nodes on this machine
-(`ray.cluster_utils.Cluster`: two raylets, separate processes), each beside its own
-`excavator serve`, the env runners land one per node and each reaches its own server."""
+`examples/rl/rllib_ppo.py` with its defaults runs PPO for 10 iterations: every iteration
+completes episodes, the critic explains most of its targets' variance and improves, the
+return rises, and the env steps per second while sampling are printed (not asserted: a
+timing); and on a Ray cluster on this machine (`ray.cluster_utils.Cluster`: a head and two
+worker raylets, separate processes), each worker beside its own `excavator serve`, the env
+runners land one per worker node, each reaches its own node's server, and training
+iterations complete episodes."""
 
 from __future__ import annotations
 
@@ -43,27 +46,37 @@ def run(mod, argv, iterations):
     return rows, servers
 
 
-def test_ppo_value_loss_falls_and_every_iteration_completes_episodes():
+def test_ppo_learns_its_values_and_every_iteration_completes_episodes():
     mod = example()
     s = ServerProcess().start()
     try:
         ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)
-        # The example's settings on the training scenarios (900-step episodes, one
-        # fragment is one episode per sub-environment), with 8 envs per runner.
-        rows, servers = run(mod, ["--endpoint", s.endpoint, "--env-runners", "2", "--envs-per-runner", "8"], 10)
+        # The example's defaults: 2 runners x 128 sessions on the training scenarios,
+        # fragments of one 900-step episode (230,400 steps an iteration).
+        rows, servers = run(mod, ["--endpoint", s.endpoint], 10)
     finally:
         ray.shutdown()
         s.stop()
-    assert all(r["episodes"] > 0 for r in rows), rows
-    # The value loss is not clipped (RLlib's default vf_clip_param=10 pinned each sample's
-    # loss at 10) and falls. It does not fall 3x: the value function fits the returns'
-    # mean within the first iteration (measured: mean loss 31-35 in iteration 1, 18-25
-    # from iteration 2 on, against returns of about 350), and the explained variance
-    # reaches only 0.1-0.25 in 10 iterations (see docs/python.md; left open there).
-    assert rows[-1]["vf_loss"] < 0.85 * rows[0]["vf_loss"], [r["vf_loss"] for r in rows]
-    assert max(r["vf_loss"] for r in rows) > 10.0, [r["vf_loss"] for r in rows]
-    rate = sum(r["steps"] for r in rows) / sum(r["sample_s"] for r in rows)
-    print(f"env steps/s while sampling: {rate:,.0f}")
+    rate = sum(r["env_steps"] for r in rows) / sum(r["sample_s"] for r in rows)
+    print(f"env steps/s while sampling: {rate:,.0f} (per iteration: {[round(r['env_steps_per_s_sampling']) for r in rows]})")
+    print(f"value loss {[round(r['vf_loss'], 6) for r in rows]}, explained variance {[round(r['vf_explained_var'], 3) for r in rows]}")
+    print(f"mean return {[round(r['episode_return_mean'], 1) for r in rows]}")
+    # A fragment is one episode, so every sub-environment completes one in every iteration
+    # (an early termination adds one).
+    assert all(r["episodes"] >= 256 for r in rows), rows
+    # The critic learns its targets from the first iteration on (values in [0, 1], the head
+    # starting at 0.5; measured at its change: explained variance 0.73 in iteration 1, 0.75-0.81
+    # after, where the unscaled critic of the earlier recipe reached 0.1-0.25 in 10), and
+    # keeps improving: the value loss falls (measured 1.52e-3 to 0.97-1.19e-3; not the 3x
+    # the issue asks for: the first iteration's loss is already the fitted one, see
+    # docs/python.md).
+    assert all(r["vf_explained_var"] > 0.5 for r in rows), [r["vf_explained_var"] for r in rows]
+    assert rows[-1]["vf_explained_var"] > 0.7, [r["vf_explained_var"] for r in rows]
+    assert sum(r["vf_loss"] for r in rows[-3:]) / 3 < rows[0]["vf_loss"], [r["vf_loss"] for r in rows]
+    # And the policy: the mean return of the last three iterations above the first's
+    # (measured 449 in iteration 1, 495-500 in the last three; the spread of a mean over 256
+    # episodes is about 7).
+    assert sum(r["episode_return_mean"] for r in rows[-3:]) / 3 > rows[0]["episode_return_mean"] + 20, [r["episode_return_mean"] for r in rows]
     assert servers == [[s.server_id], [s.server_id]]
 
 
