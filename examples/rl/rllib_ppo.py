@@ -216,6 +216,7 @@ def build(args) -> "object":
             vf_loss_coeff=1.0, entropy_coeff=0.0,
         )
         .rl_module(rl_module_spec=RLModuleSpec(module_class=module_class(), model_config=model_config))
+        .debugging(seed=args.seed)
         .build_algo()
     )
 
@@ -262,6 +263,7 @@ def parse_args(argv=None):
     p.add_argument("--reward-scale", type=float, default=None, help="the reward's factor for the learner (default 1 - gamma: values in [0, 1])")
     p.add_argument("--initial-std", type=float, default=0.3, help="the Gaussian policy's initial std (the SB3 recipe's)")
     p.add_argument("--vf-bias-init", type=float, default=0.5, help="the value head's initial output (the middle of [0, 1])")
+    p.add_argument("--seed", type=int, default=0, help="RLlib's seed (torch's initial weights, the episodes' seeds)")
     p.add_argument("--cpus-per-runner", type=float, default=1.0)
     p.add_argument("--runner-resource", default=None, help="a custom resource each env runner needs (one runner per node that has it)")
     p.add_argument("--scenario", default=None, help="a preset name or scenario JSON (default: the training scenarios)")
