@@ -23,14 +23,18 @@ file instead (a router, TLS).
 (connectors, the episode bookkeeping of every sub-environment) and to the server's
 stepping; the per-step part is fixed, so many sessions per runner amortise it, and two
 runners keep the server busy while each does its Python work. Measured on the 2-core
-development machine beside other jobs (a local runner, 100-step fragments): 32 sessions
-4,300 env steps/s, 64 7,600, 256 11,000-13,000; two runners of 128, 16,000-18,000. Three
-costs were removed: RLlib clips each row's action in Python (``clip_actions`` /
-``normalize_actions``, 2 ms a step at 32 sessions), here one ``np.clip`` of the batch
-does it (the same clip to [-1, 1]); RLlib keeps every step's ``infos`` dict in its
-episodes and ships them to the learner (it halved the rate), here the runner's env
-returns none (:class:`NoInfos`; ``excavator-compare`` reports the errors); and torch in
-the runners uses one thread (Ray sets ``OMP_NUM_THREADS`` from ``num_cpus_per_env_runner``).
+development machine beside other jobs (load average 4-5; 100-step fragments; with RLlib's
+per-row clipping gone, ``infos`` still there): a local runner of 32 sessions 4,300 env
+steps/s, 64 7,600, 256 11,000-13,000; two runners of 64, 8,200-10,000; two of 128,
+16,000-18,000. Two costs were removed: RLlib clips each row's action in Python
+(``clip_actions`` / ``normalize_actions``, 2 ms a step at 32 sessions), here one
+``np.clip`` of the batch does it (the same clip to [-1, 1]); and RLlib keeps every step's
+``infos`` dict in its episodes and ships them to the learner (230,400 steps took 57 s to
+sample with them, 17 s without, under different loads), here the runner's env returns
+none (:class:`NoInfos`; ``excavator-compare`` reports the errors). Torch in a runner uses
+one thread (Ray sets ``OMP_NUM_THREADS`` from ``num_cpus_per_env_runner``); a runner in
+the driver (``--env-runners 0``) shares torch's threads with the learner, and with two
+threads beside the server a forward pass of 32 observations took 33 ms.
 
 **Settings that matter here.**
 - ``rollout_fragment_length`` is one episode (``--fragment``, 900 steps), so every
