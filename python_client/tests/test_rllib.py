@@ -10,7 +10,6 @@ iterations complete episodes."""
 from __future__ import annotations
 
 import importlib.util
-import math
 import pathlib
 
 import pytest
