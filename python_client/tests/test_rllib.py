@@ -1,13 +1,15 @@
 """RLlib for real (opt-in, `make test-rllib`: Ray and torch in .venv-rllib): the example
-`examples/rl/rllib_ppo.py` runs PPO for 10 iterations, every iteration completes episodes
-and the value loss falls at least 3x; and on a Ray cluster of two nodes on this machine
-(`ray.cluster_utils.Cluster`: two raylets, separate processes), each beside its own
-`excavator serve`, the env runners land one per node and each reaches its own server."""
+`examples/rl/rllib_ppo.py` with its defaults runs PPO for 10 iterations: every iteration
+completes episodes, the critic explains most of its targets' variance and improves, the
+return rises, and the env steps per second while sampling are printed (not asserted: a
+timing); and on a Ray cluster on this machine (`ray.cluster_utils.Cluster`: a head and two
+worker raylets, separate processes), each worker beside its own `excavator serve`, the env
+runners land one per worker node, each reaches its own node's server, and training
+iterations complete episodes."""
 
 from __future__ import annotations
 
 import importlib.util
-import math
 import pathlib
 
 import pytest
@@ -28,20 +30,14 @@ def example():
 
 
 def run(mod, argv, iterations):
-    algo = mod.build(mod.parse_args(argv))
+    """The example's algorithm of ``argv`` trained for ``iterations``: its per-iteration
+    figures (``summarize``) and, per env runner, the server ids its vector env used."""
+    args = mod.parse_args(argv)
+    algo = mod.build(args)
     rows = []
     try:
         for _ in range(iterations):
-            r = algo.train()
-            er, lr = r["env_runners"], r["learners"]["default_policy"]
-            rows.append({
-                "vf_loss": float(lr["vf_loss"]),
-                "vf_explained_var": float(lr.get("vf_explained_var", math.nan)),
-                "episodes": int(er.get("num_episodes", 0)),
-                "return": float(er.get("episode_return_mean", math.nan)),
-                "steps": int(er.get("num_env_steps_sampled", 0)),
-                "sample_s": float(er.get("sample", math.nan)),
-            })
+            rows.append(mod.summarize(algo, algo.train(), args))
             print(rows[-1], flush=True)
         servers = algo.env_runner_group.foreach_env_runner(lambda w: sorted({s.server_id for s in w.env.unwrapped.servers}), local_env_runner=False)
     finally:
@@ -49,27 +45,39 @@ def run(mod, argv, iterations):
     return rows, servers
 
 
-def test_ppo_value_loss_falls_and_every_iteration_completes_episodes():
+def test_ppo_learns_its_values_and_every_iteration_completes_episodes():
     mod = example()
     s = ServerProcess().start()
     try:
         ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)
-        # The example's settings on the training scenarios (900-step episodes, one
-        # fragment is one episode per sub-environment), with 8 envs per runner.
-        rows, servers = run(mod, ["--endpoint", s.endpoint, "--env-runners", "2", "--envs-per-runner", "8"], 10)
+        # The example's defaults: 2 runners x 128 sessions on the training scenarios,
+        # fragments of one 900-step episode (230,400 steps an iteration).
+        rows, servers = run(mod, ["--endpoint", s.endpoint], 10)
     finally:
         ray.shutdown()
         s.stop()
-    assert all(r["episodes"] > 0 for r in rows), rows
-    # The value loss is not clipped (RLlib's default vf_clip_param=10 pinned each sample's
-    # loss at 10) and falls. It does not fall 3x: the value function fits the returns'
-    # mean within the first iteration (measured: mean loss 31-35 in iteration 1, 18-25
-    # from iteration 2 on, against returns of about 350), and the explained variance
-    # reaches only 0.1-0.25 in 10 iterations (see docs/python.md; left open there).
-    assert rows[-1]["vf_loss"] < 0.85 * rows[0]["vf_loss"], [r["vf_loss"] for r in rows]
-    assert max(r["vf_loss"] for r in rows) > 10.0, [r["vf_loss"] for r in rows]
-    rate = sum(r["steps"] for r in rows) / sum(r["sample_s"] for r in rows)
-    print(f"env steps/s while sampling: {rate:,.0f}")
+    rate = sum(r["env_steps"] for r in rows) / sum(r["sample_s"] for r in rows)
+    print(f"env steps/s while sampling: {rate:,.0f} (per iteration: {[round(r['env_steps_per_s_sampling']) for r in rows]})")
+    print(f"value loss {[round(r['vf_loss'], 6) for r in rows]}, explained variance {[round(r['vf_explained_var'], 3) for r in rows]}")
+    print(f"mean return {[round(r['episode_return_mean'], 1) for r in rows]}")
+    # A fragment is one episode, so every sub-environment completes one in every iteration
+    # (an early termination adds one).
+    assert all(r["episodes"] >= 256 for r in rows), rows
+    # The critic explains much of its targets' variance from the first iteration on (values
+    # in [0, 1], the head starting at 0.5) and keeps improving. Its loss does not fall the
+    # 3x the issue asks for, nor reliably at all: the first iteration's loss is already that
+    # of a fitted critic, and its lambda-return targets, built from the critic, spread as it
+    # learns (see docs/python.md). Measured at this change, two unseeded runs and the
+    # seed-0 one: explained variance 0.73 / 0.48 / 0.40 in iteration 1, 0.81 / 0.82 / 0.84 in
+    # iteration 10 (the unscaled critic of the earlier recipe reached 0.1-0.25 in 10); value
+    # loss 1.52e-3 / 1.62e-3 / 1.36e-3 in iteration 1, 1.18e-3 / 1.27e-3 / 1.49e-3 in 10.
+    ev = [r["vf_explained_var"] for r in rows]
+    assert all(e > 0.3 for e in ev) and ev[-1] > 0.7 and ev[-1] > ev[0], ev
+    # And the policy: the mean return of the last three iterations above the first's
+    # (measured 449 / 461 / 490 in iteration 1, 498 / 482 / 517 over the last three; the
+    # spread of a mean over 256 episodes is about 7).
+    ret = [r["episode_return_mean"] for r in rows]
+    assert sum(ret[-3:]) / 3 > ret[0] + 10, ret
     assert servers == [[s.server_id], [s.server_id]]
 
 
