@@ -40,9 +40,12 @@ class LocalServer:
         """Starts the process and waits until it listens. Its log goes to a temporary file
         (a pipe nobody reads could fill up and stall the server), shown if it exits early."""
         self.log = tempfile.TemporaryFile()
+        # A session of its own: the server's heavy workers run SCHED_IDLE (docs/serve.md,
+        # fair shares), which shares CPU within the server's autogroup only; in the caller's
+        # session a CPU-bound trainer would starve its batches.
         self.proc = subprocess.Popen(
             [self.binary, "serve", "--listen", self.endpoint, "--server-id", self.server_id, *self.extra],
-            stdout=subprocess.DEVNULL, stderr=self.log,
+            stdout=subprocess.DEVNULL, stderr=self.log, start_new_session=True,
         )
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
