@@ -4,11 +4,14 @@
 //! The profile is the height of the ground above the soil's surface line
 //! ([`crate::params::SoilParams`] `point_m`, `incline_rad`) in cells of `terrain_cell_m`
 //! along it, from `terrain_start_m` for `terrain_length_m` (at most 8000 cells: the
-//! declared ranges bound the memory); outside it the ground is the undisturbed line. It is
+//! declared ranges bound the memory); outside it the ground is the undisturbed line. Every
+//! cell stays within the declared admissible heights [`TERRAIN_HEIGHT_M`] (a cut below
+//! its floor lowers a cell to the floor, spillage above its top is lost): what the
+//! observation of the surface ahead is bounded by. It is
 //! discrete state of the plant: held constant through a control step (the derivative reads
 //! it) and updated after each step from the tip's path, deterministically.
 
-use crate::params::SoilParams;
+use crate::params::{SoilParams, TERRAIN_HEIGHT_M};
 
 /// A height profile along the soil's surface line.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,7 +29,9 @@ pub struct Terrain {
 }
 
 impl Terrain {
-    /// The profile of validated soil parameters: level, with the initial trench cut.
+    /// The profile of validated soil parameters: the starting profile
+    /// ([`SoilParams::profile_m`]; level without one), with the initial trench cut into it
+    /// (lowered to the trench's floor where it is above it).
     pub fn new(soil: &SoilParams) -> Self {
         let n = soil.terrain_cells().max(2);
         let cell = soil.terrain_cell_m;
@@ -36,10 +41,11 @@ impl Terrain {
         let initial: Vec<f64> = (0..n)
             .map(|i| {
                 let c = start + (i as f64 + 0.5) * cell;
+                let h = soil.profile_height(c);
                 if depth > 0.0 && c >= lo && c <= hi {
-                    -depth
+                    h.min(-depth)
                 } else {
-                    0.0
+                    h
                 }
             })
             .collect();
@@ -105,7 +111,8 @@ impl Terrain {
 
     /// Cuts the ground along the tip's path from `(s0, z0)` to `(s1, z1)` (along the
     /// surface and height above it, m): every cell whose centre the tip passed over is
-    /// lowered to the tip's height there (linear along the path) if it was above it.
+    /// lowered to the tip's height there (linear along the path) if it was above it, and
+    /// not below the floor of [`TERRAIN_HEIGHT_M`].
     /// Returns the volume removed per metre of width, m^2.
     pub fn cut(&mut self, (s0, z0): (f64, f64), (s1, z1): (f64, f64)) -> f64 {
         let (lo, hi) = (s0.min(s1), s0.max(s1));
@@ -120,6 +127,12 @@ impl Terrain {
             } else {
                 z0.min(z1)
             };
+            // Not below the floor (a NaN stays NaN and cuts nothing).
+            let z = if z < TERRAIN_HEIGHT_M[0] {
+                TERRAIN_HEIGHT_M[0]
+            } else {
+                z
+            };
             if self.heights[i] > z {
                 removed += (self.heights[i] - z) * self.cell;
                 self.heights[i] = z;
@@ -129,7 +142,8 @@ impl Terrain {
     }
 
     /// Raises the ground evenly over `[lo, hi]` (along the surface, m) by a volume per
-    /// metre of width `area` (m^2); what falls outside the profile is lost to it.
+    /// metre of width `area` (m^2); what falls outside the profile, or would raise a cell
+    /// above the top of [`TERRAIN_HEIGHT_M`], is lost to it.
     pub fn deposit(&mut self, lo: f64, hi: f64, area: f64) {
         if area.is_nan() || area <= 0.0 {
             return;
@@ -139,7 +153,7 @@ impl Terrain {
         };
         let dh = area / ((b - a + 1) as f64 * self.cell);
         for h in &mut self.heights[a..=b] {
-            *h += dh;
+            *h = (*h + dh).min(TERRAIN_HEIGHT_M[1]);
         }
     }
 
@@ -202,6 +216,47 @@ mod tests {
         assert_eq!(t.height_at(3.0), 0.0);
         let below: f64 = -t.heights().iter().sum::<f64>() * t.cell_m();
         assert!((below - 0.3).abs() < 0.02 * 0.3, "{below}");
+        assert_eq!(t.removed_area(), 0.0);
+    }
+
+    #[test]
+    fn a_starting_profile_is_in_the_terrain_and_the_trench_is_cut_into_it() {
+        // A bump 20 cm high from s = 0 to 1 (ramps of 0.2 m), a trench 10 cm deep from
+        // s = 0.5 to 2: over the trench the ground is at its floor where the profile is
+        // above it and where the profile is already lower it is left.
+        let soil = SoilParams {
+            profile_m: vec![[0.0, 0.0], [0.2, 0.2], [0.8, 0.2], [1.0, -0.3]],
+            initial_trench_m: [0.5, 2.0, 0.1],
+            ..SoilParams::default()
+        };
+        let t = Terrain::new(&soil);
+        // Level at the first point's height before it, at the last's after it.
+        assert_eq!(t.height_at(-3.0), 0.0);
+        assert!((t.height_at(0.1) - 0.1).abs() < 1e-12);
+        assert!((t.height_at(0.41) - 0.2).abs() < 1e-12);
+        assert!((t.height_at(0.61) + 0.1).abs() < 1e-12);
+        assert!((t.height_at(1.51) + 0.3).abs() < 1e-12);
+        assert!((t.height_at(3.01) + 0.3).abs() < 1e-12);
+        // Beyond the terrain's extent, the undisturbed line.
+        assert_eq!(
+            t.height_at(soil.terrain_start_m + soil.terrain_length_m + 1.0),
+            0.0
+        );
+        assert_eq!(t.removed_area(), 0.0);
+    }
+
+    #[test]
+    fn cutting_and_spillage_keep_the_cells_within_the_admissible_heights() {
+        let [lo, hi] = TERRAIN_HEIGHT_M;
+        let mut t = Terrain::new(&SoilParams::default());
+        let removed = t.cut((1.0, -10.0), (0.0, -10.0));
+        assert!((t.height_at(0.5) - lo).abs() < 1e-12);
+        assert!((removed + lo).abs() < 0.03 * -lo, "{removed}");
+        t.deposit(0.0, 1.0, 100.0);
+        assert!((t.height_at(0.5) - hi).abs() < 1e-12);
+        // A path that is not a number cuts nothing.
+        t.reset();
+        assert_eq!(t.cut((1.0, f64::NAN), (0.0, f64::NAN)), 0.0);
         assert_eq!(t.removed_area(), 0.0);
     }
 }

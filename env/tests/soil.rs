@@ -59,13 +59,13 @@ fn each_soil_cuts_its_reference_cut_inside_its_categorys_empirical_band() {
 /// A plant in the 10 cm reference cut of `soil` at 0 deg: the first point of the task
 /// line 10 cm below the surface, the tip moving along the surface towards the machine at
 /// the reference speed with the bucket's absolute angle held.
-fn plant_in_the_cut(soil: SoilParams) -> Plant {
+fn plant_in_the_cut(soil: &SoilParams) -> Plant {
     let mut s = Scenario::gravel(0.0);
     // The soil's law at the plant, in the base frame: the base fixed (with it free the
     // machine sags 0.7 mm onto its tracks and the cut is that much deeper).
     s.plant.switches.base_pitch = false;
     s.contact = Contact::Scraping {
-        soil,
+        soil: soil.clone(),
         depth_m: DEPTH_M,
     };
     let (ep, _) = Episode::new(s, 0).unwrap();
@@ -103,7 +103,7 @@ fn the_plant_in_the_reference_cut_feels_the_law_inside_the_band() {
     // inside Zelenin's band for its category at that angle.
     let g = PlantParams::default().mechanics.gravity_mps2;
     for (name, soil, cat) in presets() {
-        let plant = plant_in_the_cut(soil);
+        let plant = plant_in_the_cut(&soil);
         let o = plant.outputs(&[0.0; 3]);
         assert!((o.penetration - DEPTH_M).abs() < 1e-6, "{}", o.penetration);
         assert!((o.tip_rate[0] + SPEED_MPS).abs() < 1e-6, "{:?}", o.tip_rate);
@@ -137,7 +137,7 @@ fn carried_soil_accelerates_the_front_as_the_same_mass_as_a_payload() {
     let base = PlantParams::default();
     let mass = soil.unit_weight_npm3 * carried / base.mechanics.gravity_mps2;
     let with_soil = Plant::new(PlantParams {
-        soil: Some(soil),
+        soil: Some(soil.clone()),
         ..base.clone()
     })
     .unwrap();
@@ -184,7 +184,7 @@ fn a_cut_conserves_the_soil_and_lowers_the_terrain() {
     // started with) is what is in the bucket, the pile and the spillage, within 1 %; the
     // terrain was lowered by about what was cut, less the swelled spillage laid down.
     let soil = SoilParams::default();
-    let mut plant = plant_in_the_cut(soil);
+    let mut plant = plant_in_the_cut(&soil);
     // The steady pile it starts with was cut before the start.
     let pile0 = plant.state().soil.pile_m3;
     for k in 0..300 {
@@ -214,4 +214,158 @@ fn a_cut_conserves_the_soil_and_lowers_the_terrain() {
     // spillage laid down raises it again.
     let net = s.cut_m3 - s.spilt_m3 * soil.swell_factor;
     assert!((removed / net - 1.0).abs() < 0.2, "{removed} vs {net}");
+}
+
+/// `soil` with its starting profile `profile` shifted by `o` along the surface.
+fn shifted(soil: &SoilParams, profile: &[[f64; 2]], o: f64) -> SoilParams {
+    SoilParams {
+        profile_m: profile.iter().map(|&[s, h]| [s + o, h]).collect(),
+        ..soil.clone()
+    }
+}
+
+/// The offsets (m, in 1 mm steps over `[-0.1, 0.05]`) at which the plant of
+/// [`plant_in_the_cut`] (the tip 10 cm below the surface line at along-surface 0, moving
+/// towards the machine, -s) feels a cutting force when the starting profile `profile` is
+/// shifted by `crossing + offset`: the profile's surface is at the tip's height where the
+/// tip has moved `offset` past the point where it meets it.
+fn cutting_offsets(profile: &[[f64; 2]], crossing: f64) -> Vec<(f64, bool)> {
+    let soil = SoilParams::default();
+    let mut plant = plant_in_the_cut(&soil);
+    // The plant's soil is the episode's: its level line through the task line's start,
+    // DEPTH_M above the tip.
+    let point = plant.params().soil.as_ref().unwrap().point_m;
+    let tip = plant.outputs(&[0.0; 3]).tip;
+    assert!((tip[0] - point[0]).abs() < 1e-6 && (tip[1] - (point[1] - DEPTH_M)).abs() < 1e-6);
+    (-100..=50)
+        .map(|k| {
+            let offset = k as f64 * 1e-3;
+            let mut s = shifted(&soil, profile, crossing + offset);
+            s.point_m = point;
+            plant.set_soil(Some(s)).unwrap();
+            let f = plant.outputs(&[0.0; 3]).cutting_force;
+            (offset, f[0] != 0.0 || f[1] != 0.0)
+        })
+        .collect()
+}
+
+/// The first offset with a cutting force, and whether every larger one has one.
+fn onset(scan: &[(f64, bool)]) -> (f64, bool) {
+    let first = scan
+        .iter()
+        .position(|s| s.1)
+        .expect("the tip meets the profile");
+    (scan[first].0, scan[first..].iter().all(|s| s.1))
+}
+
+#[test]
+fn a_cut_over_a_given_profile_meets_the_soil_where_the_profile_says() {
+    // The ground of the starting profile 15 cm below the surface line (5 cm below the tip)
+    // with a bump that rises to the line over 20 cm ramps: the tip, moving towards the
+    // machine 10 cm below the line, meets the bump's ramp where its height is the tip's,
+    // 1/3 of the ramp from its foot. The bump is moved under the tip in 1 mm steps: no
+    // cutting force until the tip meets it, and from there on, starting within one cell of
+    // that point (the terrain's face is the ground one cell ahead of the tip; a linear
+    // ramp is exact between the cells' centres).
+    let cell = SoilParams::default().terrain_cell_m;
+    let bump = [[-0.6, -0.15], [-0.4, 0.0], [-0.2, 0.0], [0.0, -0.15]];
+    let (at, stays) = onset(&cutting_offsets(&bump, 0.2 / 3.0));
+    eprintln!(
+        "bump: cutting starts {:.1} mm before the tip meets the ramp ({} mm cells)",
+        -at * 1e3,
+        cell * 1e3
+    );
+    assert!(stays, "the cut goes on into the bump");
+    assert!((-cell - 1.001e-3..=0.0).contains(&at), "onset {at} m");
+    // A step of the profile up to the line (two points at the same `s`): resolved at the
+    // cells' centres, within two cells.
+    let step = [[0.0, 0.0], [0.0, -0.15]];
+    let (at, stays) = onset(&cutting_offsets(&step, 0.0));
+    eprintln!(
+        "step: cutting starts {:.1} mm before the tip meets it",
+        -at * 1e3
+    );
+    assert!(stays);
+    assert!((-2.0 * cell - 1.001e-3..=0.0).contains(&at), "onset {at} m");
+    // Level ground 5 cm below the tip: no cut anywhere (the scan's first offsets above).
+    let level = [[0.0, -0.15]];
+    assert!(cutting_offsets(&level, 0.0).iter().all(|s| !s.1));
+}
+
+#[test]
+fn a_bad_profile_is_a_typed_error_naming_the_field() {
+    let with = |profile: Vec<[f64; 2]>| {
+        let mut s = Scenario::gravel(0.0);
+        if let Contact::Scraping { soil, .. } = &mut s.contact {
+            soil.profile_m = profile;
+        }
+        Episode::new(s, 0).map(|_| ()).unwrap_err().to_string()
+    };
+    for (profile, field) in [
+        (
+            vec![[0.0, 0.0], [-1.0, 0.0]],
+            "`contact.soil.profile_m[1][0]`",
+        ),
+        (
+            vec![[0.0, 0.0], [1.0, 3.5]],
+            "`contact.soil.profile_m[1][1]`",
+        ),
+        (vec![[f64::NAN, 0.0]], "`contact.soil.profile_m[0][0]`"),
+        (vec![[0.0, f64::INFINITY]], "`contact.soil.profile_m[0][1]`"),
+        (vec![[60.0, 0.0]], "`contact.soil.profile_m[0][0]`"),
+        (vec![[0.0, 0.0]; 4097], "`contact.soil.profile_m`"),
+    ] {
+        let e = with(profile);
+        assert!(e.contains(field), "{field}: {e}");
+    }
+    // A profile read from a scenario document: pairs of numbers; three is no pair.
+    let doc = r#"{"preset": "gravel-0", "contact": {"mode": "scraping", "soil": {"profile_m": [[0, 0], [1, 0.1, 2]]}}}"#;
+    assert!(Scenario::from_text(doc).is_err());
+    let doc = r#"{"preset": "gravel-0", "contact": {"mode": "scraping", "soil": {"profile_m": [[-1, 0], [1, 0.1]]}}}"#;
+    let s = Scenario::from_text(doc).unwrap();
+    assert!(
+        matches!(&s.contact, Contact::Scraping { soil, .. } if soil.profile_m == [[-1.0, 0.0], [1.0, 0.1]])
+    );
+}
+
+#[test]
+fn a_profile_at_its_range_edges_steps_finitely() {
+    // Each end of the breakpoints' declared ranges (along: +/-50 m; height: +/-3 m, the
+    // ground 3 m above the line buries the bucket), a step between the height ends, and
+    // the most points: the episode starts and its steps are finite (or it ends, typed).
+    let [lo, hi] = excavator_env::params::TERRAIN_HEIGHT_M;
+    let many: Vec<[f64; 2]> = (0..excavator_env::params::MAX_PROFILE_POINTS)
+        .map(|i| [-8.0 + i as f64 * 0.003, if i % 2 == 0 { lo } else { hi }])
+        .collect();
+    for profile in [
+        vec![[-50.0, lo]],
+        vec![[50.0, hi]],
+        vec![[0.0, hi]],
+        vec![[0.0, lo], [0.0, hi], [0.0, lo]],
+        vec![[-50.0, hi], [50.0, lo]],
+        many,
+    ] {
+        let mut s = Scenario::gravel(0.0);
+        if let Contact::Scraping { soil, .. } = &mut s.contact {
+            soil.profile_m = profile.clone();
+        }
+        let (mut ep, obs) = Episode::new(s, 0).unwrap();
+        assert!(obs.iter().all(|v| v.is_finite()));
+        for _ in 0..50 {
+            match ep.step(&[0.5, -0.5, 0.5]) {
+                Ok(r) => {
+                    assert!(r.obs.iter().all(|v| v.is_finite()), "{:?}", &profile[..1]);
+                    if r.terminated || r.truncated {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    eprintln!("{:?}: {e}", &profile[..1]);
+                    break;
+                }
+            }
+        }
+        let t = ep.plant().terrain().unwrap();
+        assert!(t.heights().iter().all(|h| (lo..=hi).contains(h)));
+    }
 }

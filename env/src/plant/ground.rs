@@ -14,7 +14,7 @@ impl Plant {
     /// of the step, the pile is left there (spilt, laid down over the fill length ahead
     /// of the tip). Deterministic; nothing on hard ground (not cut) or in free space.
     pub(crate) fn update_ground(&mut self, x0: &[f64; N_STATES], x: &mut [f64; N_STATES]) {
-        let Some(soil) = self.model.params.soil else {
+        let Some(soil) = &self.model.params.soil else {
             return;
         };
         if self.model.prep.cutting.is_none() || self.model.terrain.is_none() {
@@ -39,7 +39,7 @@ impl Plant {
             let a = p1.0 - dir * 2.0 * cell;
             terrain.deposit(a, a - dir * soil.cut_length_m, spilt * per_width);
         }
-        let depth = self.model.ground_depth(&soil, tip1).0;
+        let depth = self.model.ground_depth(soil, tip1).0;
         let pile = x[PILE_SOIL];
         if depth < 0.0 && pile > 0.0 {
             x[SPILT_SOIL] += pile;

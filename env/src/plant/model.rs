@@ -175,16 +175,20 @@ impl Prepared {
             friction: [0, 1, 2].map(|i| CylinderFriction::new(&p.actuators, i)),
             cutting: p
                 .soil
+                .as_ref()
                 .filter(|s| s.unit_weight_npm3 > 0.0)
-                .map(|s| Balovnev::of(&s, p.mechanics.gravity_mps2)),
-            inv_fill_length: p.soil.map_or(0.0, |s| 1.0 / s.fill_length_m),
-            pile_max_m3: p.soil.map_or(0.0, |s| {
+                .map(|s| Balovnev::of(s, p.mechanics.gravity_mps2)),
+            inv_fill_length: p.soil.as_ref().map_or(0.0, |s| 1.0 / s.fill_length_m),
+            pile_max_m3: p.soil.as_ref().map_or(0.0, |s| {
                 s.cutting_width_m * s.opening_height_m.powi(2)
                     / (2.0 * s.repose_angle_rad.tan() * s.swell_factor)
             }),
-            soil_frame: p.soil.map_or((0.0, 1.0), |s| s.incline_rad.sin_cos()),
-            inv_cut_length: p.soil.map_or(0.0, |s| 1.0 / s.cut_length_m),
-            clearance_slope: p.soil.map_or(0.0, |s| s.clearance_angle_rad.tan()),
+            soil_frame: p
+                .soil
+                .as_ref()
+                .map_or((0.0, 1.0), |s| s.incline_rad.sin_cos()),
+            inv_cut_length: p.soil.as_ref().map_or(0.0, |s| 1.0 / s.cut_length_m),
+            clearance_slope: p.soil.as_ref().map_or(0.0, |s| s.clearance_angle_rad.tan()),
         }
     }
 }

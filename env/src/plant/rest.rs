@@ -74,7 +74,7 @@ impl Plant {
         if let Some(t) = &mut self.model.terrain {
             t.reset();
         }
-        let floor_m = self.model.params.soil.map_or(0.0, |soil| {
+        let floor_m = self.model.params.soil.as_ref().map_or(0.0, |soil| {
             let tip = self.model.front.pins(&q).tip;
             let tip = match &self.model.base {
                 Some(b) => {
@@ -83,7 +83,7 @@ impl Plant {
                 None => tip,
             };
             // The floor's depth below the surface line: the tip's, or the ground's.
-            let (depth, face, _) = self.model.ground_depth(&soil, tip);
+            let (depth, face, _) = self.model.ground_depth(soil, tip);
             (depth - face).max(-face)
         });
         self.state = PlantState {

@@ -208,7 +208,7 @@ impl Episode {
                     reference.start[0] + depth_m * n[0],
                     reference.start[1] + depth_m * n[1],
                 ],
-                ..*soil
+                ..soil.clone()
             };
             // The soil's fields are the scenario's `contact.soil.*`.
             plant
@@ -382,7 +382,7 @@ impl Episode {
         }
         self.prev_u = u;
         self.metrics.push(vertical, joint_err, &u, reward);
-        let soil = self.plant.params().soil.map(|soil| {
+        let soil = self.plant.params().soil.as_ref().map(|soil| {
             let o = self.plant.outputs(&u);
             let (sa, ca) = soil.incline_rad.sin_cos();
             let f = o.contact_force;
