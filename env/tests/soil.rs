@@ -369,3 +369,61 @@ fn a_profile_at_its_range_edges_steps_finitely() {
         assert!(t.heights().iter().all(|h| (lo..=hi).contains(h)));
     }
 }
+
+#[test]
+fn the_surface_ahead_is_the_terrain_ahead_of_the_tip_inside_its_bounds() {
+    use excavator_env::task::{SURFACE_AHEAD_DIM, SURFACE_AHEAD_LAYOUT};
+    let with = |name: &str, on: bool| {
+        let mut s = Scenario::preset(name).unwrap();
+        s.observation.surface_ahead = on;
+        Episode::new(s, 0).unwrap()
+    };
+    // Off by default: no surface values, and the observation is the same with it on.
+    let (off, obs_off) = with("cut-gravel-10", false);
+    let (on, obs_on) = with("cut-gravel-10", true);
+    assert_eq!(off.surface_ahead(), None);
+    assert_eq!(obs_off, obs_on);
+    // The untouched gravel ahead of the first pass: the surface 10 cm above the task line.
+    for v in on.surface_ahead().unwrap() {
+        assert!((v - 10.0).abs() < 1e-9, "{v}");
+    }
+    // The second pass: the trench of the first along the stroke, ahead of the tip (the
+    // stroke runs towards the machine; behind the tip the trench ends 0.1 m on).
+    let (second, _) = with("second-pass-gravel-10", true);
+    for v in second.surface_ahead().unwrap() {
+        assert!(v.abs() < 1e-9, "{v}");
+    }
+    // Free space: no ground, the lower bound.
+    let (free, _) = with("free-0", true);
+    let lows: Vec<f64> = SURFACE_AHEAD_LAYOUT.iter().map(|e| e.2).collect();
+    assert_eq!(free.surface_ahead().unwrap().to_vec(), lows);
+    // A bump of the starting profile 20 cm high from 0.4 to 0.6 m ahead of the start
+    // (ramps of 0.1 m): seen at 0.5 m ahead, not at 0.2 or 0.75 m.
+    let mut s = Scenario::preset("cut-gravel-10").unwrap();
+    s.observation.surface_ahead = true;
+    if let Contact::Scraping { soil, .. } = &mut s.contact {
+        soil.profile_m = vec![[-0.7, 0.0], [-0.6, 0.2], [-0.4, 0.2], [-0.3, 0.0]];
+    }
+    let (mut ep, _) = Episode::new(s, 0).unwrap();
+    let ahead = ep.surface_ahead().unwrap();
+    eprintln!("surface ahead over the bump: {ahead:.2?} cm");
+    for (i, want) in [(2, 10.0), (4, 30.0), (5, 10.0)] {
+        assert!((ahead[i] - want).abs() < 1e-6, "{i}: {ahead:?}");
+    }
+    // Cutting towards it with commands that dig and curl: every value inside its bounds.
+    let mut lowest = f64::MAX;
+    for k in 0..400 {
+        let u = [-0.1, 0.5, if k < 200 { 0.2 } else { 0.8 }];
+        let Ok(r) = ep.step(&u) else { break };
+        let s = r.surface_ahead.unwrap();
+        assert_eq!(s.len(), SURFACE_AHEAD_DIM);
+        for (v, (name, _, lo, hi)) in s.iter().zip(SURFACE_AHEAD_LAYOUT) {
+            assert!((lo..=hi).contains(v), "{name} = {v}");
+            lowest = lowest.min(*v);
+        }
+        if r.terminated || r.truncated {
+            break;
+        }
+    }
+    eprintln!("lowest surface ahead {lowest:.2} cm");
+}

@@ -4,7 +4,7 @@
 //! (`termination.rs`); the plant owns the physics.
 
 use super::metrics::{EpisodeMetrics, MetricsAccumulator};
-use super::observation::{observe, ObservationSource};
+use super::observation::{observe, surface_ahead, ObservationSource, SurfaceAhead};
 pub use super::observation::{Observation, OBSERVATION_LAYOUT, OBS_DIM, PREVIEW_STEPS};
 use super::reference::{RefPoint, Reference, ReferenceError};
 use super::reward::{reward, reward_terms};
@@ -156,6 +156,9 @@ pub struct StepResult {
     pub truncated: bool,
     /// Details.
     pub info: StepInfo,
+    /// The optional surface observation after the step (`scenario.observation.surface_ahead`;
+    /// `None` when it is off), laid out as [`super::SURFACE_AHEAD_LAYOUT`].
+    pub surface_ahead: Option<SurfaceAhead>,
 }
 
 /// One episode of the straight-line scraping task.
@@ -405,6 +408,7 @@ impl Episode {
         self.ended = terminated || truncated;
         let result = StepResult {
             obs: self.observe(),
+            surface_ahead: self.surface_ahead(),
             reward,
             terminated,
             truncated,
@@ -421,6 +425,8 @@ impl Episode {
                 base_pitch_deg: self.plant.state().base.pitch_rad.to_degrees(),
             },
         };
+        // The surface observation is finite by construction (heights of the terrain's
+        // finite cells, 0 at a position that is not a number).
         if let Err(e) = self.check_finite(&result.obs, Some((&result.info, result.reward))) {
             // No value of this step is returned: the episode is over, and says why.
             self.ended = true;
@@ -430,6 +436,25 @@ impl Episode {
     }
 
     /// The observation after the latest step.
+    /// The optional surface observation now (`scenario.observation.surface_ahead`;
+    /// `None` when it is off): the ground's height above the task line ahead of the tip,
+    /// [`super::SURFACE_AHEAD_LAYOUT`].
+    pub fn surface_ahead(&self) -> Option<SurfaceAhead> {
+        if !self.scenario.observation.surface_ahead {
+            return None;
+        }
+        let depth = match &self.scenario.contact {
+            Contact::Scraping { depth_m, .. } => *depth_m,
+            Contact::FreeSpace => 0.0,
+        };
+        Some(surface_ahead(
+            &self.plant,
+            &self.meas.q,
+            self.reference.direction,
+            depth,
+        ))
+    }
+
     fn observe(&self) -> Observation {
         observe(&ObservationSource {
             plant: &self.plant,

@@ -16,10 +16,13 @@ mod termination;
 
 pub use episode::{Episode, StepInfo, StepResult, TaskError};
 pub use metrics::{welch_psd, EpisodeMetrics, SoilMetrics, SoilStep};
-pub use observation::{Observation, OBSERVATION_LAYOUT, OBS_DIM};
+pub use observation::{
+    Observation, SurfaceAhead, OBSERVATION_LAYOUT, OBS_DIM, SURFACE_AHEAD_DIM,
+    SURFACE_AHEAD_LAYOUT, SURFACE_AHEAD_M,
+};
 pub use reference::{
     default_attack, default_start, inverse_kinematics, FlowDemand, LineSpec, RefPoint, Reference,
     ReferenceError, PLACEMENTS,
 };
 pub use reward::{RewardKind, RewardWeights};
-pub use scenario::{Contact, Scenario, ScenarioError, SCENARIO_RANGES};
+pub use scenario::{Contact, ObservationOptions, Scenario, ScenarioError, SCENARIO_RANGES};

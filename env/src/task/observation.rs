@@ -98,6 +98,73 @@ pub const OBSERVATION_LAYOUT: [(&str, &str, f64, f64); OBS_DIM] = [
 /// An observation vector laid out as [`OBSERVATION_LAYOUT`].
 pub type Observation = [f64; OBS_DIM];
 
+/// Distances ahead of the tip of the optional surface observation
+/// ([`SURFACE_AHEAD_LAYOUT`]), m: from the lip to 1.5 m ahead, 3 s of the paper's 0.5 m/s
+/// stroke (estimated: what a planner of the next cells would look at; the first within
+/// the bucket's 0.3 m edge-and-strip length).
+pub const SURFACE_AHEAD_M: [f64; 8] = [0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5];
+
+/// Number of elements of the optional surface observation.
+pub const SURFACE_AHEAD_DIM: usize = SURFACE_AHEAD_M.len();
+
+/// The ground's height above the task line, cm: the terrain's admissible heights above
+/// the soil's surface line (`params::TERRAIN_HEIGHT_M`, +/-3 m) plus the surface's height
+/// above the task line (`contact.depth_m`, +/-0.5 m by its declared range).
+const SURFACE_BOUND_CM: f64 = 350.0;
+
+/// The optional surface observation (`scenario.observation.surface_ahead`), appended
+/// after [`OBSERVATION_LAYOUT`] where a scenario asks for it: the terrain's height above
+/// the task line at [`SURFACE_AHEAD_M`] ahead of the tip along the stroke's direction,
+/// in cm (as the vertical error), the tip from resolver angles (as `vertical_error`).
+/// Bounds: the terrain's admissible heights ([`SURFACE_BOUND_CM`]); in free space (no
+/// ground) every element is the lower bound.
+pub const SURFACE_AHEAD_LAYOUT: [(&str, &str, f64, f64); SURFACE_AHEAD_DIM] = {
+    const U: &str = "cm (the ground's height above the task line, ahead of the tip along the stroke; free space: the lower bound)";
+    const B: f64 = SURFACE_BOUND_CM;
+    [
+        ("surface_ahead_5cm", U, -B, B),
+        ("surface_ahead_10cm", U, -B, B),
+        ("surface_ahead_20cm", U, -B, B),
+        ("surface_ahead_30cm", U, -B, B),
+        ("surface_ahead_50cm", U, -B, B),
+        ("surface_ahead_75cm", U, -B, B),
+        ("surface_ahead_100cm", U, -B, B),
+        ("surface_ahead_150cm", U, -B, B),
+    ]
+};
+
+/// The optional surface observation laid out as [`SURFACE_AHEAD_LAYOUT`].
+pub type SurfaceAhead = [f64; SURFACE_AHEAD_DIM];
+
+/// The surface ahead of the tip as [`SURFACE_AHEAD_LAYOUT`] lays it out, clipped to its
+/// bounds: the tip of the resolver angles `q` projected on the soil's surface line, the
+/// terrain's height there plus `depth_m` (the surface's height above the task line) at
+/// each distance ahead along `direction` (the stroke's unit vector).
+pub(super) fn surface_ahead(
+    plant: &Plant,
+    q: &[f64; 3],
+    direction: [f64; 2],
+    depth_m: f64,
+) -> SurfaceAhead {
+    let mut o = [-SURFACE_BOUND_CM; SURFACE_AHEAD_DIM];
+    let (Some(soil), Some(terrain)) = (plant.params().soil.as_ref(), plant.terrain()) else {
+        return o;
+    };
+    let tip = plant.front().pins(q).tip;
+    let (sa, ca) = soil.incline_rad.sin_cos();
+    let along = ca * (tip[0] - soil.point_m[0]) + sa * (tip[1] - soil.point_m[1]);
+    let ahead = if ca * direction[0] + sa * direction[1] >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
+    for (v, d) in o.iter_mut().zip(SURFACE_AHEAD_M) {
+        let h = (depth_m + terrain.height_at(along + ahead * d)) * CM;
+        *v = h.clamp(-SURFACE_BOUND_CM, SURFACE_BOUND_CM);
+    }
+    o
+}
+
 /// What an observation is assembled from: the plant and the reference at control step
 /// `k`, the latest and previous sensor readings, and the episode's memory.
 pub(super) struct ObservationSource<'a> {
@@ -169,6 +236,30 @@ mod tests {
             declared >= derived && declared < derived + step,
             "{name}: declared {declared}, derived {derived}"
         );
+    }
+
+    #[test]
+    fn the_surface_bounds_follow_from_the_terrain_and_the_depth() {
+        let [lo, hi] = crate::params::TERRAIN_HEIGHT_M;
+        let depth = crate::task::SCENARIO_RANGES
+            .iter()
+            .find(|(f, _)| *f == "contact.depth_m")
+            .unwrap()
+            .1;
+        let end = |e| match e {
+            crate::params::check::End::Closed(v) => v,
+            other => panic!("{other:?}"),
+        };
+        let (dlo, dhi) = (end(depth.lo()), end(depth.hi()));
+        for (name, _, l, h) in SURFACE_AHEAD_LAYOUT {
+            assert_eq!((l, h), ((lo + dlo) * CM, (hi + dhi) * CM), "{name}");
+            let d: f64 = name
+                .trim_start_matches("surface_ahead_")
+                .trim_end_matches("cm")
+                .parse()
+                .unwrap();
+            assert!(SURFACE_AHEAD_M.contains(&(d / CM)), "{name}");
+        }
     }
 
     #[test]

@@ -28,6 +28,17 @@ pub enum Contact {
     },
 }
 
+/// Optional parts of the observation (issue 18), appended after the default
+/// [`super::OBSERVATION_LAYOUT`] in the order of their fields; all off by default, so the
+/// default observation is the 39 values.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObservationOptions {
+    /// The ground's height above the task line ahead of the tip
+    /// ([`super::SURFACE_AHEAD_LAYOUT`], [`super::Episode::surface_ahead`]). Default off.
+    pub surface_ahead: bool,
+}
+
 /// Limits that end an episode early.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -80,6 +91,8 @@ pub struct Scenario {
     pub joint_margin_deg: f64,
     /// Plant parameters before randomisation.
     pub plant: PlantParams,
+    /// Optional parts of the observation. Default: none.
+    pub observation: ObservationOptions,
 }
 
 impl Default for Scenario {
@@ -98,6 +111,7 @@ impl Default for Scenario {
             limits: Limits::default(),
             joint_margin_deg: 1.0,
             plant: PlantParams::default(),
+            observation: ObservationOptions::default(),
         }
     }
 }
