@@ -571,14 +571,17 @@ impl RigidFront {
 
     /// Joint rates after the impulse at the joints in `held` that brings their rates to
     /// zero: the generalised momentum `(M_q q')_j` of every other joint is conserved (a
-    /// plastic, impulsive stick event). `None` if the mass matrix is singular.
+    /// plastic, impulsive stick event). `M_q` is the dynamics' own: with the point mass
+    /// `extra` (the soil carried in the bucket) on the bucket body, as
+    /// [`Self::dynamics_with`] adds it. `None` if the mass matrix is singular.
     pub(crate) fn arrest_impulse(
         &self,
         sc: &[(f64, f64); 3],
         qd: &[f64; 3],
         held: [bool; 3],
+        extra: Option<&PointMass>,
     ) -> Option<[f64; 3]> {
-        let mq = Self::joint_space(&self.dynamics(sc, &[0.0; 3]).mass);
+        let mq = Self::joint_space(&self.dynamics_with(sc, &[0.0; 3], extra).mass);
         let mut a = mq;
         let p = mq * Vector3::new(qd[0], qd[1], qd[2]);
         let mut r = p;
@@ -693,7 +696,7 @@ mod tests {
             }
             // The arrest impulse zeroes the held rates and conserves the others' momentum.
             let held = [false, true, false];
-            let v = front.arrest_impulse(&sc, &qd, held).unwrap();
+            let v = front.arrest_impulse(&sc, &qd, held, None).unwrap();
             let m = front.joint_mass_matrix(&q);
             let p0 = m * Vector3::new(qd[0], qd[1], qd[2]);
             let p1 = m * Vector3::new(v[0], v[1], v[2]);

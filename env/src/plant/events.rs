@@ -178,16 +178,26 @@ impl Plant {
 
     /// The impulse that zeroes the rates of the joints in `held`, every other generalised
     /// momentum conserved (with the base free, the base's too:
-    /// [`crate::mechanics::RigidFront::arrest_impulse_coupled`]); written to `x`.
-    fn arrest_impulse(&self, x: &mut [f64; N_STATES], sq: &[(f64, f64); 3], held: [bool; 3]) {
+    /// [`crate::mechanics::RigidFront::arrest_impulse_coupled`]); written to `x`. The
+    /// mass matrix is the dynamics' own: with the soil carried in the bucket
+    /// (`Model::carried_load`) as the rigid-body stage has it (on the
+    /// fixed base added as `dynamics_with` adds it, with the base free merged into the
+    /// bucket body).
+    pub(super) fn arrest_impulse(
+        &self,
+        x: &mut [f64; N_STATES],
+        sq: &[(f64, f64); 3],
+        held: [bool; 3],
+    ) {
         let qd = [x[JOINT_RATE], x[JOINT_RATE + 1], x[JOINT_RATE + 2]];
         let sc = absolute_sin_cos(sq);
+        let load = self.model.carried_load(x);
         match &self.model.base {
             None => {
                 let v = self
                     .model
                     .front
-                    .arrest_impulse(&sc, &qd, held)
+                    .arrest_impulse(&sc, &qd, held, load.as_ref())
                     .unwrap_or([f64::NAN; 3]);
                 x[JOINT_RATE..JOINT_RATE + 3].copy_from_slice(&v);
             }
@@ -199,9 +209,10 @@ impl Plant {
                     x[BASE_HEAVE_RATE],
                     x[BASE_PITCH_RATE],
                 );
-                let (v, y) = self
-                    .model
-                    .front
+                let loaded = load.map(|pm| self.model.front.with_point_mass(&pm));
+                let (v, y) = loaded
+                    .as_ref()
+                    .unwrap_or(&self.model.front)
                     .arrest_impulse_coupled(base, &pose, &sc, &qd, held)
                     .unwrap_or(([f64::NAN; 3], [f64::NAN; 2]));
                 x[JOINT_RATE..JOINT_RATE + 3].copy_from_slice(&v);

@@ -55,6 +55,19 @@ pub(crate) struct ContactLoads {
 }
 
 impl Model {
+    /// The soil carried in the bucket (`x`'s carried volume, if any) as a point mass at
+    /// the payload point: its weight over gravity, kg. The rigid-body stage and the
+    /// stick-slip arrest impulse ([`crate::plant::Plant`]'s events) take the same one.
+    #[inline(always)]
+    pub(crate) fn carried_load(&self, x: &[f64; N_STATES]) -> Option<PointMass> {
+        let soil = self.params.soil.as_ref()?;
+        let carried = x[CARRIED_SOIL];
+        (carried > 0.0).then(|| PointMass {
+            mass_kg: soil.unit_weight_npm3 * carried / self.params.mechanics.gravity_mps2,
+            at_m: self.params.mechanics.payload_com_m,
+        })
+    }
+
     /// Stage 6, contact: the soil at the bucket (support below the floor with support
     /// friction, the resistance of the layer above the tip after Balovnev
     /// ([`crate::soil`]) with the surcharge and drag of the pile ahead of the edge) as
@@ -72,15 +85,10 @@ impl Model {
         if let Some(soil) = &self.params.soil {
             let (q, q_base) =
                 self.soil_forces::<DIAG>(soil, x, &kin.sc, &kin.phid, &kin.base, dx, out);
-            let carried = x[CARRIED_SOIL];
-            let load = (carried > 0.0).then(|| PointMass {
-                mass_kg: soil.unit_weight_npm3 * carried / self.params.mechanics.gravity_mps2,
-                at_m: self.params.mechanics.payload_com_m,
-            });
             ContactLoads {
                 front: q,
                 base: q_base,
-                carried: load,
+                carried: self.carried_load(x),
             }
         } else {
             if DIAG {

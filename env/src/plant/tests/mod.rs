@@ -1,6 +1,7 @@
 //! Tests of the plant's internals: the derivative against its own transcription of the
 //! model ([`oracle`]), determinism.
 
+mod arrest;
 mod base_oracle;
 mod oracle;
 mod valve_laws;
