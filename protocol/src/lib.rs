@@ -23,8 +23,11 @@ pub use kinds::{body_index, BatchOpKind, BatchResultKind, RequestKind, ResponseK
 /// [`ErrorKind::SequenceMismatch`] in `expected_seq`; the [`Spec`] lists the queue sizes
 /// and the per-client limits; new kind [`ErrorKind::QuotaExceeded`]. Version 4: the
 /// [`Spec`] ends with `ranges`, the declared range of every scenario and parameter field
-/// ([`FieldRange`]).
-pub const PROTOCOL_VERSION: u32 = 4;
+/// ([`FieldRange`]). Version 5 (issue 18): a [`StepReply`] ends with the step's soil
+/// figures (forces, penetration, cut, carried, pile and spilt volumes), the base's pitch
+/// and the optional surface observation (`surface_ahead`); a [`ResetReply`] ends with the
+/// surface observation, the [`Spec`] with its layout.
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// Largest encoded message, bytes (requests and replies alike).
 pub const MAX_MESSAGE_BYTES: usize = 4 << 20;
@@ -241,6 +244,9 @@ pub struct ResetReply {
     pub obs: Vec<f64>,
     /// The episode's task.
     pub task: TaskInfo,
+    /// The optional surface observation at the start ([`Spec::surface_ahead`]): empty
+    /// unless the scenario's `observation.surface_ahead` is on.
+    pub surface_ahead: Vec<f64>,
 }
 
 /// What an episode is about: enough to draw it and to label results.
@@ -286,6 +292,26 @@ pub struct StepReply {
     pub pins_m: Vec<f64>,
     /// The reward's costs `[vertical, joint, command rate]`; `reward = 1 - sum`.
     pub reward_terms: Vec<f64>,
+    /// The soil's force on the bucket along the surface after the step (support, its
+    /// friction, cutting and the pile's drag), magnitude, N; 0 in free space.
+    pub soil_tangential_force_n: f64,
+    /// The same force normal to the surface, magnitude, N; 0 in free space.
+    pub soil_normal_force_n: f64,
+    /// Depth of the tip below the ground (0 above it), m; 0 in free space.
+    pub soil_penetration_m: f64,
+    /// Soil cut so far in the episode, m^3 in place; 0 in free space.
+    pub soil_cut_m3: f64,
+    /// Soil in the bucket, m^3 in place; 0 in free space.
+    pub soil_carried_m3: f64,
+    /// Soil in the pile ahead of the edge, m^3 in place; 0 in free space.
+    pub soil_pile_m3: f64,
+    /// Soil spilt so far, m^3 in place; 0 in free space.
+    pub soil_spilt_m3: f64,
+    /// The machine base's pitch after the step, deg, nose up (0 with the base fixed).
+    pub base_pitch_deg: f64,
+    /// The optional surface observation after the step ([`Spec::surface_ahead`]): empty
+    /// unless the scenario's `observation.surface_ahead` is on.
+    pub surface_ahead: Vec<f64>,
 }
 
 /// One session in [`ResponseBody::Sessions`].
@@ -359,6 +385,10 @@ pub struct Spec {
     /// server checks them: the same declaration that admission checks (a value outside is
     /// an [`ErrorKind::InvalidScenario`] naming the field and its range).
     pub ranges: Vec<FieldRange>,
+    /// The layout of the optional surface observation (`surface_ahead` of a step or reset
+    /// reply, present when the scenario's `observation.surface_ahead` is on): the ground's
+    /// height above the task line ahead of the tip.
+    pub surface_ahead: Vec<Field>,
 }
 
 /// One end of a [`FieldRange`].

@@ -91,6 +91,15 @@ fn step_reply() -> StepReply {
         command: vec![],
         pins_m: vec![],
         reward_terms: vec![],
+        soil_tangential_force_n: 0.0,
+        soil_normal_force_n: 0.0,
+        soil_penetration_m: 0.0,
+        soil_cut_m3: 0.0,
+        soil_carried_m3: 0.0,
+        soil_pile_m3: 0.0,
+        soil_spilt_m3: 0.0,
+        base_pitch_deg: 0.0,
+        surface_ahead: vec![],
     }
 }
 
@@ -105,6 +114,7 @@ fn reset_reply() -> ResetReply {
             pins_m: vec![],
             duration_s: 0.0,
         },
+        surface_ahead: vec![],
     }
 }
 
@@ -210,6 +220,7 @@ fn kinds_are_the_indices_bincode_writes() {
             max_sessions_per_client: 0,
             max_in_flight_per_client: 0,
             ranges: vec![],
+            surface_ahead: vec![],
         }),
         ResponseBody::Created {
             session: sid(),

@@ -20,6 +20,15 @@ fn step_reply() -> StepReply {
         command: vec![0.3, -0.5, 1.0],
         pins_m: vec![3.0, 4.0, 6.0, 1.5, 6.5, 0.25],
         reward_terms: vec![0.5, 0.125, 0.0625],
+        soil_tangential_force_n: 6500.0,
+        soil_normal_force_n: 2048.0,
+        soil_penetration_m: 0.1,
+        soil_cut_m3: 0.25,
+        soil_carried_m3: 0.125,
+        soil_pile_m3: 0.0625,
+        soil_spilt_m3: 0.0,
+        base_pitch_deg: -0.5,
+        surface_ahead: vec![10.0, -2.5],
     }
 }
 
@@ -38,6 +47,7 @@ fn reset_reply() -> ResetReply {
     ResetReply {
         obs: vec![0.25],
         task: task_info(),
+        surface_ahead: vec![10.0],
     }
 }
 
@@ -189,6 +199,12 @@ fn examples() -> Vec<(String, Msg)> {
                             coupled: false,
                         },
                     ],
+                    surface_ahead: vec![Field {
+                        name: "surface_ahead_5cm".into(),
+                        unit: "cm".into(),
+                        low: -350.0,
+                        high: 350.0,
+                    }],
                 }),
             ),
         ),
@@ -201,6 +217,7 @@ fn examples() -> Vec<(String, Msg)> {
                     episode: ResetReply {
                         obs: vec![1.0, 2.0],
                         task: task_info(),
+                        surface_ahead: vec![],
                     },
                 },
             ),
@@ -344,7 +361,7 @@ fn golden_vectors_match_the_checked_in_file() {
 fn layout_is_as_documented_in_wire_md() {
     // Step request: version u32, id u64, variant u32 = 3, 16 id bytes, u64 length, f64s.
     let b = encode(&Request {
-        version: 4,
+        version: 5,
         id: 0x0102030405060708,
         body: RequestBody::Step {
             session: sid(0xee),
@@ -352,7 +369,7 @@ fn layout_is_as_documented_in_wire_md() {
             action: vec![1.0],
         },
     });
-    let mut expect = vec![4, 0, 0, 0, 8, 7, 6, 5, 4, 3, 2, 1, 3, 0, 0, 0];
+    let mut expect = vec![5, 0, 0, 0, 8, 7, 6, 5, 4, 3, 2, 1, 3, 0, 0, 0];
     expect.extend([0xee; 16]);
     expect.extend(5u64.to_le_bytes());
     expect.extend(1u64.to_le_bytes());

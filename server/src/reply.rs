@@ -3,7 +3,7 @@
 //! kind of batch result (so a reply is refused before the work is done).
 
 use excavator_baselines::LoopStep;
-use excavator_env::task::{Episode, TaskError, OBS_DIM};
+use excavator_env::task::{Episode, TaskError, OBS_DIM, SURFACE_AHEAD_DIM};
 use excavator_env::CommandError;
 use excavator_protocol::{
     bounded_text, encoded_len, ActionMode, BatchOp, BatchResult, ErrorKind, ErrorReply, ResetReply,
@@ -67,6 +67,8 @@ fn current_pins(e: &Episode) -> Vec<f64> {
 /// The reply to a step of the closed loop.
 pub(crate) fn step_reply(s: LoopStep) -> StepReply {
     let r = s.result;
+    // Free space: no soil figures (zeros).
+    let soil = r.info.soil.unwrap_or_default();
     StepReply {
         obs: r.obs.to_vec(),
         reward: r.reward,
@@ -79,6 +81,15 @@ pub(crate) fn step_reply(s: LoopStep) -> StepReply {
         command: s.command.to_vec(),
         pins_m: flat(r.info.pins),
         reward_terms: r.info.reward_terms.to_vec(),
+        soil_tangential_force_n: soil.tangential_force_n,
+        soil_normal_force_n: soil.normal_force_n,
+        soil_penetration_m: soil.penetration_m,
+        soil_cut_m3: soil.cut_m3,
+        soil_carried_m3: soil.carried_m3,
+        soil_pile_m3: soil.pile_m3,
+        soil_spilt_m3: soil.spilt_m3,
+        base_pitch_deg: r.info.base_pitch_deg,
+        surface_ahead: r.surface_ahead.map_or_else(Vec::new, |s| s.to_vec()),
     }
 }
 
@@ -105,6 +116,7 @@ pub(crate) fn reset_reply(e: &Episode, obs: &excavator_env::task::Observation) -
     ResetReply {
         obs: obs.to_vec(),
         task: task_info(e),
+        surface_ahead: e.surface_ahead().map_or_else(Vec::new, |s| s.to_vec()),
     }
 }
 
@@ -143,12 +155,22 @@ impl ReplyBounds {
             command: vec![0.0; 3],
             pins_m: vec![0.0; 6],
             reward_terms: vec![0.0; 3],
+            soil_tangential_force_n: 0.0,
+            soil_normal_force_n: 0.0,
+            soil_penetration_m: 0.0,
+            soil_cut_m3: 0.0,
+            soil_carried_m3: 0.0,
+            soil_pile_m3: 0.0,
+            soil_spilt_m3: 0.0,
+            base_pitch_deg: 0.0,
+            surface_ahead: vec![0.0; SURFACE_AHEAD_DIM],
         };
         Self {
             step_result_bytes: encoded_len(&BatchResult::Step(step)),
             reset_result_bytes: encoded_len(&BatchResult::Reset(ResetReply {
                 obs: vec![0.0; OBS_DIM],
                 task,
+                surface_ahead: vec![0.0; SURFACE_AHEAD_DIM],
             })),
             error_result_bytes: encoded_len(&BatchResult::Err(ErrorReply {
                 kind: ErrorKind::Internal,

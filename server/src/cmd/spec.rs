@@ -3,7 +3,7 @@
 
 use crate::admission::CONTROL_PERIOD_S;
 use crate::server::Sessions;
-use excavator_env::task::OBSERVATION_LAYOUT;
+use excavator_env::task::{OBSERVATION_LAYOUT, SURFACE_AHEAD_LAYOUT};
 use excavator_protocol::{
     Admission, Field, ResponseBody, Spec, MAX_MESSAGE_BYTES, PROTOCOL_VERSION,
 };
@@ -52,6 +52,7 @@ impl Sessions {
             max_sessions_per_client: self.limits.max_sessions_per_client as u64,
             max_in_flight_per_client: self.limits.max_in_flight_per_client as u64,
             ranges: crate::ranges::declared_ranges().to_vec(),
+            surface_ahead: SURFACE_AHEAD_LAYOUT.iter().map(field).collect(),
         })
     }
 }
