@@ -13,6 +13,7 @@ from .errors import UnknownSession
 from .render import draw
 from .spaces import REWARD_TERMS, WIRE_MODE, ObservationMap, action_space, check_action, check_mode
 from .transport.client import DEFAULT_TIMEOUT_S, Connection
+from .transport.fast import SOIL_FIELDS
 
 __all__ = ["ExcavatorEnv", "REWARD_TERMS"]
 
@@ -184,7 +185,11 @@ class ExcavatorEnv(gym.Env):
             "command": np.array(r["command"]),
             "tip_m": np.array(r["pins_m"][4:6]),
             "reward_terms": np.array(r["reward_terms"]),
+            # What the ground did in the step (0 in free space) and the base's pitch.
+            **{f: float(r[f]) for f in SOIL_FIELDS},
         }
+        if len(r["surface_ahead"]):
+            info["surface_ahead"] = np.array(r["surface_ahead"])
         if r["termination"]:
             info["termination"] = r["termination"]
         return self._obs_map(r["obs"], a), float(r["reward"]), bool(r["terminated"]), bool(r["truncated"]), info

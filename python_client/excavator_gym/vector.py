@@ -15,7 +15,7 @@ from .errors import QuotaExceeded, RequestTimeout, SequenceMismatch, Unavailable
 from .render import draw
 from .spaces import WIRE_MODE, ObservationMap, action_space, check_action, check_mode, to_obs
 from .transport.client import DEFAULT_TIMEOUT_S, Connection, Server
-from .transport.fast import FAILED, STEPPED, WAS_RESET, BatchReply, decode_batch, encode_batch
+from .transport.fast import FAILED, SOIL_FIELDS, STEPPED, WAS_RESET, BatchReply, decode_batch, encode_batch
 
 __all__ = ["ExcavatorVectorEnv"]
 
@@ -239,7 +239,7 @@ class ExcavatorVectorEnv(VectorEnv):
         idx = np.asarray(group, dtype=np.intp)
         for name in cls._ROW_FIELDS:
             getattr(out, name)[idx] = getattr(r, name)
-        for name in ("termination", "resets"):
+        for name in ("termination", "resets", "surface_ahead"):
             src = getattr(r, name)
             if src:
                 dst = getattr(out, name)
@@ -251,7 +251,7 @@ class ExcavatorVectorEnv(VectorEnv):
         """Row ``k`` of ``r`` into row ``i`` of ``out``."""
         for name in ExcavatorVectorEnv._ROW_FIELDS:
             getattr(out, name)[i] = getattr(r, name)[k]
-        for name in ("termination", "errors", "resets"):
+        for name in ("termination", "errors", "resets", "surface_ahead"):
             src = getattr(r, name)
             if k in src:
                 getattr(out, name)[i] = src[k]
@@ -473,6 +473,13 @@ class ExcavatorVectorEnv(VectorEnv):
             "command": r.command, "_command": stepped,
             "reward_terms": r.reward_terms, "_reward_terms": stepped,
         }
+        for f in SOIL_FIELDS:
+            infos[f], infos["_" + f] = getattr(r, f), stepped
+        if r.surface_ahead:
+            rows = np.array([i in r.surface_ahead for i in range(self.num_envs)])
+            dim = len(next(iter(r.surface_ahead.values())))
+            infos["surface_ahead"] = np.array([r.surface_ahead.get(i, np.zeros(dim)) for i in range(self.num_envs)])
+            infos["_surface_ahead"] = rows
         if down.any():
             infos["server_unavailable"] = down.copy()
             infos["_server_unavailable"] = down.copy()

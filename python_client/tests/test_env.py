@@ -322,3 +322,29 @@ def test_server_restart_raises_clearly_then_a_reset_recovers(fresh_server):
         env.close()
     finally:
         restarted.stop()
+
+
+def test_step_info_carries_the_grounds_figures_and_the_surface_ahead(server):
+    # A 10 cm cut with the optional surface observation: each step's info carries the soil's
+    # forces and volumes and the base's pitch (as `excavator eval --json` sums them), and the
+    # ground's height ahead of the tip inside the spec's bounds; free space has zeros.
+    from excavator_gym.transport.fast import SOIL_FIELDS
+
+    env = make(server, scenario={"preset": "cut-gravel-10", "observation": {"surface_ahead": True}})
+    spec = env.unwrapped.server.spec
+    assert [f.name for f in spec.surface_ahead][:2] == ["surface_ahead_5cm", "surface_ahead_10cm"]
+    env.reset(seed=0)
+    infos = [env.step(np.zeros(3, dtype=np.float32))[4] for _ in range(100)]
+    last = infos[-1]
+    assert last["soil_cut_m3"] > 0.01 and last["soil_tangential_force_n"] > 1e3 and last["soil_penetration_m"] > 0.05
+    assert abs(last["soil_cut_m3"] - (last["soil_carried_m3"] + last["soil_pile_m3"] + last["soil_spilt_m3"])) < 0.01 * last["soil_cut_m3"]
+    for info in infos:
+        s = info["surface_ahead"]
+        assert s.shape == (len(spec.surface_ahead),)
+        assert all(f.low <= v <= f.high for f, v in zip(spec.surface_ahead, s))
+    env.close()
+    free = make(server)
+    free.reset(seed=0)
+    info = free.step(np.zeros(3, dtype=np.float32))[4]
+    assert all(info[f] == 0.0 for f in SOIL_FIELDS if f != "base_pitch_deg") and "surface_ahead" not in info
+    free.close()

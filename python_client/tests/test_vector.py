@@ -50,6 +50,32 @@ def test_sub_environments_equal_single_envs_with_the_same_seeds(server):
         e.close()
 
 
+def test_the_ground_figures_and_the_surface_ahead_in_infos(server):
+    # A cut with the surface observation on beside free space: each sub-environment's
+    # infos carry the figures its single env's info does (the batch read item by item
+    # where a step carries the surface values, in one pass where none does).
+    from excavator_gym.transport.fast import SOIL_FIELDS
+
+    scenarios = [{"preset": "cut-gravel-10", "observation": {"surface_ahead": True}}, "free-0"]
+    venv = ExcavatorVectorEnv(2, endpoint=server.endpoint, server_id=server.server_id, mode="residual", scenario=scenarios)
+    singles = [ExcavatorEnv(endpoint=server.endpoint, server_id=server.server_id, mode="residual", scenario=s) for s in venv.scenarios]
+    venv.reset(seed=3)
+    for i, e in enumerate(singles):
+        e.reset(seed=3 + i)
+    for _ in range(50):
+        a = np.zeros((2, 3), dtype=np.float32)
+        info = venv.step(a)[4]
+        single = [e.step(a[i])[4] for i, e in enumerate(singles)]
+        for f in SOIL_FIELDS:
+            assert [info[f][i] for i in range(2)] == [s[f] for s in single], f
+        assert list(info["_surface_ahead"]) == [True, False]
+        assert np.array_equal(info["surface_ahead"][0], single[0]["surface_ahead"])
+    assert info["soil_cut_m3"][0] > 0.0 and info["soil_cut_m3"][1] == 0.0
+    venv.close()
+    for e in singles:
+        e.close()
+
+
 def test_next_step_autoreset(server):
     # Sub-env 0 follows the baseline to its truncation (900 steps); sub-env 1 pushes a full
     # residual against a 2 cm tracking limit and terminates early.

@@ -90,12 +90,15 @@ def test_random_bytes_never_raise_anything_but_wire_errors():
                 pass
 
 
-def _step_reply(k, termination=""):
+def _step_reply(k, termination="", surface_ahead=()):
     return {
         "obs": [0.5 * k + i for i in range(39)], "reward": -0.1 * k, "terminated": bool(termination), "truncated": k == 2,
         "time_s": 0.01 * k, "vertical_error_m": 0.001 * k, "termination": termination,
         "joint_error_rad": [0.1, 0.2, 0.3], "command": [k / 10, 0.0, -0.5], "pins_m": [1, 2, 3, 4, 5, 6.0],
         "reward_terms": [0.01 * k, 0.02, 0.03],
+        "soil_tangential_force_n": 6500.0 + k, "soil_normal_force_n": 2048.0, "soil_penetration_m": 0.1 * k,
+        "soil_cut_m3": 0.25, "soil_carried_m3": 0.125 * k, "soil_pile_m3": 0.0625, "soil_spilt_m3": 0.0,
+        "base_pitch_deg": -0.5 * k, "surface_ahead": list(surface_ahead),
     }
 
 
@@ -126,7 +129,7 @@ def test_fast_batch_decoder_matches_the_schema_codec():
 
     uniform = [{"Step": _step_reply(k)} for k in range(4)]
     task = {"scenario": "free-0", "contact": False, "line_start_m": [1.0, 2.0], "line_end_m": [3.0, 4.0], "pins_m": [0.0] * 6, "duration_s": 9.0}
-    mixed = [{"Step": _step_reply(0)}, {"Step": _step_reply(1, "tip 1.2 m from its reference")}, {"Err": {"kind": "UnknownSession", "message": "gone", "expected_seq": None}}, {"Reset": {"obs": [0.25] * 39, "task": task}}]
+    mixed = [{"Step": _step_reply(0)}, {"Step": _step_reply(1, "tip 1.2 m from its reference", [10.0] * 8)}, {"Err": {"kind": "UnknownSession", "message": "gone", "expected_seq": None}}, {"Reset": {"obs": [0.25] * 39, "task": task, "surface_ahead": []}}]
     for results in (uniform, mixed):
         raw = encode_response({"version": wire.PROTOCOL_VERSION, "id": 5, "body": {"Batch": results}})
         r = decode_batch(raw, 5, len(results))
@@ -138,6 +141,8 @@ def test_fast_batch_decoder_matches_the_schema_codec():
                 assert np.array_equal(r.command[k], v["command"]) and np.array_equal(r.pins_m[k], v["pins_m"])
                 assert np.array_equal(r.reward_terms[k], v["reward_terms"])
                 assert r.termination.get(k, "") == v["termination"]
+                assert all(getattr(r, f)[k] == v[f] for f in fast.SOIL_FIELDS)
+                assert np.array_equal(r.surface_ahead.get(k, []), v["surface_ahead"])
             elif kind == "Err":
                 assert r.kind[k] == fast.FAILED and isinstance(r.errors[k], errors.UnknownSession) and r.errors[k].message == "gone"
             else:

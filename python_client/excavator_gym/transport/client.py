@@ -117,6 +117,9 @@ class Spec:
     max_sessions_per_client: int
     max_in_flight_per_client: int
     ranges: tuple[FieldRange, ...]
+    #: The layout of the optional surface observation (a step's ``info["surface_ahead"]``
+    #: when the scenario's ``observation.surface_ahead`` is on).
+    surface_ahead: tuple[Field, ...]
 
     @classmethod
     def from_wire(cls, d: dict) -> "Spec":
@@ -126,6 +129,7 @@ class Spec:
             tuple(Field(**f) for f in d["residual"]), d["max_sessions"], d["max_batch"], d["max_message_bytes"], d["session_ttl_s"],
             dict(d["admission"]), d["light_queue"], d["heavy_queue"], d["max_sessions_per_client"], d["max_in_flight_per_client"],
             tuple(FieldRange.from_wire(r) for r in d["ranges"]),
+            tuple(Field(**f) for f in d["surface_ahead"]),
         )
 
     def range_of(self, field: str) -> FieldRange:

@@ -108,8 +108,16 @@ def _reader_source(fs) -> tuple[str, dict]:
 
 
 #: The lengths of a step reply's vectors other than the observation (its length is the
-#: spec's): joint errors and commands per joint, the six pin coordinates, the reward terms.
-VECTOR_LENGTHS = {"joint_error_rad": 3, "command": 3, "pins_m": 6, "reward_terms": 3}
+#: spec's): joint errors and commands per joint, the six pin coordinates, the reward terms,
+#: and the optional surface observation when it is off (a batch with it on is read item
+#: by item, its values in ``BatchReply.surface_ahead``).
+VECTOR_LENGTHS = {"joint_error_rad": 3, "command": 3, "pins_m": 6, "reward_terms": 3, "surface_ahead": 0}
+
+#: A step reply's per-step soil figures and the base's pitch (0 in free space), in wire order.
+SOIL_FIELDS = (
+    "soil_tangential_force_n", "soil_normal_force_n", "soil_penetration_m", "soil_cut_m3", "soil_carried_m3",
+    "soil_pile_m3", "soil_spilt_m3", "base_pitch_deg",
+)
 
 
 def _record_fields(fs, lengths: dict[str, int]) -> list[tuple]:
@@ -245,18 +253,30 @@ class BatchReply:
     termination: dict[int, str]
     errors: dict[int, ServerError]
     resets: dict[int, tuple[np.ndarray, dict]]
+    soil_tangential_force_n: np.ndarray
+    soil_normal_force_n: np.ndarray
+    soil_penetration_m: np.ndarray
+    soil_cut_m3: np.ndarray
+    soil_carried_m3: np.ndarray
+    soil_pile_m3: np.ndarray
+    soil_spilt_m3: np.ndarray
+    base_pitch_deg: np.ndarray
+    #: The optional surface observation of the steps that carry one (their scenario's
+    #: ``observation.surface_ahead`` on), by row.
+    surface_ahead: dict[int, np.ndarray]
 
     #: The per-row array fields that a step fills.
     ROW_FIELDS: ClassVar[tuple[str, ...]] = (
         "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m", "reward_terms",
-    )
+    ) + SOIL_FIELDS
 
     @classmethod
     def empty(cls, n: int, obs_dim: int) -> "BatchReply":
         """``n`` rows of zeros, to be filled."""
         z, L = np.zeros, VECTOR_LENGTHS
         return cls(z(n, dtype=np.int8), z((n, obs_dim)), z(n), z(n, dtype=bool), z(n, dtype=bool), z(n), z(n),
-                   z((n, L["joint_error_rad"])), z((n, L["command"])), z((n, L["pins_m"])), z((n, L["reward_terms"])), {}, {}, {})
+                   z((n, L["joint_error_rad"])), z((n, L["command"])), z((n, L["pins_m"])), z((n, L["reward_terms"])), {}, {}, {},
+                   *[z(n) for _ in SOIL_FIELDS], {})
 
 
 #: ``BatchReply.kind`` values.
@@ -293,6 +313,7 @@ class _Uniform:
         return BatchReply(
             np.full(n, STEPPED, dtype=np.int8), a["obs"], a["reward"], a["terminated"].astype(bool), a["truncated"].astype(bool),
             a["time_s"], a["vertical_error_m"], a["joint_error_rad"], a["command"], a["pins_m"], a["reward_terms"], {}, {}, {},
+            *[a[f] for f in SOIL_FIELDS], {},
         )
 
 
@@ -330,10 +351,12 @@ def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 39) -> BatchReply:
             pos += 4
             if tag == wire.BATCH_RESULT_STEP:
                 r, pos = _step_reply(buf, pos)
-                if any(r[f].size != lengths[f] for f in _VEC_FIELDS):
+                if any(r[f].size != lengths[f] for f in _VEC_FIELDS if f != "surface_ahead"):
                     raise ProtocolError(f"batch item {k}: unexpected vector lengths")
                 for f in BatchReply.ROW_FIELDS:
                     getattr(out, f)[k] = r[f]
+                if r["surface_ahead"].size:
+                    out.surface_ahead[k] = np.array(r["surface_ahead"])
                 if r["termination"]:
                     out.termination[k] = r["termination"]
             elif tag in (wire.BATCH_RESULT_RESET, wire.BATCH_RESULT_ERR):
@@ -357,4 +380,4 @@ def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 39) -> BatchReply:
     return out
 
 
-__all__ = ["BatchReply", "FAILED", "STEPPED", "VECTOR_LENGTHS", "WAS_RESET", "decode_batch", "decode_step", "encode_batch", "encode_step"]
+__all__ = ["BatchReply", "FAILED", "SOIL_FIELDS", "STEPPED", "VECTOR_LENGTHS", "WAS_RESET", "decode_batch", "decode_step", "encode_batch", "encode_step"]

@@ -17,7 +17,7 @@ from __future__ import annotations
 import struct
 from typing import Any
 
-PROTOCOL_VERSION = 4
+PROTOCOL_VERSION = 5
 HEADER_BYTES = 12
 MAX_TEXT_BYTES = 1024
 MAX_MESSAGE_BYTES = 4 << 20
@@ -78,13 +78,16 @@ STEP_REPLY = struct_(
     ("obs", vec(F64)), ("reward", F64), ("terminated", BOOL), ("truncated", BOOL),
     ("time_s", F64), ("vertical_error_m", F64), ("termination", STR),
     ("joint_error_rad", vec(F64)), ("command", vec(F64)), ("pins_m", vec(F64)), ("reward_terms", vec(F64)),
+    ("soil_tangential_force_n", F64), ("soil_normal_force_n", F64), ("soil_penetration_m", F64),
+    ("soil_cut_m3", F64), ("soil_carried_m3", F64), ("soil_pile_m3", F64), ("soil_spilt_m3", F64),
+    ("base_pitch_deg", F64), ("surface_ahead", vec(F64)),
 )
 TASK_INFO = struct_(
     ("scenario", STR), ("contact", BOOL), ("line_start_m", vec(F64)), ("line_end_m", vec(F64)),
     ("pins_m", vec(F64)), ("duration_s", F64),
 )
 ERROR_REPLY = struct_(("kind", ERROR_KIND), ("message", STR), ("expected_seq", opt(U64)))
-RESET_REPLY = struct_(("obs", vec(F64)), ("task", TASK_INFO))
+RESET_REPLY = struct_(("obs", vec(F64)), ("task", TASK_INFO), ("surface_ahead", vec(F64)))
 ADMISSION = struct_(("max_scenario_bytes", U64), ("max_name_bytes", U64), ("max_episode_s", F64), ("max_substeps", U64))
 FIELD = struct_(("name", STR), ("unit", STR), ("low", F64), ("high", F64))
 RANGE_END = enum(("Unbounded", None), ("Open", newtype(F64)), ("Closed", newtype(F64)))
@@ -96,7 +99,7 @@ SPEC = struct_(
     ("action", vec(FIELD)), ("residual", vec(FIELD)), ("max_sessions", U64), ("max_batch", U64),
     ("max_message_bytes", U64), ("session_ttl_s", F64), ("admission", ADMISSION),
     ("light_queue", U64), ("heavy_queue", U64), ("max_sessions_per_client", U64), ("max_in_flight_per_client", U64),
-    ("ranges", vec(FIELD_RANGE)),
+    ("ranges", vec(FIELD_RANGE)), ("surface_ahead", vec(FIELD)),
 )
 SESSION_INFO = struct_(("session", SID), ("scenario", STR), ("mode", ACTION_MODE), ("steps", U64), ("seq", U64), ("idle_s", F64))
 BATCH_RESULT = enum(
