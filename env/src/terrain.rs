@@ -11,7 +11,51 @@
 //! discrete state of the plant: held constant through a control step (the derivative reads
 //! it) and updated after each step from the tip's path, deterministically.
 
-use crate::params::{SoilParams, TERRAIN_HEIGHT_M};
+use crate::error::ParamError;
+use crate::params::check::{check, require, Range};
+use crate::params::{SoilParams, MAX_PROFILE_POINTS, TERRAIN_HEIGHT, TERRAIN_HEIGHT_M};
+
+/// The starting profile's height above the surface line at `s` (m along it), m: the
+/// breakpoints `profile` (`[s, h]`, sorted by `s`) piecewise linear, level beyond its
+/// ends; 0 without one.
+pub fn profile_height(profile: &[[f64; 2]], s: f64) -> f64 {
+    let k = profile.partition_point(|b| b[0] <= s);
+    match (k.checked_sub(1).map(|j| &profile[j]), profile.get(k)) {
+        (None, None) => 0.0,
+        (None, Some(b)) | (Some(b), None) => b[1],
+        // a[0] <= s < b[0]: the segment has a length.
+        (Some(a), Some(b)) => a[1] + (b[1] - a[1]) * (s - a[0]) / (b[0] - a[0]),
+    }
+}
+
+/// Checks a starting profile (a scraping contact's `profile_m`): at most
+/// [`MAX_PROFILE_POINTS`], each `s` within 50 m of the soil's point and not before the one
+/// ahead of it, each height in [`TERRAIN_HEIGHT`]. Fields are named `profile_m[i][0]`
+/// (along) and `profile_m[i][1]` (height); the scenario's validation prefixes them.
+pub fn validate_profile(profile: &[[f64; 2]]) -> Result<(), ParamError> {
+    let n = profile.len();
+    require(
+        n <= MAX_PROFILE_POINTS,
+        "profile_m",
+        n as f64,
+        "must have at most 4096 points (params::MAX_PROFILE_POINTS)",
+    )?;
+    let along = Range::closed(-50.0, 50.0, "m", "admissible: within 50 m of the point");
+    let mut before = f64::NEG_INFINITY;
+    for (i, &[s, h]) in profile.iter().enumerate() {
+        let field = format!("profile_m[{i}][0]");
+        check(&field, s, along)?;
+        require(
+            s >= before,
+            &field,
+            s,
+            "must not be below the point before it: the breakpoints sorted along the surface",
+        )?;
+        before = s;
+        check(&format!("profile_m[{i}][1]"), h, TERRAIN_HEIGHT)?;
+    }
+    Ok(())
+}
 
 /// A height profile along the soil's surface line.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,10 +73,11 @@ pub struct Terrain {
 }
 
 impl Terrain {
-    /// The profile of validated soil parameters: the starting profile
-    /// ([`SoilParams::profile_m`]; level without one), with the initial trench cut into it
-    /// (lowered to the trench's floor where it is above it).
-    pub fn new(soil: &SoilParams) -> Self {
+    /// The profile of validated soil parameters from the validated starting profile
+    /// `profile` ([`validate_profile`], [`profile_height`]; level where it is empty), with
+    /// the soil's initial trench cut into it (lowered to the trench's floor where it is
+    /// above it).
+    pub fn new(soil: &SoilParams, profile: &[[f64; 2]]) -> Self {
         let n = soil.terrain_cells().max(2);
         let cell = soil.terrain_cell_m;
         let start = soil.terrain_start_m;
@@ -41,7 +86,7 @@ impl Terrain {
         let initial: Vec<f64> = (0..n)
             .map(|i| {
                 let c = start + (i as f64 + 0.5) * cell;
-                let h = soil.profile_height(c);
+                let h = profile_height(profile, c);
                 if depth > 0.0 && c >= lo && c <= hi {
                     h.min(-depth)
                 } else {
@@ -185,7 +230,7 @@ mod tests {
     #[test]
     fn a_cut_lowers_the_cells_passed_over_and_the_volume_is_counted() {
         let soil = SoilParams::default();
-        let mut t = Terrain::new(&soil);
+        let mut t = Terrain::new(&soil, &[]);
         assert_eq!(t.height_at(0.3), 0.0);
         // A 10 cm deep pass from s = 1 m back to s = 0.
         let removed = t.cut((1.0, -0.1), (0.0, -0.1));
@@ -211,7 +256,7 @@ mod tests {
             initial_trench_m: [-1.0, 2.0, 0.1],
             ..SoilParams::default()
         };
-        let t = Terrain::new(&soil);
+        let t = Terrain::new(&soil, &[]);
         assert!((t.height_at(0.0) + 0.1).abs() < 1e-12);
         assert_eq!(t.height_at(3.0), 0.0);
         let below: f64 = -t.heights().iter().sum::<f64>() * t.cell_m();
@@ -225,11 +270,12 @@ mod tests {
         // s = 0.5 to 2: over the trench the ground is at its floor where the profile is
         // above it and where the profile is already lower it is left.
         let soil = SoilParams {
-            profile_m: vec![[0.0, 0.0], [0.2, 0.2], [0.8, 0.2], [1.0, -0.3]],
             initial_trench_m: [0.5, 2.0, 0.1],
             ..SoilParams::default()
         };
-        let t = Terrain::new(&soil);
+        let profile = [[0.0, 0.0], [0.2, 0.2], [0.8, 0.2], [1.0, -0.3]];
+        assert!(validate_profile(&profile).is_ok());
+        let t = Terrain::new(&soil, &profile);
         // Level at the first point's height before it, at the last's after it.
         assert_eq!(t.height_at(-3.0), 0.0);
         assert!((t.height_at(0.1) - 0.1).abs() < 1e-12);
@@ -248,7 +294,7 @@ mod tests {
     #[test]
     fn cutting_and_spillage_keep_the_cells_within_the_admissible_heights() {
         let [lo, hi] = TERRAIN_HEIGHT_M;
-        let mut t = Terrain::new(&SoilParams::default());
+        let mut t = Terrain::new(&SoilParams::default(), &[]);
         let removed = t.cut((1.0, -10.0), (0.0, -10.0));
         assert!((t.height_at(0.5) - lo).abs() < 1e-12);
         assert!((removed + lo).abs() < 0.03 * -lo, "{removed}");

@@ -65,8 +65,9 @@ fn plant_in_the_cut(soil: &SoilParams) -> Plant {
     // machine sags 0.7 mm onto its tracks and the cut is that much deeper).
     s.plant.switches.base_pitch = false;
     s.contact = Contact::Scraping {
-        soil: soil.clone(),
+        soil: *soil,
         depth_m: DEPTH_M,
+        profile_m: Vec::new(),
     };
     let (ep, _) = Episode::new(s, 0).unwrap();
     let mut plant = ep.plant().clone();
@@ -137,7 +138,7 @@ fn carried_soil_accelerates_the_front_as_the_same_mass_as_a_payload() {
     let base = PlantParams::default();
     let mass = soil.unit_weight_npm3 * carried / base.mechanics.gravity_mps2;
     let with_soil = Plant::new(PlantParams {
-        soil: Some(soil.clone()),
+        soil: Some(soil),
         ..base.clone()
     })
     .unwrap();
@@ -216,12 +217,9 @@ fn a_cut_conserves_the_soil_and_lowers_the_terrain() {
     assert!((removed / net - 1.0).abs() < 0.2, "{removed} vs {net}");
 }
 
-/// `soil` with its starting profile `profile` shifted by `o` along the surface.
-fn shifted(soil: &SoilParams, profile: &[[f64; 2]], o: f64) -> SoilParams {
-    SoilParams {
-        profile_m: profile.iter().map(|&[s, h]| [s + o, h]).collect(),
-        ..soil.clone()
-    }
+/// The starting profile `profile` shifted by `o` along the surface.
+fn shifted(profile: &[[f64; 2]], o: f64) -> Vec<[f64; 2]> {
+    profile.iter().map(|&[s, h]| [s + o, h]).collect()
 }
 
 /// The offsets (m, in 1 mm steps over `[-0.1, 0.05]`) at which the plant of
@@ -240,9 +238,9 @@ fn cutting_offsets(profile: &[[f64; 2]], crossing: f64) -> Vec<(f64, bool)> {
     (-100..=50)
         .map(|k| {
             let offset = k as f64 * 1e-3;
-            let mut s = shifted(&soil, profile, crossing + offset);
-            s.point_m = point;
-            plant.set_soil(Some(s)).unwrap();
+            plant
+                .set_profile(&shifted(profile, crossing + offset))
+                .unwrap();
             let f = plant.outputs(&[0.0; 3]).cutting_force;
             (offset, f[0] != 0.0 || f[1] != 0.0)
         })
@@ -296,35 +294,29 @@ fn a_cut_over_a_given_profile_meets_the_soil_where_the_profile_says() {
 fn a_bad_profile_is_a_typed_error_naming_the_field() {
     let with = |profile: Vec<[f64; 2]>| {
         let mut s = Scenario::gravel(0.0);
-        if let Contact::Scraping { soil, .. } = &mut s.contact {
-            soil.profile_m = profile;
+        if let Contact::Scraping { profile_m, .. } = &mut s.contact {
+            *profile_m = profile;
         }
         Episode::new(s, 0).map(|_| ()).unwrap_err().to_string()
     };
     for (profile, field) in [
-        (
-            vec![[0.0, 0.0], [-1.0, 0.0]],
-            "`contact.soil.profile_m[1][0]`",
-        ),
-        (
-            vec![[0.0, 0.0], [1.0, 3.5]],
-            "`contact.soil.profile_m[1][1]`",
-        ),
-        (vec![[f64::NAN, 0.0]], "`contact.soil.profile_m[0][0]`"),
-        (vec![[0.0, f64::INFINITY]], "`contact.soil.profile_m[0][1]`"),
-        (vec![[60.0, 0.0]], "`contact.soil.profile_m[0][0]`"),
-        (vec![[0.0, 0.0]; 4097], "`contact.soil.profile_m`"),
+        (vec![[0.0, 0.0], [-1.0, 0.0]], "`contact.profile_m[1][0]`"),
+        (vec![[0.0, 0.0], [1.0, 3.5]], "`contact.profile_m[1][1]`"),
+        (vec![[f64::NAN, 0.0]], "`contact.profile_m[0][0]`"),
+        (vec![[0.0, f64::INFINITY]], "`contact.profile_m[0][1]`"),
+        (vec![[60.0, 0.0]], "`contact.profile_m[0][0]`"),
+        (vec![[0.0, 0.0]; 4097], "`contact.profile_m`"),
     ] {
         let e = with(profile);
         assert!(e.contains(field), "{field}: {e}");
     }
     // A profile read from a scenario document: pairs of numbers; three is no pair.
-    let doc = r#"{"preset": "gravel-0", "contact": {"mode": "scraping", "soil": {"profile_m": [[0, 0], [1, 0.1, 2]]}}}"#;
+    let doc = r#"{"preset": "gravel-0", "contact": {"mode": "scraping", "profile_m": [[0, 0], [1, 0.1, 2]]}}"#;
     assert!(Scenario::from_text(doc).is_err());
-    let doc = r#"{"preset": "gravel-0", "contact": {"mode": "scraping", "soil": {"profile_m": [[-1, 0], [1, 0.1]]}}}"#;
+    let doc = r#"{"preset": "gravel-0", "contact": {"mode": "scraping", "profile_m": [[-1, 0], [1, 0.1]]}}"#;
     let s = Scenario::from_text(doc).unwrap();
     assert!(
-        matches!(&s.contact, Contact::Scraping { soil, .. } if soil.profile_m == [[-1.0, 0.0], [1.0, 0.1]])
+        matches!(&s.contact, Contact::Scraping { profile_m, .. } if *profile_m == [[-1.0, 0.0], [1.0, 0.1]])
     );
 }
 
@@ -346,8 +338,8 @@ fn a_profile_at_its_range_edges_steps_finitely() {
         many,
     ] {
         let mut s = Scenario::gravel(0.0);
-        if let Contact::Scraping { soil, .. } = &mut s.contact {
-            soil.profile_m = profile.clone();
+        if let Contact::Scraping { profile_m, .. } = &mut s.contact {
+            *profile_m = profile.clone();
         }
         let (mut ep, obs) = Episode::new(s, 0).unwrap();
         assert!(obs.iter().all(|v| v.is_finite()));
@@ -401,8 +393,8 @@ fn the_surface_ahead_is_the_terrain_ahead_of_the_tip_inside_its_bounds() {
     // (ramps of 0.1 m): seen at 0.5 m ahead, not at 0.2 or 0.75 m.
     let mut s = Scenario::preset("cut-gravel-10").unwrap();
     s.observation.surface_ahead = true;
-    if let Contact::Scraping { soil, .. } = &mut s.contact {
-        soil.profile_m = vec![[-0.7, 0.0], [-0.6, 0.2], [-0.4, 0.2], [-0.3, 0.0]];
+    if let Contact::Scraping { profile_m, .. } = &mut s.contact {
+        *profile_m = vec![[-0.7, 0.0], [-0.6, 0.2], [-0.4, 0.2], [-0.3, 0.0]];
     }
     let (mut ep, _) = Episode::new(s, 0).unwrap();
     let ahead = ep.surface_ahead().unwrap();

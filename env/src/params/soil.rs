@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 /// moves along at a constant depth cuts its layer (resisted by the cutting law) instead of
 /// compressing a spring ever deeper; the cut soil fills the bucket and its weight acts at
 /// the bucket's payload point.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SoilParams {
     /// Incline of the surface, rad, positive = rising away from the machine (+x).
@@ -122,20 +122,9 @@ pub struct SoilParams {
     /// surface from `point_m`, m) and its depth below the surface (m). Default [0, 0, 0]:
     /// none.
     pub initial_trench_m: [f64; 3],
-    /// The ground at the start as a height profile: breakpoints `[s, h]`, `s` along the
-    /// surface from `point_m` (m, as `initial_trench_m`'s ends), `h` the ground's height
-    /// above the surface line (m, along its normal), piecewise linear between them and
-    /// level at the end heights before the first and after the last (within the
-    /// terrain's extent; beyond it the undisturbed line). Sorted by `s`; two points at
-    /// the same `s` are a step (the later one's height holds from there on). At most
-    /// [`MAX_PROFILE_POINTS`]; heights in [`TERRAIN_HEIGHT`]. `initial_trench_m` is cut
-    /// into it: over the trench's extent the ground is lowered to the trench's floor
-    /// (`-depth`, below the surface line) where the profile is above it, as a pass at
-    /// that depth cuts. Default empty: the level surface line.
-    pub profile_m: Vec<[f64; 2]>,
 }
 
-/// The most breakpoints of [`SoilParams::profile_m`] (admissible: bounds the validation's
+/// The most breakpoints of a starting profile ([`crate::task::Contact`]'s `profile_m`; admissible: bounds the validation's
 /// work and a scenario's size; a 12 m terrain of 2 cm cells has 600 cells).
 pub const MAX_PROFILE_POINTS: usize = 4096;
 
@@ -182,7 +171,6 @@ impl Default for SoilParams {
             terrain_start_m: -8.0,
             terrain_length_m: 12.0,
             initial_trench_m: [0.0; 3],
-            profile_m: Vec::new(),
         }
     }
 }
@@ -268,19 +256,6 @@ impl SoilParams {
 
     /// Names of the soil presets, [`Self::preset`].
     pub const PRESETS: [&'static str; 4] = ["loose-sand", "gravel", "dense-sandy-gravel", "clay"];
-
-    /// The starting profile's height above the surface line at `s` (m along it), m:
-    /// [`Self::profile_m`] piecewise linear, level beyond its ends; 0 without one.
-    pub fn profile_height(&self, s: f64) -> f64 {
-        let p = &self.profile_m;
-        let k = p.partition_point(|b| b[0] <= s);
-        match (k.checked_sub(1).map(|j| &p[j]), p.get(k)) {
-            (None, None) => 0.0,
-            (None, Some(b)) | (Some(b), None) => b[1],
-            // a[0] <= s < b[0]: the segment has a length.
-            (Some(a), Some(b)) => a[1] + (b[1] - a[1]) * (s - a[0]) / (b[0] - a[0]),
-        }
-    }
 
     /// The number of cells of the terrain profile.
     pub fn terrain_cells(&self) -> usize {
@@ -500,36 +475,6 @@ impl SoilParams {
             "soil.initial_trench_m[2]",
             self.initial_trench_m[2],
             Range::up_to(1.0, "m", "admissible: up to 1 m deep"),
-        )?;
-        self.validate_profile()
-    }
-
-    /// Checks [`Self::profile_m`]: at most [`MAX_PROFILE_POINTS`], each `s` within 50 m
-    /// of the point and not before the one ahead of it, each height in
-    /// [`TERRAIN_HEIGHT`]. Fields are named `soil.profile_m[i][0]` (along) and
-    /// `soil.profile_m[i][1]` (height).
-    fn validate_profile(&self) -> Result<(), ParamError> {
-        let n = self.profile_m.len();
-        require(
-            n <= MAX_PROFILE_POINTS,
-            "soil.profile_m",
-            n as f64,
-            "must have at most 4096 points (soil::MAX_PROFILE_POINTS)",
-        )?;
-        let along = Range::closed(-50.0, 50.0, "m", "admissible: within 50 m of the point");
-        let mut before = f64::NEG_INFINITY;
-        for (i, &[s, h]) in self.profile_m.iter().enumerate() {
-            let field = format!("soil.profile_m[{i}][0]");
-            check(&field, s, along)?;
-            require(
-                s >= before,
-                &field,
-                s,
-                "must not be below the point before it: the breakpoints sorted along the surface",
-            )?;
-            before = s;
-            check(&format!("soil.profile_m[{i}][1]"), h, TERRAIN_HEIGHT)?;
-        }
-        Ok(())
+        )
     }
 }

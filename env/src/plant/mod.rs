@@ -175,6 +175,15 @@ impl Plant {
         self.model.params.integrator.control_period_s
     }
 
+    /// Replaces the terrain's starting profile (breakpoints `[s, h]`: along the soil's
+    /// surface from its point, m; height above its surface line, m; see
+    /// [`crate::terrain::validate_profile`]) and builds the terrain from it, without
+    /// touching the state; kept when the soil is replaced. A bad profile is an error
+    /// naming the point (`profile_m[i][0]`, `profile_m[i][1]`) and changes nothing.
+    pub fn set_profile(&mut self, profile: &[[f64; 2]]) -> Result<(), ParamError> {
+        self.model.set_profile(profile)
+    }
+
     /// Replaces the soil surface (`None` = free space) without touching the state.
     pub fn set_soil(&mut self, soil: Option<SoilParams>) -> Result<(), ParamError> {
         self.model.set_soil(soil)

@@ -33,6 +33,8 @@ pub(crate) struct Model {
     /// The terrain under the soil surface (None in free space): discrete state, held
     /// through a control step and updated after it ([`super::Plant::step_command`]).
     pub(crate) terrain: Option<Terrain>,
+    /// The terrain's starting profile (validated; empty: level), kept for a new soil.
+    pub(crate) profile: Vec<[f64; 2]>,
 }
 
 impl Model {
@@ -52,7 +54,7 @@ impl Model {
             .cylinders()
             .map(|c| [c.head_area(), c.rod_area()]);
         let prep = Prepared::new(&params);
-        let terrain = params.soil.as_ref().map(Terrain::new);
+        let terrain = params.soil.as_ref().map(|s| Terrain::new(s, &[]));
         Ok(Self {
             params,
             front,
@@ -62,7 +64,21 @@ impl Model {
             areas,
             prep,
             terrain,
+            profile: Vec::new(),
         })
+    }
+
+    /// Replaces the terrain's starting profile (validated here: a bad one is an error
+    /// naming the point, and changes nothing) and builds the terrain from it.
+    pub(crate) fn set_profile(&mut self, profile: &[[f64; 2]]) -> Result<(), ParamError> {
+        crate::terrain::validate_profile(profile)?;
+        self.profile = profile.to_vec();
+        self.terrain = self
+            .params
+            .soil
+            .as_ref()
+            .map(|s| Terrain::new(s, &self.profile));
+        Ok(())
     }
 
     /// Replaces the soil surface (`None` = free space).
@@ -71,7 +87,7 @@ impl Model {
         p.soil = soil;
         p.validate()?;
         self.prep = Prepared::new(&p);
-        self.terrain = p.soil.as_ref().map(Terrain::new);
+        self.terrain = p.soil.as_ref().map(|s| Terrain::new(s, &self.profile));
         self.params = p;
         Ok(())
     }

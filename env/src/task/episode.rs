@@ -203,7 +203,12 @@ impl Episode {
             scenario.settle_s,
             margin,
         )?;
-        if let Contact::Scraping { soil, depth_m } = &scenario.contact {
+        if let Contact::Scraping {
+            soil,
+            depth_m,
+            profile_m,
+        } = &scenario.contact
+        {
             let n = reference.normal;
             let s = SoilParams {
                 incline_rad: scenario.line.incline_deg.to_radians(),
@@ -211,12 +216,17 @@ impl Episode {
                     reference.start[0] + depth_m * n[0],
                     reference.start[1] + depth_m * n[1],
                 ],
-                ..soil.clone()
+                ..*soil
             };
             // The soil's fields are the scenario's `contact.soil.*`.
             plant
                 .set_soil(Some(s))
                 .map_err(|e| in_section("contact.", e))?;
+            if !profile_m.is_empty() {
+                plant
+                    .set_profile(profile_m)
+                    .map_err(|e| in_section("contact.", e))?;
+            }
         }
         plant.reset(reference.points[0].q)?;
         let meas = plant.measure(&mut rng);
@@ -311,8 +321,12 @@ impl Episode {
         params.soil = None;
         // The plant's fields are named from the scenario's root (`plant.mechanics...`).
         params.validate().map_err(in_plant)?;
-        if let Contact::Scraping { soil, .. } = &scenario.contact {
+        if let Contact::Scraping {
+            soil, profile_m, ..
+        } = &scenario.contact
+        {
             soil.validate().map_err(|e| in_section("contact.", e))?;
+            crate::terrain::validate_profile(profile_m).map_err(|e| in_section("contact.", e))?;
         }
         Ok(params)
     }

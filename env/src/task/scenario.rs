@@ -25,6 +25,22 @@ pub enum Contact {
         /// line lies on the surface; positive: the bucket cuts below the surface.
         #[serde(default)]
         depth_m: f64,
+        /// The ground at the start as a height profile: breakpoints `[s, h]`, `s` along
+        /// the surface from the soil's point (the task line's start, m, as
+        /// `soil.initial_trench_m`'s ends), `h` the ground's height above the surface line
+        /// (m, along its normal), piecewise linear between them and level at the end
+        /// heights before the first and after the last (within the terrain's extent;
+        /// beyond it the undisturbed line). Sorted by `s`; two points at the same `s` are
+        /// a step (the later one's height holds from there on). At most
+        /// [`crate::params::MAX_PROFILE_POINTS`]; heights in
+        /// [`crate::params::TERRAIN_HEIGHT`] (checked by
+        /// [`crate::terrain::validate_profile`], errors naming `contact.profile_m[i][j]`).
+        /// `soil.initial_trench_m` is cut into it: over the trench's extent the ground is
+        /// lowered to the trench's floor (`-depth`, below the surface line) where the
+        /// profile is above it, as a pass at that depth cuts. Default empty: the level
+        /// surface line.
+        #[serde(default)]
+        profile_m: Vec<[f64; 2]>,
     },
 }
 
@@ -185,6 +201,7 @@ impl Scenario {
         s.contact = Contact::Scraping {
             soil: soil_params,
             depth_m,
+            profile_m: Vec::new(),
         };
         Some(s)
     }
@@ -245,6 +262,7 @@ impl Scenario {
             contact: Contact::Scraping {
                 soil: SoilParams::default(),
                 depth_m: 0.0,
+                profile_m: Vec::new(),
             },
             ..Self::default()
         }
