@@ -34,7 +34,7 @@ fn an_arrest_with_carried_soil_keeps_the_momenta_of_the_same_mass_as_a_payload()
         base.switches.base_pitch = base_pitch;
         let mass = soil.unit_weight_npm3 * carried / base.mechanics.gravity_mps2;
         let with_soil = Plant::new(PlantParams {
-            soil: Some(soil.clone()),
+            soil: Some(soil),
             ..base.clone()
         })
         .unwrap();
