@@ -124,6 +124,23 @@ pub struct SoilParams {
     pub initial_trench_m: [f64; 3],
 }
 
+/// The most breakpoints of a starting profile ([`crate::task::Contact`]'s `profile_m`; admissible: bounds the validation's
+/// work and a scenario's size; a 12 m terrain of 2 cm cells has 600 cells).
+pub const MAX_PROFILE_POINTS: usize = 4096;
+
+/// The ends of [`TERRAIN_HEIGHT`], m.
+pub const TERRAIN_HEIGHT_M: [f64; 2] = [-3.0, 3.0];
+
+/// The terrain's admissible heights above the soil's surface line, m: a starting
+/// profile's heights lie in it, and cutting and spillage keep every cell in it
+/// ([`crate::terrain::Terrain`] clamps them).
+pub const TERRAIN_HEIGHT: Range = Range::closed(
+    TERRAIN_HEIGHT_M[0],
+    TERRAIN_HEIGHT_M[1],
+    "m",
+    "admissible: the ground of a scraping task within 3 m of its surface line; the class's front digs 6.7 m below its tracks at its deepest",
+);
+
 impl Default for SoilParams {
     fn default() -> Self {
         Self {

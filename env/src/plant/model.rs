@@ -33,6 +33,8 @@ pub(crate) struct Model {
     /// The terrain under the soil surface (None in free space): discrete state, held
     /// through a control step and updated after it ([`super::Plant::step_command`]).
     pub(crate) terrain: Option<Terrain>,
+    /// The terrain's starting profile (validated; empty: level), kept for a new soil.
+    pub(crate) profile: Vec<[f64; 2]>,
 }
 
 impl Model {
@@ -52,7 +54,7 @@ impl Model {
             .cylinders()
             .map(|c| [c.head_area(), c.rod_area()]);
         let prep = Prepared::new(&params);
-        let terrain = params.soil.as_ref().map(Terrain::new);
+        let terrain = params.soil.as_ref().map(|s| Terrain::new(s, &[]));
         Ok(Self {
             params,
             front,
@@ -62,7 +64,21 @@ impl Model {
             areas,
             prep,
             terrain,
+            profile: Vec::new(),
         })
+    }
+
+    /// Replaces the terrain's starting profile (validated here: a bad one is an error
+    /// naming the point, and changes nothing) and builds the terrain from it.
+    pub(crate) fn set_profile(&mut self, profile: &[[f64; 2]]) -> Result<(), ParamError> {
+        crate::terrain::validate_profile(profile)?;
+        self.profile = profile.to_vec();
+        self.terrain = self
+            .params
+            .soil
+            .as_ref()
+            .map(|s| Terrain::new(s, &self.profile));
+        Ok(())
     }
 
     /// Replaces the soil surface (`None` = free space).
@@ -71,7 +87,7 @@ impl Model {
         p.soil = soil;
         p.validate()?;
         self.prep = Prepared::new(&p);
-        self.terrain = p.soil.as_ref().map(Terrain::new);
+        self.terrain = p.soil.as_ref().map(|s| Terrain::new(s, &self.profile));
         self.params = p;
         Ok(())
     }
@@ -175,16 +191,20 @@ impl Prepared {
             friction: [0, 1, 2].map(|i| CylinderFriction::new(&p.actuators, i)),
             cutting: p
                 .soil
+                .as_ref()
                 .filter(|s| s.unit_weight_npm3 > 0.0)
-                .map(|s| Balovnev::of(&s, p.mechanics.gravity_mps2)),
-            inv_fill_length: p.soil.map_or(0.0, |s| 1.0 / s.fill_length_m),
-            pile_max_m3: p.soil.map_or(0.0, |s| {
+                .map(|s| Balovnev::of(s, p.mechanics.gravity_mps2)),
+            inv_fill_length: p.soil.as_ref().map_or(0.0, |s| 1.0 / s.fill_length_m),
+            pile_max_m3: p.soil.as_ref().map_or(0.0, |s| {
                 s.cutting_width_m * s.opening_height_m.powi(2)
                     / (2.0 * s.repose_angle_rad.tan() * s.swell_factor)
             }),
-            soil_frame: p.soil.map_or((0.0, 1.0), |s| s.incline_rad.sin_cos()),
-            inv_cut_length: p.soil.map_or(0.0, |s| 1.0 / s.cut_length_m),
-            clearance_slope: p.soil.map_or(0.0, |s| s.clearance_angle_rad.tan()),
+            soil_frame: p
+                .soil
+                .as_ref()
+                .map_or((0.0, 1.0), |s| s.incline_rad.sin_cos()),
+            inv_cut_length: p.soil.as_ref().map_or(0.0, |s| 1.0 / s.cut_length_m),
+            clearance_slope: p.soil.as_ref().map_or(0.0, |s| s.clearance_angle_rad.tan()),
         }
     }
 }

@@ -4,7 +4,7 @@
 //! (`termination.rs`); the plant owns the physics.
 
 use super::metrics::{EpisodeMetrics, MetricsAccumulator};
-use super::observation::{observe, ObservationSource};
+use super::observation::{observe, surface_ahead, ObservationSource, SurfaceAhead};
 pub use super::observation::{Observation, OBSERVATION_LAYOUT, OBS_DIM, PREVIEW_STEPS};
 use super::reference::{RefPoint, Reference, ReferenceError};
 use super::reward::{reward, reward_terms};
@@ -156,6 +156,9 @@ pub struct StepResult {
     pub truncated: bool,
     /// Details.
     pub info: StepInfo,
+    /// The optional surface observation after the step (`scenario.observation.surface_ahead`;
+    /// `None` when it is off), laid out as [`super::SURFACE_AHEAD_LAYOUT`].
+    pub surface_ahead: Option<SurfaceAhead>,
 }
 
 /// One episode of the straight-line scraping task.
@@ -200,7 +203,12 @@ impl Episode {
             scenario.settle_s,
             margin,
         )?;
-        if let Contact::Scraping { soil, depth_m } = &scenario.contact {
+        if let Contact::Scraping {
+            soil,
+            depth_m,
+            profile_m,
+        } = &scenario.contact
+        {
             let n = reference.normal;
             let s = SoilParams {
                 incline_rad: scenario.line.incline_deg.to_radians(),
@@ -214,6 +222,11 @@ impl Episode {
             plant
                 .set_soil(Some(s))
                 .map_err(|e| in_section("contact.", e))?;
+            if !profile_m.is_empty() {
+                plant
+                    .set_profile(profile_m)
+                    .map_err(|e| in_section("contact.", e))?;
+            }
         }
         plant.reset(reference.points[0].q)?;
         let meas = plant.measure(&mut rng);
@@ -308,8 +321,12 @@ impl Episode {
         params.soil = None;
         // The plant's fields are named from the scenario's root (`plant.mechanics...`).
         params.validate().map_err(in_plant)?;
-        if let Contact::Scraping { soil, .. } = &scenario.contact {
+        if let Contact::Scraping {
+            soil, profile_m, ..
+        } = &scenario.contact
+        {
             soil.validate().map_err(|e| in_section("contact.", e))?;
+            crate::terrain::validate_profile(profile_m).map_err(|e| in_section("contact.", e))?;
         }
         Ok(params)
     }
@@ -382,7 +399,7 @@ impl Episode {
         }
         self.prev_u = u;
         self.metrics.push(vertical, joint_err, &u, reward);
-        let soil = self.plant.params().soil.map(|soil| {
+        let soil = self.plant.params().soil.as_ref().map(|soil| {
             let o = self.plant.outputs(&u);
             let (sa, ca) = soil.incline_rad.sin_cos();
             let f = o.contact_force;
@@ -405,6 +422,7 @@ impl Episode {
         self.ended = terminated || truncated;
         let result = StepResult {
             obs: self.observe(),
+            surface_ahead: self.surface_ahead(),
             reward,
             terminated,
             truncated,
@@ -421,6 +439,8 @@ impl Episode {
                 base_pitch_deg: self.plant.state().base.pitch_rad.to_degrees(),
             },
         };
+        // The surface observation is finite by construction (heights of the terrain's
+        // finite cells, 0 at a position that is not a number).
         if let Err(e) = self.check_finite(&result.obs, Some((&result.info, result.reward))) {
             // No value of this step is returned: the episode is over, and says why.
             self.ended = true;
@@ -430,6 +450,25 @@ impl Episode {
     }
 
     /// The observation after the latest step.
+    /// The optional surface observation now (`scenario.observation.surface_ahead`;
+    /// `None` when it is off): the ground's height above the task line ahead of the tip,
+    /// [`super::SURFACE_AHEAD_LAYOUT`].
+    pub fn surface_ahead(&self) -> Option<SurfaceAhead> {
+        if !self.scenario.observation.surface_ahead {
+            return None;
+        }
+        let depth = match &self.scenario.contact {
+            Contact::Scraping { depth_m, .. } => *depth_m,
+            Contact::FreeSpace => 0.0,
+        };
+        Some(surface_ahead(
+            &self.plant,
+            &self.meas.q,
+            self.reference.direction,
+            depth,
+        ))
+    }
+
     fn observe(&self) -> Observation {
         observe(&ObservationSource {
             plant: &self.plant,

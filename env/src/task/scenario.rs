@@ -25,7 +25,34 @@ pub enum Contact {
         /// line lies on the surface; positive: the bucket cuts below the surface.
         #[serde(default)]
         depth_m: f64,
+        /// The ground at the start as a height profile: breakpoints `[s, h]`, `s` along
+        /// the surface from the soil's point (the task line's start, m, as
+        /// `soil.initial_trench_m`'s ends), `h` the ground's height above the surface line
+        /// (m, along its normal), piecewise linear between them and level at the end
+        /// heights before the first and after the last (within the terrain's extent;
+        /// beyond it the undisturbed line). Sorted by `s`; two points at the same `s` are
+        /// a step (the later one's height holds from there on). At most
+        /// [`crate::params::MAX_PROFILE_POINTS`]; heights in
+        /// [`crate::params::TERRAIN_HEIGHT`] (checked by
+        /// [`crate::terrain::validate_profile`], errors naming `contact.profile_m[i][j]`).
+        /// `soil.initial_trench_m` is cut into it: over the trench's extent the ground is
+        /// lowered to the trench's floor (`-depth`, below the surface line) where the
+        /// profile is above it, as a pass at that depth cuts. Default empty: the level
+        /// surface line.
+        #[serde(default)]
+        profile_m: Vec<[f64; 2]>,
     },
+}
+
+/// Optional parts of the observation (issue 18), appended after the default
+/// [`super::OBSERVATION_LAYOUT`] in the order of their fields; all off by default, so the
+/// default observation is the 39 values.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObservationOptions {
+    /// The ground's height above the task line ahead of the tip
+    /// ([`super::SURFACE_AHEAD_LAYOUT`], [`super::Episode::surface_ahead`]). Default off.
+    pub surface_ahead: bool,
 }
 
 /// Limits that end an episode early.
@@ -80,6 +107,8 @@ pub struct Scenario {
     pub joint_margin_deg: f64,
     /// Plant parameters before randomisation.
     pub plant: PlantParams,
+    /// Optional parts of the observation. Default: none.
+    pub observation: ObservationOptions,
 }
 
 impl Default for Scenario {
@@ -98,6 +127,7 @@ impl Default for Scenario {
             limits: Limits::default(),
             joint_margin_deg: 1.0,
             plant: PlantParams::default(),
+            observation: ObservationOptions::default(),
         }
     }
 }
@@ -171,6 +201,7 @@ impl Scenario {
         s.contact = Contact::Scraping {
             soil: soil_params,
             depth_m,
+            profile_m: Vec::new(),
         };
         Some(s)
     }
@@ -231,6 +262,7 @@ impl Scenario {
             contact: Contact::Scraping {
                 soil: SoilParams::default(),
                 depth_m: 0.0,
+                profile_m: Vec::new(),
             },
             ..Self::default()
         }
