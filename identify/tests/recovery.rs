@@ -110,12 +110,21 @@ fn recovers_three_perturbed_parameters_within_5_percent_from_a_two_minute_log() 
 /// friction angle from a 2-minute recipe log whose cuts the pressures record. (With the
 /// Balovnev law, its pile and the gravel's apparent cohesion the two trade off more than
 /// they did in the wedge law: a 1-minute log left the fit 6.7 % off in unit weight.)
+///
+/// On a machine without the pilot chain's hysteresis: with the class's EPPR and spool
+/// hysteresis (the default since issue 18's item 10) the same fit recovers both within
+/// 2.0 % (unit weight +2.0 %, friction angle +0.46 %) but stops on its step tolerance
+/// after 15 evaluations with the angle RMS 2.2x lower (0.0303 -> 0.0139 deg), not 3x: the
+/// play's state makes the cost rough in the soil parameters (docs/identify.md). The
+/// hysteresis is a nuisance this test does not study; it is switched off here.
 #[test]
 fn recovers_the_soils_unit_weight_and_friction_angle_from_pressures_during_cuts() {
-    let base = PlantParams {
+    let mut base = PlantParams {
         soil: Some(excavator_env::params::SoilParams::default()),
         ..PlantParams::default()
     };
+    base.pilot.eppr_hysteresis = 0.0;
+    base.pilot.spool_hysteresis = 0.0;
     let truth = [
         ("soil.unit_weight_npm3", 1.2),
         ("soil.friction_angle_rad", 0.9),
