@@ -9,20 +9,9 @@ fn cfg() -> BaselineConfig {
     BaselineConfig::default()
 }
 
-/// The scenario as the paper's experiments ran it: on the machine (the default plant: its
-/// base rocks on its tracks, the class's EPPR and spool hysteresis are on), not on the
-/// paper's simplified design model.
-fn paper(s: Scenario) -> Scenario {
-    s
-}
-
-/// [`default_grid`] as the paper ran it.
-fn paper_grid() -> Vec<(String, Scenario)> {
-    default_grid()
-        .into_iter()
-        .map(|(c, s)| (c, paper(s)))
-        .collect()
-}
+// Every scenario runs on the default machine, as the paper's experiments ran on the
+// machine (its base rocks on its tracks, the class's EPPR and spool hysteresis are on), not
+// on the paper's simplified design model.
 
 #[test]
 fn tdcsa_iss_stays_mostly_within_4_cm_in_free_space_and_on_gravel() {
@@ -32,7 +21,7 @@ fn tdcsa_iss_stays_mostly_within_4_cm_in_free_space_and_on_gravel() {
     // (docs/results.md): the hard 4 cm bound does not hold, but the error is within 4 cm
     // for at least 95 % of the stroke on every line, free and gravel (measured 97.2 % at
     // the least, gravel at -30 deg).
-    for (c, s) in paper_grid().into_iter().filter(|(c, _)| c == "tdcsa-iss") {
+    for (c, s) in default_grid().into_iter().filter(|(c, _)| c == "tdcsa-iss") {
         let r = run_named(&c, &cfg(), &s, 0, true).unwrap();
         let within = r
             .series
@@ -69,7 +58,7 @@ fn dead_zone_compensation_reduces_the_error_at_motion_start() {
     let mut no_dz = cfg();
     no_dz.compensators.dead_zone_on = false;
     for inc in [-30.0, 0.0, 30.0] {
-        let s = paper(Scenario::free_space(inc));
+        let s = Scenario::free_space(inc);
         let (a, b) = (start_error(&cfg(), &s), start_error(&no_dz, &s));
         eprintln!(
             "{inc:+} deg, max |e_v| in the first 2 s: with u_comp1 {a:.2} cm, without {b:.2} cm"
@@ -90,7 +79,7 @@ fn compensators_reduce_the_error_at_motion_start() {
     let mut without_dz = 0.0;
     let mut without_lag = 0.0;
     for inc in [-30.0, 0.0, 30.0] {
-        let s = paper(Scenario::free_space(inc));
+        let s = Scenario::free_space(inc);
         let (a, b, c) = (
             start_error(&cfg(), &s),
             start_error(&no_dz, &s),
@@ -169,7 +158,7 @@ fn transfer_functions_match_a_simulation_of_the_error_dynamics() {
 fn iss_is_robust_to_mass_payload_and_oil_stiffness() {
     // Front mass +/-20 %, a 500 kg payload, bulk modulus -25 % (the edge of the baselines'
     // valid range, `eval::machine_ranges`): within 6 cm on the ISS part of the default grid.
-    for (c, base) in paper_grid().into_iter().filter(|(c, _)| c == "tdcsa-iss") {
+    for (c, base) in default_grid().into_iter().filter(|(c, _)| c == "tdcsa-iss") {
         for (name, s) in robustness_variants(&base) {
             let r = run_named(&c, &cfg(), &s, 0, false).unwrap();
             eprintln!(
