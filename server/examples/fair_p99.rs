@@ -1,24 +1,34 @@
-//! Issue 20's two-client figure, measured back to back and profiled: a good client's step
-//! round trips with the server otherwise idle, then beside a hostile client that holds
+//! Issue 20's two-client figure, measured as paired phases and profiled: a good client's
+//! step round trips with the server otherwise idle, and beside a hostile client that holds
 //! its session quota and keeps 128 requests in flight (each sent again as soon as it is
-//! answered; a refused one after a pause of `pause_ms`), in `rounds` rounds over loopback
-//! zenoh (server and both clients in this process, as in `excavator bench serve`). For each
-//! phase: the step RTT p50 and p99 and where the good client's steps spent their time in
-//! the server ([`excavator_server::profile`]: queue wait, handler, reply send; the rest of
-//! the round trip is zenoh and the scheduler); the good client's resets (one per 20 steps)
-//! and how many were refused.
+//! answered; a refused one after a pause of `pause_ms`), over loopback zenoh. Each of the
+//! `rounds` rounds alternates idle and loaded chunks (`FAIR_CHUNKS`, default 4, of
+//! `steps / chunks` steps each; the hostile client keeps its sessions throughout and floods
+//! only in the loaded chunks), so that both phases meet the same machine: on a shared
+//! virtual machine the idle p99 alone moves severalfold from one second to the next with
+//! what the hypervisor runs beside it (the `stolen` figure).
 //!
-//! The hostile client runs in this process (as in `excavator bench serve`: its 128 tasks
-//! and its zenoh session share this process's runtimes with the good client and the
-//! server), or with `process` in a process of its own, started for each round.
+//! For each phase it prints the step RTT p50 and p99; where the slowest 1 % of the good
+//! client's steps spent their time: to the server's callback, the queue, the handler and
+//! the reply's send ([`excavator_server::profile`]), the reply's way to the client's zenoh
+//! thread and from there to its task; the server process's CPU by thread, the hostile
+//! process's, the whole machine's and the CPU time stolen by the hypervisor; and the good
+//! client's resets (one per 20 steps) and how many were refused.
+//!
+//! The server and the good client run in this process; the hostile client runs here too
+//! (its 128 tasks and its zenoh session share this process's runtimes, as in `excavator
+//! bench serve`), or with `process` in a process of its own, or with `session` in a process
+//! and a session (so an autogroup) of its own, as a client started from another shell.
+//! `FAIR_SERVER_CONFIG` and `FAIR_CLIENT_CONFIG` name zenoh configuration files for the
+//! server and the clients (experiments with zenoh's own settings).
 //!
 //! With `compare`, the odd rounds run with the scheduling classes before
 //! [`excavator_server::sched`] (heavy workers at nice 10, default slices; leaving
 //! `SCHED_IDLE` needs `CAP_SYS_NICE`) and the summary gives each setting's ratios.
 //!
 //! `cargo run --release -p excavator-server --example fair_p99 -- [rounds] [steps]
-//! [flood: reset|step] [pause_ms] [process] [compare]` (defaults 5, 2000, reset, 10, this
-//! process, no comparison).
+//! [flood: reset|step] [pause_ms] [here|process|session] [compare]` (defaults 5, 2000,
+//! reset, 10, here, no comparison).
 
 use excavator_protocol::*;
 use excavator_server::{profile, run, sched, Client, Limits, NetConfig, ServeConfig};
@@ -62,20 +72,14 @@ async fn steps(
     session: SessionId,
     seq: &mut u64,
     n: usize,
-) -> (Vec<f64>, usize, usize) {
+) -> (Vec<f64>, usize, usize, Vec<Timed>) {
     let (mut rtts, mut resets, mut refused) = (Vec::with_capacity(n), 0, 0);
+    let mut timed = Vec::with_capacity(n);
     for k in 0..n {
         let action = vec![0.3 * ((k as f64) * 0.1).sin(), 0.2, -0.1];
-        let t0 = Instant::now();
-        let r = c
-            .request(RequestBody::Step {
-                session,
-                seq: *seq,
-                action,
-            })
-            .await
-            .expect("a reply");
+        let (r, t0, arrived) = step_timed(c, k as u64, session, *seq, action).await;
         rtts.push(t0.elapsed().as_secs_f64());
+        timed.push((r.id, t0, arrived, Instant::now()));
         let ended = match r.body {
             ResponseBody::Step(s) => {
                 *seq += 1;
@@ -97,7 +101,97 @@ async fn steps(
             }
         }
     }
-    (rtts, resets, refused)
+    (rtts, resets, refused, timed)
+}
+
+/// One step of the good client, sent as `Client::request` sends it but with a callback
+/// that notes when the reply reached the client's zenoh thread: the reply, when the step
+/// was sent and when its reply arrived.
+async fn step_timed(
+    c: &Client,
+    k: u64,
+    session: SessionId,
+    seq: u64,
+    action: Vec<f64>,
+) -> (Response, Instant, Instant) {
+    let id = (1 << 40) | (seq << 16) | (k & 0xffff);
+    let bytes = encode(&Request::new(
+        id,
+        RequestBody::Step {
+            session,
+            seq,
+            action,
+        },
+    ));
+    let (tx, rx) = tokio::sync::oneshot::channel::<(Vec<u8>, Instant)>();
+    let tx = std::sync::Mutex::new(Some(tx));
+    let t0 = Instant::now();
+    c.zenoh_session()
+        .get(excavator_server::transport::rpc_key("fair"))
+        .payload(bytes)
+        .attachment(c.name())
+        .callback(move |reply| {
+            let at = Instant::now();
+            if let (Ok(s), Some(tx)) = (reply.result(), tx.lock().unwrap().take()) {
+                let _ = tx.send((s.payload().to_bytes().into_owned(), at));
+            }
+        })
+        .await
+        .unwrap();
+    let (reply, arrived) = rx.await.expect("a reply");
+    let r = decode_response(&reply).unwrap();
+    assert_eq!(r.id, id);
+    (r, t0, arrived)
+}
+
+/// A good step: its request id, when it was sent, when its reply reached the client's
+/// zenoh thread and when it reached the client's task.
+type Timed = (u64, Instant, Instant, Instant);
+
+/// Where the slowest 1 % of the good client's steps spent their time, against all of them
+/// (medians, us): client to the server's callback, the queue, the handler, the reply's
+/// send, the reply's way to the client's zenoh thread (the server's tx thread, loopback
+/// TCP, the client's rx thread) and from there to the client's task.
+fn breakdown(
+    timed: &[Timed],
+    samples: &[profile::Sample],
+    good: &excavator_server::ClientId,
+) -> String {
+    let by_id: std::collections::HashMap<u64, &profile::Sample> = samples
+        .iter()
+        .filter(|s| &s.client == good && !s.refused)
+        .map(|s| (s.id, s))
+        .collect();
+    let mut rows: Vec<[f64; 7]> = timed
+        .iter()
+        .filter_map(|(id, t0, at, t1)| {
+            let s = by_id.get(id)?;
+            let to = s.arrived.checked_duration_since(*t0)?.as_secs_f64();
+            let rtt = (*t1 - *t0).as_secs_f64();
+            let back = rtt - to - s.queue_s - s.handle_s - s.reply_s;
+            let wake = (*t1 - *at).as_secs_f64();
+            Some([rtt, to, s.queue_s, s.handle_s, s.reply_s, back - wake, wake])
+        })
+        .collect();
+    rows.sort_by(|a, b| b[0].total_cmp(&a[0]));
+    let med = |r: &[[f64; 7]], k: usize| {
+        let mut v: Vec<f64> = r.iter().map(|x| x[k]).collect();
+        quantile(&mut v, 0.5) * 1e6
+    };
+    let slow = &rows[..(rows.len() / 100).max(1).min(rows.len())];
+    let f = |r: &[[f64; 7]]| {
+        format!(
+            "rtt {:.0}: to server {:.0}, queue {:.0}, handler {:.0}, reply {:.0}, back {:.0}, wake {:.0}",
+            med(r, 0),
+            med(r, 1),
+            med(r, 2),
+            med(r, 3),
+            med(r, 4),
+            med(r, 5),
+            med(r, 6)
+        )
+    };
+    format!("slowest 1 % {} | all {}", f(slow), f(&rows))
 }
 
 /// CPU time of this process's threads so far, s, summed by thread name with its digits
@@ -127,54 +221,6 @@ fn cpu_by_thread() -> std::collections::BTreeMap<String, f64> {
     out
 }
 
-/// Run-queue waits of this process's threads so far, by thread name with its digits
-/// dropped: the time they were runnable but waiting for a core, s, and how many times they
-/// were put on a core, from `/proc/self/task/*/schedstat`.
-fn waits_by_thread() -> std::collections::BTreeMap<String, (f64, f64)> {
-    let mut out = std::collections::BTreeMap::new();
-    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
-        return out;
-    };
-    for t in dir.flatten() {
-        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
-        let name: String = comm
-            .trim()
-            .chars()
-            .filter(|c| !c.is_ascii_digit())
-            .collect();
-        let Ok(stat) = std::fs::read_to_string(t.path().join("schedstat")) else {
-            continue;
-        };
-        let v: Vec<f64> = stat
-            .split_whitespace()
-            .filter_map(|x| x.parse().ok())
-            .collect();
-        if let [_, wait_ns, slices] = v[..] {
-            let e = out.entry(name).or_insert((0.0, 0.0));
-            e.0 += wait_ns * 1e-9;
-            e.1 += slices;
-        }
-    }
-    out
-}
-
-/// The mean run-queue wait per time on a core between two [`waits_by_thread`] readings,
-/// us, of the threads that ran at least 100 times.
-fn waits_between(
-    a: &std::collections::BTreeMap<String, (f64, f64)>,
-    b: &std::collections::BTreeMap<String, (f64, f64)>,
-) -> String {
-    let parts: Vec<String> = b
-        .iter()
-        .filter_map(|(k, (w, n))| {
-            let (w0, n0) = a.get(k).copied().unwrap_or((0.0, 0.0));
-            let n = n - n0;
-            (n >= 100.0).then(|| format!("{k} {:.0}", (w - w0) / n * 1e6))
-        })
-        .collect();
-    parts.join(", ")
-}
-
 /// CPU time of process `pid` so far (all its threads), s, from `/proc/PID/stat`.
 fn cpu_of(pid: u32) -> f64 {
     let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
@@ -188,14 +234,15 @@ fn cpu_of(pid: u32) -> f64 {
     (t(11) + t(12)) / 100.0
 }
 
-/// The whole machine's busy CPU time so far (all cores, everything but idle and iowait), s,
-/// from `/proc/stat`.
-fn machine_busy() -> f64 {
+/// The whole machine's busy CPU time so far (all cores, everything but idle and iowait)
+/// and the time the hypervisor ran something else on its cores (steal), s, from
+/// `/proc/stat`.
+fn machine() -> (f64, f64) {
     let Ok(stat) = std::fs::read_to_string("/proc/stat") else {
-        return 0.0;
+        return (0.0, 0.0);
     };
     let Some(line) = stat.lines().next() else {
-        return 0.0;
+        return (0.0, 0.0);
     };
     let v: Vec<f64> = line
         .split_whitespace()
@@ -204,18 +251,26 @@ fn machine_busy() -> f64 {
         .collect();
     let total: f64 = v.iter().take(8).sum();
     let idle = v.get(3).copied().unwrap_or(0.0) + v.get(4).copied().unwrap_or(0.0);
-    (total - idle) / 100.0
+    let steal = v.get(7).copied().unwrap_or(0.0);
+    ((total - idle - steal) / 100.0, steal / 100.0)
 }
 
-/// The CPU used between two [`cpu_by_thread`] readings, as cores (CPU s / wall s).
-fn cpu_used(
+/// Adds the CPU used between two [`cpu_by_thread`] readings to `acc`, s by thread.
+fn add_cpu(
+    acc: &mut std::collections::BTreeMap<String, f64>,
     a: &std::collections::BTreeMap<String, f64>,
     b: &std::collections::BTreeMap<String, f64>,
-    wall_s: f64,
-) -> String {
-    let mut v: Vec<(String, f64)> = b
+) {
+    for (k, x) in b {
+        *acc.entry(k.clone()).or_insert(0.0) += x - a.get(k).copied().unwrap_or(0.0);
+    }
+}
+
+/// CPU time by thread as cores (CPU s / `wall_s`), largest first.
+fn cores(cpu: &std::collections::BTreeMap<String, f64>, wall_s: f64) -> String {
+    let mut v: Vec<(&String, f64)> = cpu
         .iter()
-        .map(|(k, x)| (k.clone(), (x - a.get(k).copied().unwrap_or(0.0)) / wall_s))
+        .map(|(k, x)| (k, x / wall_s))
         .filter(|(_, c)| *c >= 0.01)
         .collect();
     v.sort_by(|x, y| y.1.total_cmp(&x.1));
@@ -224,43 +279,24 @@ fn cpu_used(
     format!("{total:.2} cores: {}", parts.join(", "))
 }
 
-/// The good client's light requests' server-side times (queue, handler, reply) at p50 and
-/// p99, us, and the refusals the callback sent, from the profile.
-fn server_side(good: &excavator_server::ClientId) -> String {
-    let samples = profile::take();
-    let mine: Vec<_> = samples
-        .iter()
-        .filter(|s| &s.client == good && !s.heavy && !s.refused)
-        .collect();
-    let col = |f: &dyn Fn(&profile::Sample) -> f64| {
-        let mut v: Vec<f64> = mine.iter().map(|s| f(s)).collect();
-        format!(
-            "{:.0}/{:.0}",
-            quantile(&mut v, 0.5) * 1e6,
-            quantile(&mut v, 0.99) * 1e6
-        )
-    };
-    let queue = col(&|s| s.queue_s);
-    let handle = col(&|s| s.handle_s);
-    let reply = col(&|s| s.reply_s);
+/// What the server did for the others, from the profile: the heavy requests it served
+/// and the refusals its zenoh callback sent (their time at p50 and p99 and in all).
+fn others(good: &excavator_server::ClientId, samples: &[profile::Sample]) -> String {
     let mut refused: Vec<f64> = samples
         .iter()
         .filter(|s| s.refused)
         .map(|s| s.reply_s)
         .collect();
-    let refusals = refused.len();
-    let refusal_s: f64 = refused.iter().sum();
-    let refusal = format!(
-        "{:.0}/{:.0} us, {:.3} s in all",
-        quantile(&mut refused, 0.5) * 1e6,
-        quantile(&mut refused, 0.99) * 1e6,
-        refusal_s
-    );
+    let (n, all_s) = (refused.len(), refused.iter().sum::<f64>());
     let heavy = samples
         .iter()
         .filter(|s| s.heavy && !s.refused && &s.client != good)
         .count();
-    format!("queue {queue}  handler {handle}  reply {reply} us (p50/p99); others: {heavy} heavy served, {refusals} refused in the callback ({refusal})")
+    format!(
+        "{heavy} heavy served, {n} refused in the callback ({:.0}/{:.0} us at p50/p99, {all_s:.3} s in all)",
+        quantile(&mut refused, 0.5) * 1e6,
+        quantile(&mut refused, 0.99) * 1e6,
+    )
 }
 
 /// The hostile client's flood: one task per session in `theirs`, each with one request
@@ -348,47 +384,272 @@ async fn hostile_client(net: &NetConfig, quota: usize) -> (Client, Vec<SessionId
     (hostile, theirs)
 }
 
+/// A running flood: its tasks and their stop flag.
+type Running = (tokio::task::JoinSet<(usize, usize)>, Arc<AtomicBool>);
+
+/// The hostile client's flood, started and stopped between the good client's chunks.
+struct Flood {
+    c: Arc<Client>,
+    theirs: Vec<SessionId>,
+    seqs: Arc<std::sync::Mutex<Vec<u64>>>,
+    steps: bool,
+    pause_ms: u64,
+    running: Option<Running>,
+}
+
+impl Flood {
+    fn new(c: Client, theirs: Vec<SessionId>, steps: bool, pause_ms: u64) -> Self {
+        Self {
+            c: Arc::new(c),
+            theirs,
+            seqs: Arc::new(std::sync::Mutex::new(vec![0u64; 128])),
+            steps,
+            pause_ms,
+            running: None,
+        }
+    }
+
+    /// Starts 128 requests in flight.
+    fn go(&mut self) {
+        let stop = Arc::new(AtomicBool::new(false));
+        let set = flood(
+            self.c.clone(),
+            &self.theirs[..128],
+            self.seqs.clone(),
+            stop.clone(),
+            self.steps,
+            self.pause_ms,
+        );
+        self.running = Some((set, stop));
+    }
+
+    /// Stops sending and waits for every request in flight to be answered: the requests
+    /// applied and refused since [`Self::go`].
+    async fn stop(&mut self) -> (usize, usize) {
+        let (mut applied, mut refused) = (0, 0);
+        if let Some((mut set, stop)) = self.running.take() {
+            stop.store(true, Ordering::Relaxed);
+            while let Some(r) = set.join_next().await {
+                let (a, f) = r.unwrap();
+                applied += a;
+                refused += f;
+            }
+        }
+        (applied, refused)
+    }
+
+    /// Closes the hostile client's sessions and its zenoh session.
+    async fn end(mut self) {
+        self.stop().await;
+        let mut c = Arc::try_unwrap(self.c).ok().expect("the flood is over");
+        for s in self.theirs {
+            let _ = c.request(RequestBody::Close { session: s }).await;
+        }
+        c.close().await.unwrap();
+    }
+}
+
 /// `fair_p99 --hostile ENDPOINT QUOTA step|reset PAUSE_MS`: the hostile client as a process
-/// of its own: takes its quota, prints `ready`, floods until its stdin closes, then closes
-/// its sessions and prints `applied refused`.
+/// of its own: takes its quota and prints `ready`; then, line by line on its stdin, `go`
+/// starts the flood and `stop` stops it and prints `applied refused`; at the end of its
+/// stdin it closes its sessions.
 async fn hostile_process(args: &[String]) {
     let net = NetConfig {
         connect: vec![args[0].clone()],
+        config_file: std::env::var_os("FAIR_CLIENT_CONFIG").map(Into::into),
         ..Default::default()
     };
     let quota: usize = args[1].parse().expect("quota");
-    let (mut c, theirs) = hostile_client(&net, quota).await;
-    println!("ready");
-    let seqs = Arc::new(std::sync::Mutex::new(vec![0u64; 128]));
-    let stop = Arc::new(AtomicBool::new(false));
-    let cc = Arc::new(c);
-    let mut set = flood(
-        cc.clone(),
-        &theirs[..128],
-        seqs,
-        stop.clone(),
+    let (c, theirs) = hostile_client(&net, quota).await;
+    let mut f = Flood::new(
+        c,
+        theirs,
         args[2] == "step",
         args[3].parse().expect("pause_ms"),
     );
-    tokio::task::spawn_blocking(|| {
-        let mut sink = String::new();
-        let _ = std::io::Read::read_to_string(&mut std::io::stdin(), &mut sink);
-    })
-    .await
-    .unwrap();
-    stop.store(true, Ordering::Relaxed);
-    let (mut applied, mut refused) = (0, 0);
-    while let Some(r) = set.join_next().await {
-        let (a, f) = r.unwrap();
-        applied += a;
-        refused += f;
+    println!("ready");
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<String>();
+    std::thread::spawn(move || {
+        for line in std::io::BufRead::lines(std::io::stdin().lock()) {
+            if tx.send(line.unwrap_or_default()).is_err() {
+                break;
+            }
+        }
+    });
+    while let Some(cmd) = rx.recv().await {
+        match cmd.trim() {
+            "go" => f.go(),
+            "stop" => {
+                let (a, r) = f.stop().await;
+                println!("{a} {r}");
+            }
+            _ => {}
+        }
     }
-    c = Arc::try_unwrap(cc).ok().expect("the flood is over");
-    for s in theirs {
-        let _ = c.request(RequestBody::Close { session: s }).await;
+    f.end().await;
+}
+
+/// The hostile client, in this process or in a child process.
+enum Hostile {
+    Here(Flood),
+    Child(
+        std::process::Child,
+        std::io::BufReader<std::process::ChildStdout>,
+    ),
+}
+
+impl Hostile {
+    /// A child process running [`hostile_process`] against `ep`, in a session of its own
+    /// where `setsid` (so in an autogroup of its own, as a client started from another
+    /// shell is).
+    fn child(ep: &str, quota: usize, steps: bool, pause_ms: u64, setsid: bool) -> Self {
+        use std::io::BufRead;
+        let mut cmd = std::process::Command::new(std::env::current_exe().unwrap());
+        if setsid {
+            use std::os::unix::process::CommandExt;
+            // SAFETY: setsid is async-signal-safe and touches nothing of the parent's.
+            unsafe {
+                cmd.pre_exec(|| {
+                    libc::setsid();
+                    Ok(())
+                });
+            }
+        }
+        let mut ch = cmd
+            .args([
+                "--hostile",
+                ep,
+                &quota.to_string(),
+                if steps { "step" } else { "reset" },
+                &pause_ms.to_string(),
+            ])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut out = std::io::BufReader::new(ch.stdout.take().unwrap());
+        let mut line = String::new();
+        out.read_line(&mut line).unwrap();
+        assert_eq!(line.trim(), "ready");
+        Self::Child(ch, out)
     }
-    println!("{applied} {refused}");
-    c.close().await.unwrap();
+
+    fn send(ch: &mut std::process::Child, line: &str) {
+        use std::io::Write;
+        let stdin = ch.stdin.as_mut().unwrap();
+        stdin.write_all(line.as_bytes()).unwrap();
+        stdin.flush().unwrap();
+    }
+
+    fn go(&mut self) {
+        match self {
+            Self::Here(f) => f.go(),
+            Self::Child(ch, _) => Self::send(ch, "go\n"),
+        }
+    }
+
+    async fn stop(&mut self) -> (usize, usize) {
+        match self {
+            Self::Here(f) => f.stop().await,
+            Self::Child(ch, out) => {
+                use std::io::BufRead;
+                Self::send(ch, "stop\n");
+                let mut line = String::new();
+                out.read_line(&mut line).unwrap();
+                let v: Vec<usize> = line
+                    .split_whitespace()
+                    .map(|x| x.parse().unwrap())
+                    .collect();
+                (v[0], v[1])
+            }
+        }
+    }
+
+    fn pid(&self) -> Option<u32> {
+        match self {
+            Self::Here(_) => None,
+            Self::Child(ch, _) => Some(ch.id()),
+        }
+    }
+
+    async fn end(self) {
+        match self {
+            Self::Here(f) => f.end().await,
+            Self::Child(mut ch, _) => {
+                drop(ch.stdin.take());
+                ch.wait().unwrap();
+            }
+        }
+    }
+}
+
+/// One phase (idle or loaded) of a round, over its chunks.
+#[derive(Default)]
+struct Phase {
+    rtts: Vec<f64>,
+    timed: Vec<Timed>,
+    samples: Vec<profile::Sample>,
+    cpu: std::collections::BTreeMap<String, f64>,
+    wall_s: f64,
+    busy_s: f64,
+    steal_s: f64,
+    hostile_cpu_s: f64,
+    resets: usize,
+    refused: usize,
+}
+
+impl Phase {
+    /// `n` steps of the good client, added to this phase.
+    async fn chunk(
+        &mut self,
+        good: &mut Client,
+        session: SessionId,
+        seq: &mut u64,
+        n: usize,
+        hostile: Option<u32>,
+    ) {
+        profile::enable(true);
+        let (c0, t0, m0, h0) = (
+            cpu_by_thread(),
+            Instant::now(),
+            machine(),
+            hostile.map_or(0.0, cpu_of),
+        );
+        let (rtts, resets, refused, timed) = steps(good, session, seq, n).await;
+        self.wall_s += t0.elapsed().as_secs_f64();
+        let m1 = machine();
+        self.busy_s += m1.0 - m0.0;
+        self.steal_s += m1.1 - m0.1;
+        self.hostile_cpu_s += hostile.map_or(0.0, cpu_of) - h0;
+        add_cpu(&mut self.cpu, &c0, &cpu_by_thread());
+        self.samples.extend(profile::take());
+        profile::enable(false);
+        self.rtts.extend(rtts);
+        self.timed.extend(timed);
+        self.resets += resets;
+        self.refused += refused;
+    }
+
+    /// The p50 and p99 step RTT, s.
+    fn p50_p99(&self) -> (f64, f64) {
+        let mut v = self.rtts.clone();
+        (quantile(&mut v, 0.5), quantile(&mut v, 0.99))
+    }
+
+    fn report(&self, name: &str, good: &excavator_server::ClientId) {
+        println!("  {name} others: {}", others(good, &self.samples));
+        println!(
+            "  {name} steps, us: {}",
+            breakdown(&self.timed, &self.samples, good)
+        );
+        println!(
+            "  {name} CPU of this process: {}; hostile process {:.2} cores; whole machine busy {:.2} cores, stolen {:.2}",
+            cores(&self.cpu, self.wall_s),
+            self.hostile_cpu_s / self.wall_s,
+            self.busy_s / self.wall_s,
+            self.steal_s / self.wall_s
+        );
+    }
 }
 
 #[tokio::main(flavor = "multi_thread")]
@@ -397,15 +658,19 @@ async fn main() {
     if args.first().is_some_and(|a| a == "--hostile") {
         return hostile_process(&args[1..]).await;
     }
-    let rounds: usize = args.first().map_or(5, |a| a.parse().expect("rounds"));
-    let n: usize = args.get(1).map_or(2000, |a| a.parse().expect("steps"));
-    let flood_steps = args.get(2).is_some_and(|a| a == "step");
-    let pause_ms: u64 = args.get(3).map_or(10, |a| a.parse().expect("pause_ms"));
-    // `process`: the hostile client in a process of its own (a round each), not in this one.
-    let own_process = args.get(4).is_some_and(|a| a == "process");
+    let arg = |k: usize| args.get(k).map(String::as_str);
+    let rounds: usize = arg(0).map_or(5, |a| a.parse().expect("rounds"));
+    let n: usize = arg(1).map_or(2000, |a| a.parse().expect("steps"));
+    let flood_steps = arg(2) == Some("step");
+    let pause_ms: u64 = arg(3).map_or(10, |a| a.parse().expect("pause_ms"));
+    // `process`: the hostile client in a process of its own, in the server's session;
+    // `session`: in a process and a session (autogroup) of its own; otherwise in this one.
+    let own_process = matches!(arg(4), Some("process" | "session"));
+    let setsid = arg(4) == Some("session");
     // `compare`: every other round with the scheduling classes before `sched` (a setting
     // the server leaves only with CAP_SYS_NICE).
-    let compare = args.get(5).is_some_and(|a| a == "compare");
+    let compare = arg(5) == Some("compare");
+    let chunks: usize = std::env::var("FAIR_CHUNKS").map_or(4, |c| c.parse().expect("chunks"));
     let limits = Limits::default();
     let quota = limits.max_sessions_per_client;
     let ep = format!("tcp/127.0.0.1:{}", free_port());
@@ -413,6 +678,7 @@ async fn main() {
         server_id: "fair".into(),
         net: NetConfig {
             listen: vec![ep.clone()],
+            config_file: std::env::var_os("FAIR_SERVER_CONFIG").map(Into::into),
             ..Default::default()
         },
         limits,
@@ -424,6 +690,7 @@ async fn main() {
     }));
     let net = NetConfig {
         connect: vec![ep.clone()],
+        config_file: std::env::var_os("FAIR_CLIENT_CONFIG").map(Into::into),
         ..Default::default()
     };
     let mut good = Client::connect(&net, "fair", Duration::from_secs(30))
@@ -433,23 +700,26 @@ async fn main() {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let good_id = excavator_server::ClientId::from_bytes(good.name().as_bytes());
-    let in_process = if own_process {
-        None
+    let mut hostile = if own_process {
+        Hostile::child(&ep, quota, flood_steps, pause_ms, setsid)
     } else {
         let (c, theirs) = hostile_client(&net, quota).await;
-        Some((Arc::new(c), theirs))
+        Hostile::Here(Flood::new(c, theirs, flood_steps, pause_ms))
     };
     let session = create(&mut good, ActionMode::Direct, 0).await.unwrap();
     let mut seq = 0u64;
-    steps(&mut good, session, &mut seq, 500).await; // warm-up
+    let _ = steps(&mut good, session, &mut seq, 500).await; // warm-up
     println!(
-        "two clients over loopback zenoh, {} cores, the hostile one {}; {rounds} rounds of {n} steps idle then beside a client at its quota of {quota} sessions with 128 {} in flight (refused ones sent again after {pause_ms} ms)",
+        "two clients over loopback zenoh, {} cores, the hostile one {}; {rounds} rounds of {n} steps idle and {n} beside a client at its quota of {quota} sessions with 128 {} in flight (refused ones sent again after {pause_ms} ms), alternated in {chunks} chunks of each",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
-        if own_process { "in a process of its own" } else { "in this process" },
+        match (own_process, setsid) {
+            (false, _) => "in this process",
+            (true, false) => "in a process of its own",
+            (true, true) => "in a process and a session of its own",
+        },
         if flood_steps { "steps" } else { "resets" },
     );
     let mut ratios = Vec::new();
-    let seqs = Arc::new(std::sync::Mutex::new(vec![0u64; 128]));
     let (mut all_resets, mut all_refused) = (0, 0);
     let mut by_classes: Vec<(sched::Classes, Vec<f64>)> = Vec::new();
     for round in 0..rounds {
@@ -463,93 +733,25 @@ async fn main() {
         if compare {
             sched::apply(classes);
         }
-        profile::enable(true);
-        let (c0, t0, m0, w0) = (
-            cpu_by_thread(),
-            Instant::now(),
-            machine_busy(),
-            waits_by_thread(),
-        );
-        let (mut idle, _, _) = steps(&mut good, session, &mut seq, n).await;
-        let wall = t0.elapsed().as_secs_f64();
-        let idle_waits = waits_between(&w0, &waits_by_thread());
-        let idle_cpu = cpu_used(&c0, &cpu_by_thread(), wall);
-        let idle_machine = (machine_busy() - m0) / wall;
-        let idle_profile = server_side(&good_id);
-        let stop = Arc::new(AtomicBool::new(false));
-        let (mut set, mut child) = (None, None);
-        if let Some((c, theirs)) = &in_process {
-            set = Some(flood(
-                c.clone(),
-                &theirs[..128],
-                seqs.clone(),
-                stop.clone(),
-                flood_steps,
-                pause_ms,
-            ));
-        } else {
-            use std::io::BufRead;
-            let mut ch = std::process::Command::new(std::env::current_exe().unwrap())
-                .args([
-                    "--hostile",
-                    &ep,
-                    &quota.to_string(),
-                    if flood_steps { "step" } else { "reset" },
-                    &pause_ms.to_string(),
-                ])
-                .stdin(std::process::Stdio::piped())
-                .stdout(std::process::Stdio::piped())
-                .spawn()
-                .unwrap();
-            let mut out = std::io::BufReader::new(ch.stdout.take().unwrap());
-            let mut line = String::new();
-            out.read_line(&mut line).unwrap();
-            assert_eq!(line.trim(), "ready");
-            child = Some((ch, out));
-        }
-        tokio::time::sleep(Duration::from_millis(300)).await;
-        profile::enable(true);
-        let child_pid = child.as_ref().map(|(ch, _)| ch.id());
-        let h0 = child_pid.map_or(0.0, cpu_of);
-        let (c0, t0, m0, w0) = (
-            cpu_by_thread(),
-            Instant::now(),
-            machine_busy(),
-            waits_by_thread(),
-        );
-        let (mut loaded, resets, refused) = steps(&mut good, session, &mut seq, n).await;
-        let wall = t0.elapsed().as_secs_f64();
-        let loaded_waits = waits_between(&w0, &waits_by_thread());
-        let loaded_cpu = cpu_used(&c0, &cpu_by_thread(), wall);
-        let loaded_machine = (machine_busy() - m0) / wall;
-        let hostile_cpu = child_pid.map_or(0.0, |p| (cpu_of(p) - h0) / wall);
-        let loaded_profile = server_side(&good_id);
-        stop.store(true, Ordering::Relaxed);
+        let (mut idle, mut loaded) = (Phase::default(), Phase::default());
         let (mut applied, mut flood_refused) = (0, 0);
-        if let Some(mut set) = set {
-            while let Some(r) = set.join_next().await {
-                let (a, f) = r.unwrap();
-                applied += a;
-                flood_refused += f;
-            }
+        for k in 0..chunks {
+            let m = n / chunks + usize::from(k < n % chunks);
+            idle.chunk(&mut good, session, &mut seq, m, None).await;
+            hostile.go();
+            // The flood reaches its 128 in flight and the heavy queue fills.
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            loaded
+                .chunk(&mut good, session, &mut seq, m, hostile.pid())
+                .await;
+            let (a, r) = hostile.stop().await;
+            applied += a;
+            flood_refused += r;
         }
-        if let Some((mut ch, mut out)) = child {
-            use std::io::BufRead;
-            drop(ch.stdin.take());
-            let mut line = String::new();
-            out.read_line(&mut line).unwrap();
-            let v: Vec<usize> = line
-                .split_whitespace()
-                .map(|x| x.parse().unwrap())
-                .collect();
-            (applied, flood_refused) = (v[0], v[1]);
-            ch.wait().unwrap();
-        }
-        profile::enable(false);
-        all_resets += resets;
-        all_refused += refused;
-        let (i50, i99) = (quantile(&mut idle, 0.5), quantile(&mut idle, 0.99));
-        let (l50, l99) = (quantile(&mut loaded, 0.5), quantile(&mut loaded, 0.99));
+        all_resets += loaded.resets;
+        all_refused += loaded.refused;
+        let (i50, i99) = idle.p50_p99();
+        let (l50, l99) = loaded.p50_p99();
         ratios.push(l99 / i99);
         if let Some(c) = by_classes.iter_mut().find(|c| c.0 == classes) {
             c.1.push(l99 / i99);
@@ -557,26 +759,22 @@ async fn main() {
             by_classes.push((classes, vec![l99 / i99]));
         }
         println!(
-            "round {round}{}: idle p50 {:.0} us p99 {:.0} us | loaded p50 {:.0} us p99 {:.0} us = {:.2}x idle p99 | good resets {resets}, refused {refused} | hostile: {applied} applied, {flood_refused} refused",
+            "round {round}{}: idle p50 {:.0} us p99 {:.0} us | loaded p50 {:.0} us p99 {:.0} us = {:.2}x idle p99 | good resets {}, refused {} | hostile: {applied} applied, {flood_refused} refused",
             if compare { format!(" ({classes:?})") } else { String::new() },
             i50 * 1e6,
             i99 * 1e6,
             l50 * 1e6,
             l99 * 1e6,
-            l99 / i99
+            l99 / i99,
+            loaded.resets,
+            loaded.refused,
         );
-        println!("  idle   server side: {idle_profile}");
-        println!("  loaded server side: {loaded_profile}");
-        println!("  idle   run-queue wait per run, us: {idle_waits}");
-        println!("  loaded run-queue wait per run, us: {loaded_waits}");
-        println!(
-            "  idle   CPU of this process: {idle_cpu}; whole machine busy {idle_machine:.2} cores"
-        );
-        println!("  loaded CPU of this process: {loaded_cpu}; hostile process {hostile_cpu:.2} cores; whole machine busy {loaded_machine:.2} cores");
+        idle.report("idle  ", &good_id);
+        loaded.report("loaded", &good_id);
     }
     let mut r = ratios.clone();
     println!(
-        "loaded p99 / idle p99: min {:.2}x, median {:.2}x, max {:.2}x over {rounds} rounds; the good client's resets: {all_resets} sent, {all_refused} refused",
+        "loaded p99 / idle p99: min {:.2}x, median {:.2}x, max {:.2}x over {rounds} rounds; the good client's resets beside the flood: {all_resets} sent, {all_refused} refused",
         quantile(&mut r, 0.0),
         quantile(&mut r, 0.5),
         quantile(&mut r, 1.0)
@@ -592,6 +790,7 @@ async fn main() {
             );
         }
     }
+    hostile.end().await;
     let _ = tx.send(());
     server.await.unwrap().unwrap();
 }

@@ -16,6 +16,10 @@ static SAMPLES: Mutex<Vec<Sample>> = Mutex::new(Vec::new());
 pub struct Sample {
     /// Who sent it.
     pub client: ClientId,
+    /// The request's id (0 where its header did not decode).
+    pub id: u64,
+    /// When the zenoh callback received it.
+    pub arrived: std::time::Instant,
     /// It went to the heavy queue.
     pub heavy: bool,
     /// Answered in the zenoh callback without being queued (a refusal): then only

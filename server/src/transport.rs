@@ -73,6 +73,8 @@ fn refuse(query: &zenoh::query::Query, key: &str, kind: ErrorKind, message: Stri
     if crate::profile::on() {
         crate::profile::record(crate::profile::Sample {
             client: client_of(query),
+            id,
+            arrived: t0,
             heavy: false,
             refused: true,
             queue_s: 0.0,
@@ -266,6 +268,23 @@ pub async fn run_sessions(
     let mut handles = Vec::new();
     let mut queues: Vec<Arc<FairQueue<Queued>>> = Vec::new();
     let in_flight = InFlight::new(cfg.limits.max_in_flight_per_client);
+    // The heavy workers' replies are sent by this thread, of the request path's class: a
+    // `SCHED_IDLE` thread preempted inside zenoh's send path (or holding a client's place
+    // in `InFlight`) would hold locks that the light path needs until a core is idle.
+    let (to_replier, outgoing) = std::sync::mpsc::channel::<Outgoing>();
+    {
+        let key = key.clone();
+        let h = std::thread::Builder::new()
+            .name("excavator-reply".into())
+            .spawn(move || {
+                crate::sched::latency_thread();
+                while let Ok(o) = outgoing.recv() {
+                    o.send(&key);
+                }
+            })
+            .map_err(|e| e.to_string())?;
+        handles.push(h);
+    }
     for (pool, capacity) in [
         ("light", cfg.limits.light_queue),
         ("heavy", cfg.limits.heavy_queue),
@@ -276,6 +295,7 @@ pub async fn run_sessions(
             let (rx, sessions, key, clock) =
                 (rx.clone(), sessions.clone(), key.clone(), clock.clone());
             let background = pool == "heavy";
+            let via = background.then(|| to_replier.clone());
             let h = std::thread::Builder::new()
                 .name(format!("excavator-{pool}-{w}"))
                 .spawn(move || {
@@ -284,12 +304,13 @@ pub async fn run_sessions(
                     } else {
                         crate::sched::latency_thread();
                     }
-                    serve_queue(&rx, &sessions, &key, &clock)
+                    serve_queue(&rx, &sessions, &key, &clock, via)
                 })
                 .map_err(|e| e.to_string())?;
             handles.push(h);
         }
     }
+    drop(to_replier);
     let (light, heavy) = (queues[0].clone(), queues[1].clone());
     // The workers stop when their queue is closed: on every way out of this function.
     let _close = CloseOnDrop(queues.clone());
@@ -379,38 +400,85 @@ impl Drop for CloseOnDrop {
     }
 }
 
-/// A worker: handles queued queries until the queue closes. A panic outside the handlers'
-/// own guard still gets an `Internal` reply and the worker goes on.
-fn serve_queue(rx: &Arc<FairQueue<Queued>>, sessions: &Arc<Sessions>, key: &str, clock: &Clock) {
+/// A handled query on its way to the replier thread: its reply, its client's place
+/// (freed once the reply is sent) and its profile sample.
+struct Outgoing {
+    query: zenoh::query::Query,
+    reply: Vec<u8>,
+    permit: Permit,
+    sample: Option<crate::profile::Sample>,
+    handled: Instant,
+}
+
+impl Outgoing {
+    /// Sends the reply on `key`, records the sample (its `reply_s` from the end of the
+    /// handler, the hand-off included) and frees the client's place.
+    fn send(self, key: &str) {
+        let _ = self.query.reply(key, self.reply).wait();
+        if let Some(mut s) = self.sample {
+            s.reply_s = self.handled.elapsed().as_secs_f64();
+            crate::profile::record(s);
+        }
+        drop(self.permit);
+    }
+}
+
+/// A worker: handles queued queries until the queue closes; with `via`, a heavy worker's,
+/// their replies go to the replier thread. A panic outside the handlers' own guard still
+/// gets an `Internal` reply and the worker goes on.
+fn serve_queue(
+    rx: &Arc<FairQueue<Queued>>,
+    sessions: &Arc<Sessions>,
+    key: &str,
+    clock: &Clock,
+    via: Option<std::sync::mpsc::Sender<Outgoing>>,
+) {
     while let Some((query, client, permit, queued)) = rx.pop() {
         // Between two slices of a long batch of this client's, one waiting request of
         // another client is served (round-robin), so that it waits one slice, not the
         // whole batch.
-        let (q, s, k, c, me) = (
+        let (q, s, k, c, me, v) = (
             rx.clone(),
             sessions.clone(),
             key.to_string(),
             clock.clone(),
             client.clone(),
+            via.clone(),
         );
         let hook: std::rc::Rc<dyn Fn()> = std::rc::Rc::new(move || {
             if let Some(other) = q.pop_other(&me) {
-                serve_one(other, &s, &k, &c);
+                let o = handle_one(other, &s, &c);
+                match &v {
+                    Some(v) => {
+                        if let Err(std::sync::mpsc::SendError(o)) = v.send(o) {
+                            o.send(&k);
+                        }
+                    }
+                    None => o.send(&k),
+                }
             }
         });
-        with_between_slices(hook, || {
-            serve_one((query, client, permit, queued), sessions, key, clock)
+        let o = with_between_slices(hook, || {
+            handle_one((query, client, permit, queued), sessions, clock)
         });
+        match &via {
+            // The replier lives until every heavy worker is gone.
+            Some(v) => {
+                if let Err(std::sync::mpsc::SendError(o)) = v.send(o) {
+                    o.send(key);
+                }
+            }
+            None => o.send(key),
+        }
     }
 }
 
-/// Handles one queued query and replies; its client's in-flight place is freed after.
-fn serve_one(
+/// Handles one queued query: its reply, to be sent.
+fn handle_one(
     (query, client, permit, queued): Queued,
     sessions: &Sessions,
-    key: &str,
     clock: &Clock,
-) {
+) -> Outgoing {
     let popped = Instant::now();
     let payload = query
         .payload()
@@ -432,18 +500,23 @@ fn serve_one(
         })
     });
     let handled = Instant::now();
-    let _ = query.reply(key, reply).wait();
-    if crate::profile::on() {
-        crate::profile::record(crate::profile::Sample {
-            heavy: is_heavy(&payload),
-            client,
-            refused: false,
-            queue_s: (popped - queued).as_secs_f64(),
-            handle_s: (handled - popped).as_secs_f64(),
-            reply_s: handled.elapsed().as_secs_f64(),
-        });
+    let sample = crate::profile::on().then(|| crate::profile::Sample {
+        heavy: is_heavy(&payload),
+        client,
+        id: excavator_protocol::decode_header(&payload).map_or(0, |(_, id)| id),
+        arrived: queued,
+        refused: false,
+        queue_s: (popped - queued).as_secs_f64(),
+        handle_s: (handled - popped).as_secs_f64(),
+        reply_s: 0.0,
+    });
+    Outgoing {
+        query,
+        reply,
+        permit,
+        sample,
+        handled,
     }
-    drop(permit);
 }
 
 /// A client of one server.
@@ -476,6 +549,12 @@ impl Client {
     /// (WIRE.md, "Clients").
     pub fn name(&self) -> String {
         self.session.zid().to_string()
+    }
+
+    /// The zenoh session (diagnostics).
+    #[doc(hidden)]
+    pub fn zenoh_session(&self) -> &zenoh::Session {
+        &self.session
     }
 
     /// Sends raw bytes and returns the raw reply. The query's attachment names this client
