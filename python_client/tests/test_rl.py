@@ -232,3 +232,19 @@ def test_the_vector_env_renders_one_frame_per_sub_environment(server):
     assert len(frames) == 3 and all(f.shape == (400, 640, 3) and f.dtype == np.uint8 for f in frames)
     assert not np.array_equal(frames[0], frames[1])  # soil under the gravel line only
     assert any(not np.array_equal(a, b) for a, b in zip(first, frames))  # the trace grew
+
+
+def test_train_sb3_hyperparams_override_the_recipe_without_touching_it():
+    from excavator_gym.rl.train_sb3 import RECIPES, parse_args, with_hyperparams
+
+    model = RECIPES["sac"]["model"]
+    out = with_hyperparams(model, ["gradient_steps=1", "ent_coef=auto_0.01", "policy_kwargs.net_arch=[64, 64]"])
+    assert out["gradient_steps"] == 1 and out["ent_coef"] == "auto_0.01"
+    assert out["policy_kwargs"]["net_arch"] == [64, 64]
+    # The recipe itself is unchanged, and the other settings are kept.
+    assert model["gradient_steps"] == 2 and model["policy_kwargs"]["net_arch"] == [256, 256]
+    assert out["batch_size"] == model["batch_size"]
+    with pytest.raises(SystemExit):
+        with_hyperparams(model, ["gradient_steps"])
+    # The kept model is chosen on the validation scenarios unless asked otherwise.
+    assert parse_args([]).eval_scenarios == "validation"

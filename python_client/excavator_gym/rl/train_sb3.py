@@ -23,8 +23,8 @@ The recipe (:data:`RECIPES`; SB3's defaults otherwise):
 - one torch thread (the server needs the other core here).
 
 Every ``--eval-every`` steps the deterministic policy runs the evaluation scenarios
-(``--eval-scenarios train``, the default, or ``validation``:
-``scenarios.VALIDATION_SCENARIOS``, to choose settings without the held-out set) on fixed
+(``--eval-scenarios validation``, the default: ``scenarios.VALIDATION_SCENARIOS``, so that
+no choice sees the held-out set; or ``train``) on fixed
 seeds (``--eval-seeds``), next to the baseline on the same seeds; each improvement of the
 score (as in ``train_residual``: the mean over those episodes of the policy's RMS vertical
 error over the baseline's, episodes on which the baseline terminated left out) is saved to
@@ -92,8 +92,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--steps", type=int, default=100_000_000, help="most env steps (a resumed run counts its earlier steps)")
     p.add_argument("--eval-every", type=int, default=100_000, help="env steps between evaluations on fixed seeds")
     p.add_argument("--eval-seeds", type=int, default=2)
-    p.add_argument("--eval-scenarios", choices=("train", "validation"), default="train",
-                   help="what the kept model is chosen on: the training scenarios or VALIDATION_SCENARIOS")
+    p.add_argument("--eval-scenarios", choices=("train", "validation"), default="validation",
+                   help="what the kept model is chosen on: VALIDATION_SCENARIOS (default) or the training scenarios")
+    p.add_argument("--hyperparams", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="override the recipe's model settings, e.g. gradient_steps=1 policy_kwargs.log_std_init=-1.6 "
+                        "(VALUE as JSON, else a string; a dotted KEY sets a nested entry)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tensorboard", metavar="DIR", default=None, help="TensorBoard log directory (SB3's tensorboard_log)")
     p.add_argument("--progress", action="store_true", help="SB3's progress bar (tqdm, rich)")
@@ -103,6 +106,29 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-normalize", action="store_true", help="physical observation units, not the client's normalisation")
     p.add_argument("--no-last-action", action="store_true", help="leave the previous residual out of the observation")
     return p.parse_args(argv)
+
+
+def with_hyperparams(model: dict, overrides: list[str]) -> dict:
+    """``model`` (a recipe's model settings) with ``KEY=VALUE`` overrides applied: VALUE
+    parsed as JSON where it is JSON (``1``, ``3e-4``, ``[64, 64]``, ``"auto_0.01"``), else
+    taken as a string; a dotted KEY (``policy_kwargs.log_std_init``) sets a nested entry."""
+    out = copy.deepcopy(model)
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--hyperparams {item!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        *path, last = key.split(".")
+        d = out
+        for k in path:
+            d = d.setdefault(k, {})
+            if not isinstance(d, dict):
+                raise SystemExit(f"--hyperparams {item!r}: {k} is not a table of settings")
+        d[last] = value
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,7 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     from ..sb3 import ExcavatorSB3VecEnv
 
     torch.set_num_threads(1)
-    recipe = RECIPES[a.algo]
+    recipe = dict(RECIPES[a.algo])
+    recipe["model"] = with_hyperparams(recipe["model"], a.hyperparams)
     num_envs = a.num_envs or recipe["num_envs"]
     env_opts = dict(recipe["env"])
     if a.no_normalize:
