@@ -238,12 +238,13 @@ def test_train_sb3_hyperparams_override_the_recipe_without_touching_it():
     from excavator_gym.rl.train_sb3 import RECIPES, parse_args, with_hyperparams
 
     model = RECIPES["sac"]["model"]
-    out = with_hyperparams(model, ["gradient_steps=1", "ent_coef=auto_0.01", "policy_kwargs.net_arch=[64, 64]"])
-    assert out["gradient_steps"] == 1 and out["ent_coef"] == "auto_0.01"
+    before = repr(model)
+    out = with_hyperparams(model, ["gradient_steps=7", "ent_coef=auto_0.01", "policy_kwargs.net_arch=[64, 64]"])
+    assert out["gradient_steps"] == 7 and out["ent_coef"] == "auto_0.01"
     assert out["policy_kwargs"]["net_arch"] == [64, 64]
     # The recipe itself is unchanged, and the other settings are kept.
-    assert model["gradient_steps"] == 2 and model["policy_kwargs"]["net_arch"] == [256, 256]
-    assert out["batch_size"] == model["batch_size"]
+    assert repr(model) == before
+    assert out["batch_size"] == model["batch_size"] and out["learning_rate"] == model["learning_rate"]
     with pytest.raises(SystemExit):
         with_hyperparams(model, ["gradient_steps"])
     # The kept model is chosen on the validation scenarios unless asked otherwise.
