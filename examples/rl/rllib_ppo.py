@@ -6,10 +6,15 @@ or on a Ray cluster of several.
     python examples/rl/rllib_ppo.py [--iterations 20] [--env-runners 2] [--envs-per-runner 128]
 
 (`make test-rllib` makes that venv, `.venv-rllib`, and runs this for 10 iterations.) Each
-iteration prints one JSON line: the value loss and explained variance, the mean episode
-return (in the env's reward units), the episodes completed, and the env steps per second
-while sampling (steps of all runners over the slowest runner's ``sample()`` time, timed
-in the runners: RLlib's own ``sample`` timer is an exponential average over iterations).
+iteration prints one JSON line: the critic's error on fresh episodes (``vf_error_fresh``:
+the critic as it was before the iteration against the discounted returns that the
+iteration's episodes got, which it has not trained on), RLlib's value loss (that of the
+iteration's last minibatch against the GAE targets, the critic having learned on the
+iteration's batch by then) and
+explained variance, the mean episode return (in the env's reward units), the episodes
+completed, and the env steps per second while sampling (steps of all runners over the
+slowest runner's ``sample()`` time, timed in the runners: RLlib's own ``sample`` timer is
+an exponential average over iterations).
 
 **The env.** Each env runner builds one ``ExcavatorVectorEnv`` of ``--envs-per-runner``
 sessions (``gym_env_vectorize_mode="VECTOR_ENTRY_POINT"``: one batched request per step
@@ -158,27 +163,87 @@ def module_class():
     return InitialisedPPOModule
 
 
+#: Whole episodes each env runner keeps per iteration for the critic's error on fresh
+#: episodes (:func:`fresh_value_error`).
+PROBE_EPISODES = 8
+
+
 def env_runner_class():
     """RLlib's ``SingleAgentEnvRunner`` that records the env steps and wall seconds of
-    every ``sample()`` call (``pop_sample_log``)."""
+    every ``sample()`` call (``pop_sample_log``) and keeps the observations and rewards of
+    the first :data:`PROBE_EPISODES` whole episodes it sampled (``pop_probe``)."""
+    import numpy as np
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
     class TimedEnvRunner(SingleAgentEnvRunner):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             self.sample_log = []
+            self.probe = []
 
         def sample(self, *args, **kwargs):
             t = time.perf_counter()
             episodes = super().sample(*args, **kwargs)
             self.sample_log.append((sum(len(e) for e in episodes), time.perf_counter() - t))
+            for e in episodes:
+                if len(self.probe) < PROBE_EPISODES and e.t_started == 0 and (e.is_terminated or e.is_truncated):
+                    obs = np.asarray(e.get_observations(slice(0, len(e))), np.float32)
+                    self.probe.append((obs, np.asarray(e.get_rewards(), np.float64), bool(e.is_terminated)))
             return episodes
 
         def pop_sample_log(self):
             log, self.sample_log = self.sample_log, []
             return log
 
+        def pop_probe(self):
+            probe, self.probe = self.probe, []
+            return probe
+
     return TimedEnvRunner
+
+
+def critic_snapshot(algo):
+    """A copy of the learner's module as it is now (before an iteration's update), or
+    ``None`` where the learner is not in this process."""
+    import copy
+
+    group = algo.learner_group
+    if not group.is_local:
+        return None
+    return copy.deepcopy(group._learner.module["default_policy"]).eval()
+
+
+def fresh_value_error(algo, critic, args) -> float:
+    """The mean squared error of ``critic`` (a :func:`critic_snapshot` taken before this
+    iteration) against the discounted returns the episodes sampled in this iteration
+    actually got, over their first ``--fragment - 500`` steps (where the return's tail
+    past the episode's end weighs at most gamma^500 = 0.007) or every step of an episode
+    that terminated: how well the critic predicts returns on episodes it has not trained
+    on, in the learner's reward units. RLlib's ``vf_loss`` is instead the loss of the
+    iteration's last minibatch against the GAE targets, after the critic learned on them."""
+    import numpy as np
+    import torch
+
+    group = algo.env_runner_group
+    if critic is None:
+        return math.nan
+    if group.num_remote_env_runners() > 0:
+        probes = [p for ps in group.foreach_env_runner(lambda w: w.pop_probe(), local_env_runner=False) for p in ps]
+    else:
+        probes = algo.env_runner.pop_probe()
+    errors = []
+    for obs, rewards, terminated in probes:
+        g, returns = 0.0, np.empty(len(rewards))
+        for t in range(len(rewards) - 1, -1, -1):
+            g = rewards[t] + args.gamma * g
+            returns[t] = g
+        n = len(rewards) if terminated else max(0, len(rewards) - 500)
+        if n == 0:
+            continue
+        with torch.no_grad():
+            v = critic.compute_values({"obs": torch.from_numpy(obs[:n])}).numpy()
+        errors.append((v - returns[:n]) ** 2)
+    return float(np.concatenate(errors).mean()) if errors else math.nan
 
 
 def reward_scale(args) -> float:
@@ -237,11 +302,13 @@ def sampling(algo) -> tuple[int, float]:
     return steps, max(sum(s for _, s in log) for log in logs)
 
 
-def summarize(algo, result: dict, args) -> dict:
-    """One iteration's figures (see the module docstring)."""
+def summarize(algo, result: dict, args, critic=None) -> dict:
+    """One iteration's figures (see the module docstring); ``critic``, the
+    :func:`critic_snapshot` taken before the iteration, for its error on fresh episodes."""
     er, lr = result["env_runners"], result["learners"]["default_policy"]
     steps, seconds = sampling(algo)
     return {
+        "vf_error_fresh": fresh_value_error(algo, critic, args),
         "vf_loss": float(lr["vf_loss"]),
         "vf_explained_var": float(lr.get("vf_explained_var", math.nan)),
         "episode_return_mean": float(er.get("episode_return_mean", math.nan)) / reward_scale(args),
@@ -284,7 +351,8 @@ def main(argv=None) -> None:
     algo = build(args)
     for i in range(args.iterations):
         t0 = time.time()
-        row = {"iteration": i, **summarize(algo, algo.train(), args), "iteration_s": time.time() - t0}
+        critic = critic_snapshot(algo)
+        row = {"iteration": i, **summarize(algo, algo.train(), args, critic), "iteration_s": time.time() - t0}
         print(json.dumps(row), flush=True)
         if args.json:
             with open(args.json, "a") as f:
