@@ -22,7 +22,9 @@ The recipe (:data:`RECIPES`; SB3's defaults otherwise):
   per-step reward of order 0.1 keeps the policy random), two layers of 256;
 - one torch thread (the server needs the other core here).
 
-Every ``--eval-every`` steps the deterministic policy runs the evaluation scenarios
+Every ``--eval-every`` steps (the recipe's: PPO 100,000, SAC 10,000, about every 15-40 s
+of training at their rates on this machine, so that SAC's 300,000 steps in 20 minutes are
+judged 30 times, not 3) the deterministic policy runs the evaluation scenarios
 (``--eval-scenarios validation``, the default: ``scenarios.VALIDATION_SCENARIOS``, so that
 no choice sees the held-out set; or ``train``) on fixed
 seeds (``--eval-seeds``), next to the baseline on the same seeds; each improvement of the
@@ -63,6 +65,7 @@ from ..vector import ExcavatorVectorEnv
 RECIPES = {
     "ppo": {
         "num_envs": 64,
+        "eval_every": 100_000,
         "env": {"normalize": True, "last_action": True},
         "model": {
             "n_steps": 256, "batch_size": 2048, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
@@ -72,6 +75,7 @@ RECIPES = {
     },
     "sac": {
         "num_envs": 16,
+        "eval_every": 10_000,
         "env": {"normalize": True, "last_action": True},
         "model": {
             "learning_starts": 10_000, "train_freq": 1, "gradient_steps": 2, "batch_size": 512,
@@ -90,7 +94,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--num-envs", type=int, default=None, help="sub-environments (default: the recipe's, PPO 64, SAC 16)")
     p.add_argument("--budget-s", type=float, default=1200.0, help="wall-clock budget, s")
     p.add_argument("--steps", type=int, default=100_000_000, help="most env steps (a resumed run counts its earlier steps)")
-    p.add_argument("--eval-every", type=int, default=100_000, help="env steps between evaluations on fixed seeds")
+    p.add_argument("--eval-every", type=int, default=None,
+                   help="env steps between evaluations on fixed seeds (default: the recipe's, PPO 100,000, SAC 10,000: "
+                        "about every 15-40 s at their rates here)")
     p.add_argument("--eval-seeds", type=int, default=2)
     p.add_argument("--eval-scenarios", choices=("train", "validation"), default="validation",
                    help="what the kept model is chosen on: VALIDATION_SCENARIOS (default) or the training scenarios")
@@ -144,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     recipe = dict(RECIPES[a.algo])
     recipe["model"] = with_hyperparams(recipe["model"], a.hyperparams)
     num_envs = a.num_envs or recipe["num_envs"]
+    eval_every = a.eval_every or recipe["eval_every"]
     env_opts = dict(recipe["env"])
     if a.no_normalize:
         env_opts["normalize"] = False
@@ -195,12 +202,12 @@ def main(argv: list[str] | None = None) -> int:
             kwargs["batch_size"] = min(kwargs["batch_size"], kwargs["n_steps"] * num_envs)
         model = cls("MlpPolicy", env, seed=a.seed, device="cpu", verbose=0, tensorboard_log=a.tensorboard, **kwargs)
     t0 = time.perf_counter()
-    state = {"best": 1.0, "next_eval": model.num_timesteps + a.eval_every, "saved": False, "history": []}
+    state = {"best": 1.0, "next_eval": model.num_timesteps + eval_every, "saved": False, "history": []}
 
     def save_meta():
         meta = {
             "algorithm": a.algo, "baseline_rms_cm": base_cm, "policy_score": state["best"], "eval_scenarios": a.eval_scenarios,
-            "history": state["history"], "recipe": {**copy.deepcopy(recipe["model"]), "num_envs": num_envs},
+            "history": state["history"], "recipe": {**copy.deepcopy(recipe["model"]), "num_envs": num_envs, "eval_every": eval_every},
             "observation": {**env_opts, "names": list(obs_map.names), "centre": obs_map.centre.tolist(), "scale": obs_map.scale.tolist()},
         }
         Path(str(out) + ".json").write_text(json.dumps(meta, default=str))
@@ -208,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     class Budget(BaseCallback):
         def _on_step(self) -> bool:
             if self.num_timesteps >= state["next_eval"]:
-                state["next_eval"] += a.eval_every
+                state["next_eval"] += eval_every
                 score = evaluate(lambda o: self.model.predict(np.asarray(o, np.float32), deterministic=True)[0])
                 improved = score < state["best"]
                 state["history"].append({"steps": self.num_timesteps, "score": score, "elapsed_s": time.perf_counter() - t0})
