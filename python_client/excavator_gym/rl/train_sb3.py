@@ -15,9 +15,12 @@ The recipe (:data:`RECIPES`; SB3's defaults otherwise):
 
 - PPO: 64 envs x ``n_steps=256`` (16,384 samples per update), ``batch_size=2048``,
   ``n_epochs=10``, ``gamma=0.99``, ``gae_lambda=0.95``, ``log_std_init=ln 0.3``
-  (exploration std 0.3 of the residual's authority), two layers of 128;
-- SAC: 16 envs, ``learning_starts=10_000``, ``train_freq=1``, ``gradient_steps=2``
-  (two gradient steps per vector step of 16 samples), ``batch_size=512``,
+  (exploration std 0.3 of the residual's authority: kept on the validation scenarios over
+  0.2; docs/results.md), two layers of 128;
+- SAC: 16 envs, ``learning_starts=10_000``, ``train_freq=1``, ``gradient_steps=1``
+  (one gradient step per vector step of 16 samples: chosen on the validation scenarios over
+  two, which learned less in 10 minutes from half the samples; docs/results.md),
+  ``batch_size=512``,
   ``ent_coef="auto_0.05"`` (a small initial entropy weight: SAC's default 1.0 against a
   per-step reward of order 0.1 keeps the policy random), two layers of 256;
 - one torch thread (the server needs the other core here).
@@ -78,7 +81,7 @@ RECIPES = {
         "eval_every": 10_000,
         "env": {"normalize": True, "last_action": True},
         "model": {
-            "learning_starts": 10_000, "train_freq": 1, "gradient_steps": 2, "batch_size": 512,
+            "learning_starts": 10_000, "train_freq": 1, "gradient_steps": 1, "batch_size": 512,
             "ent_coef": "auto_0.05", "learning_rate": 3e-4, "gamma": 0.99,
             "policy_kwargs": {"net_arch": [256, 256]},
         },
