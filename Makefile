@@ -77,8 +77,8 @@ test-sb3: $(VENV_SB3)/.installed build
 
 # Opt-in (not part of `make test`): RLlib for real (python_client/tests/test_rllib.py):
 # examples/rl/rllib_ppo.py with its defaults for 10 iterations (every iteration completes
-# episodes, the critic explains most of its targets' variance and improves, the return
-# rises, env steps/s while sampling printed), then a Ray cluster of a head and two worker
+# episodes, the critic's error on fresh episodes falls 3x and its explained variance rises,
+# the return and env steps/s while sampling printed), then a Ray cluster of a head and two worker
 # nodes on this machine, each worker beside its own server. Installs Ray's RLlib and torch into
 # $(VENV_RLLIB) with gymnasium 1.2.2 (Ray's pin); PyPI serves torch's CUDA build (about
 # 5 GB with its nvidia-* wheels; it runs on the CPU): no CPU-only index is reachable here.

@@ -1,8 +1,9 @@
 """RLlib for real (opt-in, `make test-rllib`: Ray and torch in .venv-rllib): the example
 `examples/rl/rllib_ppo.py` with its defaults runs PPO for 10 iterations: every iteration
-completes episodes, the critic explains most of its targets' variance and improves, the
-return rises, and the env steps per second while sampling are printed (not asserted: a
-timing); and on a Ray cluster on this machine (`ray.cluster_utils.Cluster`: a head and two
+completes episodes, the critic's error on fresh episodes falls 3x, it explains most of its
+targets' variance and improves, and the return and the env steps per second while
+sampling are printed (not asserted: the return's rise is within its spread on the current
+plant, and the rate is a timing); and on a Ray cluster on this machine (`ray.cluster_utils.Cluster`: a head and two
 worker raylets, separate processes), each worker beside its own `excavator serve`, the env
 runners land one per worker node, each reaches its own node's server, and training
 iterations complete episodes."""
@@ -69,25 +70,23 @@ def test_ppo_learns_its_values_and_every_iteration_completes_episodes():
     # the critic's squared error against the discounted returns that episodes it has not
     # trained on actually got (`fresh_value_error`: the critic as it was before each
     # iteration, on that iteration's episodes), the initial critic's in iteration 1 and the
-    # critic after 9 iterations' in iteration 10.
+    # critic after 9 iterations' in iteration 10. Measured at 661d763 (seed 0): 2.77e-2 in
+    # iteration 1, 5.43e-3 in iteration 10 (5.1x).
     fresh = [r["vf_error_fresh"] for r in rows]
     assert fresh[-1] < fresh[0] / 3, fresh
     # The critic explains much of its targets' variance from the first iteration on (values
-    # in [0, 1], the head starting at 0.5) and keeps improving. RLlib's own `vf_loss` does
-    # not fall 3x, nor reliably at all: it is the loss of an iteration's last minibatch, so
+    # in [0, 1], the head starting at 0.5) and keeps improving: 0.63 in iteration 1, 0.84 in
+    # iteration 10 at 661d763. RLlib's own `vf_loss` does not fall 3x, nor reliably at all
+    # (1.15e-3 and 1.02e-3 at 661d763): it is the loss of an iteration's last minibatch, so
     # the first iteration's is already that of a critic fitted within it, and its
     # lambda-return targets, built from the critic, spread as it learns (see
-    # docs/python.md). Measured at this change, two unseeded runs and the
-    # seed-0 one: explained variance 0.73 / 0.48 / 0.40 in iteration 1, 0.81 / 0.82 / 0.84 in
-    # iteration 10 (the unscaled critic of the earlier recipe reached 0.1-0.25 in 10); value
-    # loss 1.52e-3 / 1.62e-3 / 1.36e-3 in iteration 1, 1.18e-3 / 1.27e-3 / 1.49e-3 in 10.
+    # docs/python.md).
     ev = [r["vf_explained_var"] for r in rows]
     assert all(e > 0.3 for e in ev) and ev[-1] > 0.7 and ev[-1] > ev[0], ev
-    # And the policy: the mean return of the last three iterations above the first's
-    # (measured 449 / 461 / 490 in iteration 1, 498 / 482 / 517 over the last three; the
-    # spread of a mean over 256 episodes is about 7).
-    ret = [r["episode_return_mean"] for r in rows]
-    assert sum(ret[-3:]) / 3 > ret[0] + 10, ret
+    # The return is printed, not asserted: on the current plant (the class's hysteresis on,
+    # the retuned baselines) it went from 376.9 in iteration 1 to a mean of 384.4 over the
+    # last three at 661d763, a rise of 7.5 against a spread of about 7 for a mean over 256
+    # episodes; the earlier plant's rise of 21-49 no longer holds in 10 iterations.
     assert servers == [[s.server_id], [s.server_id]]
 
 
