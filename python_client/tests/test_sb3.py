@@ -138,7 +138,13 @@ def test_train_sb3_logs_tensorboard_checkpoints_and_resumes(server, tmp_path):
     ckpts = sorted((tmp_path / "ppo_checkpoints").glob("ppo_*_steps.zip"))
     assert [c.name for c in ckpts] == ["ppo_1024_steps.zip", "ppo_512_steps.zip"]
     meta = json.loads(out.with_suffix(".zip.json").read_text())
-    assert meta["observation"]["normalize"] and meta["observation"]["last_action"] and len(meta["observation"]["names"]) == 40
+    # The observation options and names that `compare` applies: the env's own, with the
+    # previous residual's three entries after the plant's.
+    ref = ExcavatorEnv(endpoint=server.endpoint, server_id=server.server_id, normalize=True, last_action=True)
+    names = list(ref.observation_names)
+    ref.close()
+    assert meta["observation"]["normalize"] and meta["observation"]["last_action"]
+    assert meta["observation"]["names"] == names and len(names) == ref.observation_space.shape[0]
     assert train_sb3.main([*common, "--steps", "2048", "--resume", str(ckpts[0])]) == 0
     p = SB3Policy(out)
     assert p.model.num_timesteps == 2048
