@@ -148,5 +148,5 @@ def test_train_sb3_logs_tensorboard_checkpoints_and_resumes(server, tmp_path):
     assert train_sb3.main([*common, "--steps", "2048", "--resume", str(ckpts[0])]) == 0
     p = SB3Policy(out)
     assert p.model.num_timesteps == 2048
-    a = p(np.zeros((2, 37), np.float32))
+    a = p(np.zeros((2, len(names) - 3), np.float32))  # the server's observations, before the last action
     assert a.shape == (2, 3) and np.all(np.abs(a) <= 1)
