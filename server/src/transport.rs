@@ -447,29 +447,27 @@ fn serve_queue(
         );
         let hook: std::rc::Rc<dyn Fn()> = std::rc::Rc::new(move || {
             if let Some(other) = q.pop_other(&me) {
-                let o = handle_one(other, &s, &c);
-                match &v {
-                    Some(v) => {
-                        if let Err(std::sync::mpsc::SendError(o)) = v.send(o) {
-                            o.send(&k);
-                        }
-                    }
-                    None => o.send(&k),
-                }
+                dispatch(handle_one(other, &s, &c), v.as_ref(), &k);
             }
         });
         let o = with_between_slices(hook, || {
             handle_one((query, client, permit, queued), sessions, clock)
         });
-        match &via {
-            // The replier lives until every heavy worker is gone.
-            Some(v) => {
-                if let Err(std::sync::mpsc::SendError(o)) = v.send(o) {
-                    o.send(key);
-                }
+        dispatch(o, via.as_ref(), key);
+    }
+}
+
+/// Sends `o`'s reply: through the replier thread where `via` names it (a heavy worker),
+/// else here. The replier lives until every heavy worker is gone; should it not, the reply
+/// is sent here rather than lost.
+fn dispatch(o: Outgoing, via: Option<&std::sync::mpsc::Sender<Outgoing>>, key: &str) {
+    match via {
+        Some(v) => {
+            if let Err(std::sync::mpsc::SendError(o)) = v.send(o) {
+                o.send(key);
             }
-            None => o.send(key),
         }
+        None => o.send(key),
     }
 }
 
