@@ -139,7 +139,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         });
         // The excavator server.
         let srv_ep = format!("tcp/127.0.0.1:{}", free_port()?);
-        let cfg = ServeConfig { server_id: "bench".into(), net: NetConfig { listen: vec![srv_ep.clone()], ..Default::default() }, limits: Limits { max_sessions: 1200, max_sessions_per_client: 1100, ..Limits::default() }, baseline: Default::default() };
+        let cfg = ServeConfig { server_id: "bench".into(), net: NetConfig { listen: vec![srv_ep.clone()], ..Default::default() }, limits: Limits { max_sessions: 1200, max_sessions_per_client: 1100, ..Limits::default() }, baseline: Default::default(), heavy_cgroup: None };
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
         let server = tokio::spawn(run(cfg, async move {
             let _ = rx.await;

@@ -46,6 +46,14 @@ pub struct Args {
     /// Controller configuration for residual sessions (JSON or TOML).
     #[arg(long)]
     baseline: Option<PathBuf>,
+    /// A cpu cgroup (v1: of the cpu hierarchy; v2: a threaded one of the server's domain)
+    /// for the heavy workers (creates, resets, large batches); the server makes it idle
+    /// (`cpu.idle` 1), so that their CPU time is not charged to the server's own group and
+    /// a busy process of another session on the same cores does not delay its steps
+    /// (docs/serve.md, "Fair shares"). Needs root or a delegated cgroup; the server does
+    /// not start if the workers cannot join it.
+    #[arg(long)]
+    heavy_cgroup: Option<PathBuf>,
 }
 
 /// Structured logs on stderr; `RUST_LOG` selects (default: info for the server, warn for
@@ -112,6 +120,7 @@ pub fn run_cli(args: &Args) -> Result<(), String> {
             ..Limits::default()
         },
         baseline,
+        heavy_cgroup: args.heavy_cgroup.clone(),
     };
     init_logs();
     let rt = tokio::runtime::Builder::new_multi_thread()

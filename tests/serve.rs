@@ -54,6 +54,7 @@ async fn start_with_clock(server_id: &str, limits: Limits, clock: Clock) -> Runn
             },
             limits: limits.clone(),
             baseline: BaselineConfig::default(),
+            heavy_cgroup: None,
         };
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
         let task = tokio::spawn(run_with_clock(cfg, clock.clone(), async move {
@@ -474,6 +475,7 @@ async fn a_client_reaches_the_server_through_a_router() {
         },
         limits: Limits::default(),
         baseline: BaselineConfig::default(),
+        heavy_cgroup: None,
     };
     wait_for_port(&router);
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
@@ -526,6 +528,7 @@ async fn with_user_password_auth_a_client_without_credentials_gets_no_session() 
         },
         limits: Limits::default(),
         baseline: BaselineConfig::default(),
+        heavy_cgroup: None,
     };
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let task = tokio::spawn(run(cfg, async move {
@@ -1321,6 +1324,7 @@ async fn a_client_holding_its_quota_and_128_requests_in_flight_never_gets_anothe
         },
         limits,
         baseline: BaselineConfig::default(),
+        heavy_cgroup: None,
     };
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let task = tokio::spawn(excavator_server::run_sessions(

@@ -683,6 +683,7 @@ async fn main() {
         },
         limits,
         baseline: Default::default(),
+        heavy_cgroup: std::env::var_os("FAIR_HEAVY_CGROUP").map(Into::into),
     };
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let server = tokio::spawn(run(cfg, async move {
@@ -697,6 +698,7 @@ async fn main() {
         .await
         .unwrap();
     while good.request(RequestBody::Spec).await.is_err() {
+        assert!(!server.is_finished(), "{:?}", server.await.unwrap());
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let good_id = excavator_server::ClientId::from_bytes(good.name().as_bytes());

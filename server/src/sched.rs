@@ -21,8 +21,16 @@
 //! same scheduling group keeps every core busy (a CPU-bound trainer started from the same
 //! shell session as the server, say). Where that matters, give the server a group of its
 //! own (a systemd unit, `setsid`); between groups the kernel shares the cores by group,
-//! whatever the policy of the threads inside. Measured by `server/examples/fair_p99.rs`
-//! (docs/serve.md, "Fair shares").
+//! whatever the policy of the threads inside.
+//!
+//! That sharing by group is also the limit of `SCHED_IDLE`: the heavy workers' CPU time
+//! is charged to the server's group, which they keep runnable on every core, so that a
+//! busy group of another session (a flooding client started from another shell) is not
+//! preempted when a request-path thread of the server wakes. Where the server may use a
+//! cgroup (root, or one delegated to it), [`join_idle_cgroup`] puts the heavy workers in
+//! an idle one of their own (`ServeConfig::heavy_cgroup`, `excavator serve
+//! --heavy-cgroup`). Measured by `server/examples/fair_p99.rs` (docs/serve.md, "Fair
+//! shares").
 
 /// The slice that the request path's threads ask for, ns: 0.1 ms, the shortest that Linux
 /// grants (`sched_setattr(2)`: a `SCHED_OTHER` thread's `sched_runtime`, clamped to
@@ -49,6 +57,75 @@ pub enum Classes {
 /// the class.
 pub fn heavy_worker() {
     set_heavy(0, Classes::Split);
+}
+
+/// The filesystem magic numbers of cgroup v1 and v2 (`statfs(2)`).
+const CGROUP_MAGICS: [i64; 2] = [0x0027_e0eb, 0x6367_7270];
+
+/// Moves the calling thread, a heavy worker, into the cpu cgroup `dir` and makes that
+/// cgroup idle (`cpu.idle` 1): its threads then run only on CPU time that no other group
+/// wants, as `SCHED_IDLE` does inside a group, and their time is no longer charged to the
+/// server's own group (its autogroup or cgroup).
+///
+/// Why: `SCHED_IDLE` ranks threads inside their group only. Between groups the kernel
+/// shares the cores by group, so heavy workers that keep the server's group runnable on
+/// every core leave it no credit: with a busy group of another session on the same cores
+/// (a flooding client started from another shell), a waking request-path thread waits for
+/// that group's slice to end. Measured by `examples/fair_p99.rs` (docs/serve.md, "Fair
+/// shares").
+///
+/// `dir` must exist on a cgroup filesystem: in cgroup v1 a cgroup of the `cpu` hierarchy,
+/// in v2 a threaded cgroup of the server's threaded domain (its thread is written to
+/// `cgroup.threads`, in v1 to `tasks`). Setting it up takes root or a delegated cgroup
+/// (docs/serve.md). Refused, with the reason, if `dir` is not a cgroup, its `cpu.idle`
+/// does not read 1 once written, or the kernel does not take the thread; nothing is
+/// written outside a cgroup.
+pub fn join_idle_cgroup(dir: &std::path::Path) -> Result<(), String> {
+    #[cfg(target_os = "linux")]
+    {
+        let name = dir.display();
+        let c = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes())
+            .map_err(|_| format!("{name}: the path holds a NUL byte"))?;
+        // SAFETY: statfs writes into `fs`, which lives across the call; `c` is a valid C
+        // string.
+        let magic = unsafe {
+            let mut fs: libc::statfs = std::mem::zeroed();
+            if libc::statfs(c.as_ptr(), &mut fs) != 0 {
+                return Err(format!("{name}: {}", std::io::Error::last_os_error()));
+            }
+            fs.f_type as i64
+        };
+        if !CGROUP_MAGICS.contains(&magic) {
+            return Err(format!(
+                "{name} is not a cgroup (filesystem magic {magic:#x})"
+            ));
+        }
+        let idle = dir.join("cpu.idle");
+        std::fs::write(&idle, "1")
+            .map_err(|e| format!("{}: {e} (a cgroup of the cpu controller?)", idle.display()))?;
+        let now = std::fs::read_to_string(&idle).map_err(|e| format!("{}: {e}", idle.display()))?;
+        if now.trim() != "1" {
+            return Err(format!(
+                "{} reads {} once set to 1",
+                idle.display(),
+                now.trim()
+            ));
+        }
+        let threads = dir.join("cgroup.threads");
+        let file = if threads.exists() {
+            threads
+        } else {
+            dir.join("tasks")
+        };
+        // SAFETY: gettid has no arguments.
+        let tid = unsafe { libc::syscall(libc::SYS_gettid) };
+        std::fs::write(&file, tid.to_string())
+            .map_err(|e| format!("{}: thread {tid} not taken: {e}", file.display()))
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        Err(format!("{}: cgroups are Linux's", dir.display()))
+    }
 }
 
 /// Puts the calling thread, a light worker, in the latency class ([`LATENCY_SLICE_NS`]).

@@ -217,6 +217,11 @@ pub struct ServeConfig {
     pub limits: Limits,
     /// Baseline used by residual sessions.
     pub baseline: BaselineConfig,
+    /// A cpu cgroup that the heavy workers join, made idle
+    /// ([`crate::sched::join_idle_cgroup`]), so that their CPU time is not charged to the
+    /// server's own scheduling group. Default `None`: they stay in the server's group,
+    /// `SCHED_IDLE` inside it. `run` fails at start, before it serves, if they cannot join.
+    pub heavy_cgroup: Option<std::path::PathBuf>,
 }
 
 /// Runs the server until `shutdown` resolves. Queries go from the zenoh callback to the
@@ -285,6 +290,8 @@ pub async fn run_sessions(
             .map_err(|e| e.to_string())?;
         handles.push(h);
     }
+    // Each heavy worker's joining of `cfg.heavy_cgroup`, checked before serving.
+    let (joined_tx, joined_rx) = std::sync::mpsc::channel::<Result<(), String>>();
     for (pool, capacity) in [
         ("light", cfg.limits.light_queue),
         ("heavy", cfg.limits.heavy_queue),
@@ -296,11 +303,18 @@ pub async fn run_sessions(
                 (rx.clone(), sessions.clone(), key.clone(), clock.clone());
             let background = pool == "heavy";
             let via = background.then(|| to_replier.clone());
+            let (cgroup, joined) = (
+                cfg.heavy_cgroup.clone(),
+                background.then(|| joined_tx.clone()),
+            );
             let h = std::thread::Builder::new()
                 .name(format!("excavator-{pool}-{w}"))
                 .spawn(move || {
                     if background {
                         crate::sched::heavy_worker();
+                        if let (Some(dir), Some(joined)) = (cgroup, joined) {
+                            let _ = joined.send(crate::sched::join_idle_cgroup(&dir));
+                        }
                     } else {
                         crate::sched::latency_thread();
                     }
@@ -311,9 +325,21 @@ pub async fn run_sessions(
         }
     }
     drop(to_replier);
+    drop(joined_tx);
     let (light, heavy) = (queues[0].clone(), queues[1].clone());
     // The workers stop when their queue is closed: on every way out of this function.
     let _close = CloseOnDrop(queues.clone());
+    if let Some(dir) = &cfg.heavy_cgroup {
+        for joined in joined_rx.iter().take(workers) {
+            joined.map_err(|e| {
+                format!(
+                    "the heavy workers cannot join cgroup {}: {e}",
+                    dir.display()
+                )
+            })?;
+        }
+        tracing::info!(cgroup = %dir.display(), "heavy workers in an idle cgroup");
+    }
     let busy_key = key.clone();
     let max_in_flight = cfg.limits.max_in_flight_per_client;
     let queryable = session

@@ -1,6 +1,7 @@
 //! The scheduling classes of a running server's threads (`excavator_server::sched`), read
 //! back from the kernel: heavy workers `SCHED_IDLE`, light workers and zenoh's runtime
-//! threads at their nice with the 0.1 ms slice (where the kernel grants and shows slices).
+//! threads at their nice with the 0.1 ms slice (where the kernel grants and shows slices);
+//! with `heavy_cgroup`, the heavy workers alone in that cgroup, made idle.
 //! What the classes buy is measured, not asserted: `examples/fair_p99.rs`.
 #![cfg(target_os = "linux")]
 
@@ -56,43 +57,56 @@ fn custom_slices() -> bool {
     (v.next().unwrap_or(0), v.next().unwrap_or(0)) >= (6, 12)
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn heavy_workers_run_sched_idle_and_the_request_path_asks_for_the_short_slice() {
+/// A free loopback endpoint.
+fn endpoint() -> String {
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let cfg = ServeConfig {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// A server `sched` listening on `endpoint`, its heavy workers in `heavy_cgroup`.
+fn config(endpoint: &str, heavy_cgroup: Option<std::path::PathBuf>) -> ServeConfig {
+    ServeConfig {
         server_id: "sched".into(),
         net: NetConfig {
-            listen: vec![endpoint.clone()],
+            listen: vec![endpoint.to_string()],
             ..Default::default()
         },
         limits: Default::default(),
         baseline: Default::default(),
-    };
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(run(cfg, async move {
-        let _ = rx.await;
-    }));
+        heavy_cgroup,
+    }
+}
+
+/// A client of the server on `endpoint`, once the server answers.
+async fn client(endpoint: &str) -> Client {
     let net = NetConfig {
-        connect: vec![endpoint],
+        connect: vec![endpoint.to_string()],
         ..Default::default()
     };
     let mut c = Client::connect(&net, "sched", Duration::from_secs(30))
         .await
         .unwrap();
-    let mut answered = false;
     for _ in 0..200 {
         if c.request(RequestBody::Spec).await.is_ok() {
-            answered = true;
-            break;
+            return c;
         }
         tokio::time::sleep(Duration::from_millis(25)).await;
     }
-    assert!(answered, "the server did not answer");
+    panic!("the server did not answer");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heavy_workers_run_sched_idle_and_the_request_path_asks_for_the_short_slice() {
+    let endpoint = endpoint();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(run(config(&endpoint, None), async move {
+        let _ = rx.await;
+    }));
+    let mut c = client(&endpoint).await;
     // A create and a step: both pools and zenoh's runtimes have run.
     let created = c
         .request(RequestBody::CreateSession {
@@ -157,4 +171,139 @@ async fn heavy_workers_run_sched_idle_and_the_request_path_asks_for_the_short_sl
     c.close().await.unwrap();
     let _ = tx.send(());
     server.await.unwrap().unwrap();
+}
+
+/// A `heavy_cgroup` that is no cgroup: the server does not start, says why, and writes
+/// nothing into the directory.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_heavy_cgroup_that_is_no_cgroup_stops_the_server_at_start() {
+    let dir = std::env::temp_dir().join(format!("excavator-no-cgroup-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let serving = run(
+        config(&endpoint(), Some(dir.clone())),
+        std::future::pending(),
+    );
+    let e = tokio::time::timeout(Duration::from_secs(30), serving)
+        .await
+        .expect("run returns at start")
+        .unwrap_err();
+    assert!(
+        e.contains(&format!("{} is not a cgroup", dir.display())),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        0,
+        "nothing written"
+    );
+    std::fs::remove_dir(&dir).unwrap();
+}
+
+/// A cgroup of the cgroup-v1 `cpu` hierarchy below this process's own, made for the test,
+/// where the test may make one (root, a v1 `cpu` hierarchy mounted); else why not.
+fn test_cgroup() -> Result<std::path::PathBuf, String> {
+    let mounts = std::fs::read_to_string("/proc/self/mountinfo").map_err(|e| e.to_string())?;
+    // mountinfo: ... mount point (field 5) ... " - " fstype source super-options.
+    let mount = mounts
+        .lines()
+        .find_map(|l| {
+            let (pre, post) = l.split_once(" - ")?;
+            let mut post = post.split(' ');
+            let (fstype, _, opts) = (post.next()?, post.next()?, post.next()?);
+            (fstype == "cgroup" && opts.split(',').any(|o| o == "cpu"))
+                .then(|| pre.split(' ').nth(4).map(str::to_string))?
+        })
+        .ok_or("no cgroup-v1 cpu hierarchy mounted")?;
+    let own = std::fs::read_to_string("/proc/self/cgroup")
+        .map_err(|e| e.to_string())?
+        .lines()
+        .find_map(|l| {
+            let mut f = l.splitn(3, ':');
+            let (_, ctrls, path) = (f.next()?, f.next()?, f.next()?);
+            ctrls
+                .split(',')
+                .any(|c| c == "cpu")
+                .then(|| path.to_string())
+        })
+        .ok_or("this process is in no cpu cgroup")?;
+    let dir = std::path::Path::new(&mount)
+        .join(own.trim_start_matches('/'))
+        .join(format!("excavator-heavy-test-{}", std::process::id()));
+    std::fs::create_dir(&dir).map_err(|e| format!("mkdir {}: {e}", dir.display()))?;
+    Ok(dir)
+}
+
+/// With `heavy_cgroup`, every heavy worker runs in that cgroup, which is idle, and it
+/// still serves heavy requests; the light workers and zenoh's threads stay out of it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heavy_workers_join_an_idle_cgroup() {
+    let dir = match test_cgroup() {
+        Ok(d) => d,
+        Err(why) => {
+            eprintln!("skipped: cannot make a cpu cgroup here ({why})");
+            return;
+        }
+    };
+    /// Removes the test's cgroup however the test ends (once its threads have gone).
+    struct Remove(std::path::PathBuf);
+    impl Drop for Remove {
+        fn drop(&mut self) {
+            for _ in 0..100 {
+                if std::fs::remove_dir(&self.0).is_ok() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    }
+    let _remove = Remove(dir.clone());
+    let endpoint = endpoint();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(run(config(&endpoint, Some(dir.clone())), async move {
+        let _ = rx.await;
+    }));
+    let mut c = client(&endpoint).await;
+    let created = c
+        .request(RequestBody::CreateSession {
+            scenario_json: String::new(),
+            mode: ActionMode::Direct,
+            seed: 1,
+        })
+        .await
+        .unwrap();
+    assert!(
+        matches!(created.body, ResponseBody::Created { .. }),
+        "{created:?}"
+    );
+    let tids: Vec<String> = std::fs::read_to_string(dir.join("tasks"))
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect();
+    let names: Vec<String> = tids
+        .iter()
+        .map(|t| std::fs::read_to_string(format!("/proc/self/task/{t}/comm")).unwrap_or_default())
+        .map(|n| n.trim().to_string())
+        .collect();
+    let workers = std::thread::available_parallelism()
+        .map_or(2, |n| n.get())
+        .max(2);
+    // This test's server's heavy workers, and no thread of another kind.
+    assert_eq!(names.len(), workers, "{names:?}");
+    assert!(
+        names.iter().all(|n| n.starts_with("excavator-heavy")),
+        "{names:?}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("cpu.idle"))
+            .unwrap()
+            .trim(),
+        "1"
+    );
+    c.close().await.unwrap();
+    let _ = tx.send(());
+    server.await.unwrap().unwrap();
+    // The workers have ended: the cgroup is empty and goes.
+    std::fs::remove_dir(&dir).unwrap();
+    std::mem::forget(_remove);
 }
