@@ -1294,53 +1294,14 @@ fn one_scenario_file_is_accepted_by_eval_and_serve() {
 /// typed replies only, no timings (those are `excavator bench serve`'s).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_holding_its_quota_and_128_requests_in_flight_never_gets_another_refused() {
-    use std::sync::{Arc, Condvar, Mutex};
+    use std::sync::Arc;
     let _serial = SERIAL.lock().await;
-    const HOLD_SEED: u64 = 777;
     let limits = Limits {
         max_sessions_per_client: 4,
         ..Limits::default()
     };
     let cap = limits.max_in_flight_per_client;
-    let gate = Arc::new((Mutex::new(false), Condvar::new()));
-    let mut sessions = excavator_server::Sessions::new("fair", limits.clone(), Default::default());
-    let g = gate.clone();
-    sessions.inject_seed_hook(move |seed| {
-        if seed == HOLD_SEED {
-            let (open, cv) = &*g;
-            let mut o = open.lock().unwrap();
-            while !*o {
-                o = cv.wait(o).unwrap();
-            }
-        }
-    });
-    let sessions = Arc::new(sessions);
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let cfg = ServeConfig {
-        server_id: "fair".into(),
-        net: NetConfig {
-            listen: vec![endpoint.clone()],
-            ..Default::default()
-        },
-        limits,
-        baseline: BaselineConfig::default(),
-        heavy_cgroup: None,
-    };
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(excavator_server::run_sessions(
-        cfg,
-        sessions,
-        Clock::system(),
-        async move {
-            let _ = rx.await;
-        },
-    ));
-    wait_for_port(&endpoint);
-    let srv = Running {
-        stop: Some(tx),
-        task,
-        endpoint,
-    };
+    let (srv, gate) = start_held("fair", limits);
     let mut a = srv.client("fair").await;
     let mut b = srv.client("fair").await;
     // A takes its quota of sessions; one more is refused, typed.
@@ -1371,7 +1332,7 @@ async fn a_client_holding_its_quota_and_128_requests_in_flight_never_gets_anothe
                 body: RequestBody::Reset {
                     session,
                     seq: 0,
-                    seed: Some(HOLD_SEED),
+                    seed: Some(Gate::HOLD_SEED),
                     scenario_json: None,
                 },
             });
@@ -1401,11 +1362,7 @@ async fn a_client_holding_its_quota_and_128_requests_in_flight_never_gets_anothe
     // Give B's reset time to reach the queue behind A's held ones (scheduling only: the
     // assertions hold whenever it arrives).
     tokio::time::sleep(Duration::from_millis(200)).await;
-    {
-        let (open, cv) = &*gate;
-        *open.lock().unwrap() = true;
-        cv.notify_all();
-    }
+    gate.open();
     let (mut b, r) = b_reset.await.unwrap();
     assert!(matches!(r.body, ResponseBody::Reset(_)), "{r:?}");
     // A's held ones are applied (the first on each session) or answered from its cache
@@ -1423,6 +1380,167 @@ async fn a_client_holding_its_quota_and_128_requests_in_flight_never_gets_anothe
     assert_eq!(live_sessions(&mut a).await, 4);
     a.close().await.unwrap();
     b.close().await.unwrap();
+    srv.stop().await;
+}
+
+/// Holds every create and reset with episode seed [`Gate::HOLD_SEED`] inside its handler
+/// until [`Gate::open`]; counts the ones held so far.
+#[derive(Clone, Default)]
+struct Gate(std::sync::Arc<(std::sync::Mutex<(bool, usize)>, std::sync::Condvar)>);
+
+impl Gate {
+    const HOLD_SEED: u64 = 777;
+
+    fn hold(&self, seed: u64) {
+        if seed == Self::HOLD_SEED {
+            let (m, cv) = &*self.0;
+            let mut g = m.lock().unwrap();
+            g.1 += 1;
+            while !g.0 {
+                g = cv.wait(g).unwrap();
+            }
+        }
+    }
+
+    /// The handlers held now or before.
+    fn held(&self) -> usize {
+        self.0 .0.lock().unwrap().1
+    }
+
+    fn open(&self) {
+        let (m, cv) = &*self.0;
+        m.lock().unwrap().0 = true;
+        cv.notify_all();
+    }
+}
+
+/// A server `id` with `limits` whose creates and resets with [`Gate::HOLD_SEED`] wait for
+/// the gate.
+fn start_held(id: &str, limits: Limits) -> (Running, Gate) {
+    let gate = Gate::default();
+    let mut sessions = excavator_server::Sessions::new(id, limits.clone(), Default::default());
+    let g = gate.clone();
+    sessions.inject_seed_hook(move |seed| g.hold(seed));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let cfg = ServeConfig {
+        server_id: id.into(),
+        net: NetConfig {
+            listen: vec![endpoint.clone()],
+            ..Default::default()
+        },
+        limits,
+        baseline: BaselineConfig::default(),
+        heavy_cgroup: None,
+    };
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(excavator_server::run_sessions(
+        cfg,
+        std::sync::Arc::new(sessions),
+        Clock::system(),
+        async move {
+            let _ = rx.await;
+        },
+    ));
+    wait_for_port(&endpoint);
+    let srv = Running {
+        stop: Some(tx),
+        task,
+        endpoint,
+    };
+    (srv, gate)
+}
+
+/// Sparse clients ride the request path (`transport::sparse`): with every heavy worker
+/// held in a reset of client A, B's step (its only request in flight) is answered, while
+/// A's step (sent with A's resets in flight) waits in the heavy queue until they end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sparse_clients_step_is_served_while_a_backlogged_clients_waits() {
+    let _serial = SERIAL.lock().await;
+    let workers = std::thread::available_parallelism()
+        .map_or(2, |n| n.get())
+        .max(2);
+    let (srv, gate) = start_held("sparse", Limits::default());
+    let a = std::sync::Arc::new(srv.client("sparse").await);
+    let mut b = srv.client("sparse").await;
+    let mut a_sessions = Vec::new();
+    {
+        let a = a.clone();
+        for seed in 0..=workers as u64 {
+            let r = decode_response(
+                &a.request_bytes(encode(&Request::new(
+                    seed,
+                    RequestBody::CreateSession {
+                        scenario_json: String::new(),
+                        mode: ActionMode::Direct,
+                        seed,
+                    },
+                )))
+                .await
+                .unwrap(),
+            )
+            .unwrap();
+            let ResponseBody::Created { session, .. } = r.body else {
+                panic!("{r:?}");
+            };
+            a_sessions.push(session);
+        }
+    }
+    let theirs = create(&mut b, "", ActionMode::Direct, 10).await;
+    let send = |c: std::sync::Arc<Client>, id: u64, body: RequestBody| {
+        tokio::spawn(async move {
+            decode_response(
+                &c.request_bytes(encode(&Request::new(id, body)))
+                    .await
+                    .unwrap(),
+            )
+            .unwrap()
+        })
+    };
+    // A holds every heavy worker in a reset.
+    let mut resets = Vec::new();
+    for (k, &session) in a_sessions[..workers].iter().enumerate() {
+        let body = RequestBody::Reset {
+            session,
+            seq: 0,
+            seed: Some(Gate::HOLD_SEED),
+            scenario_json: None,
+        };
+        resets.push(send(a.clone(), 100 + k as u64, body));
+    }
+    let t0 = std::time::Instant::now();
+    while gate.held() < workers {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the resets were not held"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    // A's step, with A's resets in flight: to the heavy queue, behind them.
+    let step = |session| RequestBody::Step {
+        session,
+        seq: 0,
+        action: vec![0.0; 3],
+    };
+    let a_step = send(a.clone(), 200, step(a_sessions[workers]));
+    // B's step, its only request in flight: answered while every heavy worker is held.
+    let r = b.request(step(theirs)).await.unwrap();
+    assert!(matches!(r.body, ResponseBody::Step(_)), "{r:?}");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(!a_step.is_finished(), "A's step ran beside A's held resets");
+    gate.open();
+    let r = a_step.await.unwrap();
+    assert!(matches!(r.body, ResponseBody::Step(_)), "{r:?}");
+    for r in resets {
+        let r = r.await.unwrap();
+        assert!(matches!(r.body, ResponseBody::Reset(_)), "{r:?}");
+    }
+    b.close().await.unwrap();
+    std::sync::Arc::try_unwrap(a)
+        .ok()
+        .unwrap()
+        .close()
+        .await
+        .unwrap();
     srv.stop().await;
 }
 

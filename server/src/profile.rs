@@ -20,7 +20,8 @@ pub struct Sample {
     pub id: u64,
     /// When the zenoh callback received it.
     pub arrived: std::time::Instant,
-    /// It went to the heavy queue.
+    /// It went to the heavy queue (a heavy request, or a light one of a client with others
+    /// in flight: `transport::sparse`).
     pub heavy: bool,
     /// Answered in the zenoh callback without being queued (a refusal): then only
     /// `reply_s` is set.

@@ -10,8 +10,11 @@
 //! own worker threads: `light` (spec, step, close, list, batches of at most
 //! [`LIGHT_BATCH_OPS`] ops: microseconds to milliseconds each) and `heavy` (create, reset,
 //! larger batches: up to about a second each). A flood of heavy requests then waits for
-//! heavy workers and never for the light ones a stepping client needs. A full queue
-//! answers at once with `Unavailable`. Each queue is served round-robin between clients
+//! heavy workers and never for the light ones a stepping client needs. The light queue
+//! serves sparse clients only ([`sparse`]): a light request of a client with others in
+//! flight goes to the heavy queue too (to the light one if the heavy one is full), so that
+//! one client's pipelined flood of steps waits for the background workers as well. A full
+//! queue answers at once with `Unavailable`. Each queue is served round-robin between clients
 //! ([`FairQueue`]): a client's request waits for at most one request of each other
 //! client, however many those have queued.
 //!
@@ -41,6 +44,18 @@ pub const LIGHT_BATCH_OPS: u64 = 64;
 
 /// Requests above this size go to the heavy queue whatever they are, bytes.
 pub const LIGHT_MAX_BYTES: usize = 64 << 10;
+
+/// Whether a light request, whose client has `in_flight` requests in flight with it, rides
+/// the request path (the light queue and its workers): only if it is the client's only one.
+/// A client that keeps others in flight has its light requests wait in the heavy queue for
+/// the background workers, as the backlog of a bulk flow waits behind the sparse flows in
+/// fair queuing (FQ-CoDel's sparse-flow priority, RFC 8290). So a client that waits for
+/// each reply is always served on the request path, and one that keeps many requests in
+/// flight cannot fill that path's workers and cores with them; alone on the server, its
+/// requests run as fast on the background workers, whose cores nothing else wants.
+pub fn sparse(in_flight: usize) -> bool {
+    in_flight <= 1
+}
 
 /// A query on its way to a worker, holding its client's in-flight place until it is
 /// answered, with the time it was queued (read only when [`crate::profile`] is on).
@@ -358,8 +373,21 @@ pub async fn run_sessions(
                 return refuse(&query, &busy_key, ErrorKind::QuotaExceeded, msg);
             };
             let heavy_req = query.payload().is_some_and(|p| is_heavy(&p.to_bytes()));
-            let q = if heavy_req { &heavy } else { &light };
-            match q.push(&client.clone(), (query, client, permit, Instant::now())) {
+            let who = client.clone();
+            let item = (query, client, permit, Instant::now());
+            // The request path serves sparse clients (`sparse`); a backlog's light request
+            // that finds the heavy queue full waits in the light one.
+            let pushed = if heavy_req {
+                heavy.push(&who, item)
+            } else if sparse(in_flight.of(&who)) {
+                light.push(&who, item)
+            } else {
+                match heavy.push(&who, item) {
+                    Ok(()) => Ok(()),
+                    Err(item) => light.push(&who, item),
+                }
+            };
+            match pushed {
                 Ok(()) => {}
                 Err((query, _, permit, _)) => {
                     drop(permit);
@@ -473,11 +501,16 @@ fn serve_queue(
         );
         let hook: std::rc::Rc<dyn Fn()> = std::rc::Rc::new(move || {
             if let Some(other) = q.pop_other(&me) {
-                dispatch(handle_one(other, &s, &c), v.as_ref(), &k);
+                dispatch(handle_one(other, &s, &c, v.is_some()), v.as_ref(), &k);
             }
         });
         let o = with_between_slices(hook, || {
-            handle_one((query, client, permit, queued), sessions, clock)
+            handle_one(
+                (query, client, permit, queued),
+                sessions,
+                clock,
+                via.is_some(),
+            )
         });
         dispatch(o, via.as_ref(), key);
     }
@@ -497,11 +530,13 @@ fn dispatch(o: Outgoing, via: Option<&std::sync::mpsc::Sender<Outgoing>>, key: &
     }
 }
 
-/// Handles one queued query: its reply, to be sent.
+/// Handles one queued query, taken from the heavy queue where `heavy`: its reply, to be
+/// sent.
 fn handle_one(
     (query, client, permit, queued): Queued,
     sessions: &Sessions,
     clock: &Clock,
+    heavy: bool,
 ) -> Outgoing {
     let popped = Instant::now();
     let payload = query
@@ -525,7 +560,7 @@ fn handle_one(
     });
     let handled = Instant::now();
     let sample = crate::profile::on().then(|| crate::profile::Sample {
-        heavy: is_heavy(&payload),
+        heavy,
         client,
         id: excavator_protocol::decode_header(&payload).map_or(0, |(_, id)| id),
         arrived: queued,
