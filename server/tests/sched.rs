@@ -200,7 +200,8 @@ async fn a_heavy_cgroup_that_is_no_cgroup_stops_the_server_at_start() {
 }
 
 /// A cgroup of the cgroup-v1 `cpu` hierarchy below this process's own, made for the test,
-/// where the test may make one (root, a v1 `cpu` hierarchy mounted); else why not.
+/// where the test may make one (a v1 `cpu` hierarchy mounted, and root or a delegated
+/// cgroup); else why not. As root with the hierarchy mounted, failing to make it fails.
 fn test_cgroup() -> Result<std::path::PathBuf, String> {
     let mounts = std::fs::read_to_string("/proc/self/mountinfo").map_err(|e| e.to_string())?;
     // mountinfo: ... mount point (field 5) ... " - " fstype source super-options.
@@ -229,8 +230,13 @@ fn test_cgroup() -> Result<std::path::PathBuf, String> {
     let dir = std::path::Path::new(&mount)
         .join(own.trim_start_matches('/'))
         .join(format!("excavator-heavy-test-{}", std::process::id()));
-    std::fs::create_dir(&dir).map_err(|e| format!("mkdir {}: {e}", dir.display()))?;
-    Ok(dir)
+    match std::fs::create_dir(&dir) {
+        Ok(()) => Ok(dir),
+        // As root with the hierarchy mounted the test must run, not skip.
+        // SAFETY: geteuid has no arguments and cannot fail.
+        Err(e) if unsafe { libc::geteuid() } == 0 => panic!("mkdir {}: {e}", dir.display()),
+        Err(e) => Err(format!("mkdir {}: {e}", dir.display())),
+    }
 }
 
 /// With `heavy_cgroup`, every heavy worker runs in that cgroup, which is idle, and it
