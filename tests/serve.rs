@@ -42,20 +42,25 @@ fn manual_clock() -> (Clock, impl Fn(f64)) {
     )
 }
 
+/// A server `server_id` listening on `endpoint` with `limits`.
+fn loopback_config(server_id: &str, endpoint: &str, limits: Limits) -> ServeConfig {
+    ServeConfig {
+        server_id: server_id.into(),
+        net: NetConfig {
+            listen: vec![endpoint.to_string()],
+            ..Default::default()
+        },
+        limits,
+        baseline: BaselineConfig::default(),
+        heavy_cgroup: None,
+    }
+}
+
 async fn start_with_clock(server_id: &str, limits: Limits, clock: Clock) -> Running {
     // A port from the OS can be taken again before the server binds it: retry with another.
     for _ in 0..5 {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-        let cfg = ServeConfig {
-            server_id: server_id.into(),
-            net: NetConfig {
-                listen: vec![endpoint.clone()],
-                ..Default::default()
-            },
-            limits: limits.clone(),
-            baseline: BaselineConfig::default(),
-            heavy_cgroup: None,
-        };
+        let cfg = loopback_config(server_id, &endpoint, limits.clone());
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
         let task = tokio::spawn(run_with_clock(cfg, clock.clone(), async move {
             let _ = rx.await;
@@ -1422,16 +1427,7 @@ fn start_held(id: &str, limits: Limits) -> (Running, Gate) {
     let g = gate.clone();
     sessions.inject_seed_hook(move |seed| g.hold(seed));
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let cfg = ServeConfig {
-        server_id: id.into(),
-        net: NetConfig {
-            listen: vec![endpoint.clone()],
-            ..Default::default()
-        },
-        limits,
-        baseline: BaselineConfig::default(),
-        heavy_cgroup: None,
-    };
+    let cfg = loopback_config(id, &endpoint, limits);
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let task = tokio::spawn(excavator_server::run_sessions(
         cfg,
@@ -1460,31 +1456,14 @@ async fn a_sparse_clients_step_is_served_while_a_backlogged_clients_waits() {
         .map_or(2, |n| n.get())
         .max(2);
     let (srv, gate) = start_held("sparse", Limits::default());
-    let a = std::sync::Arc::new(srv.client("sparse").await);
+    let mut a = srv.client("sparse").await;
     let mut b = srv.client("sparse").await;
+    // A's sessions: one per heavy worker, and one to step.
     let mut a_sessions = Vec::new();
-    {
-        let a = a.clone();
-        for seed in 0..=workers as u64 {
-            let r = decode_response(
-                &a.request_bytes(encode(&Request::new(
-                    seed,
-                    RequestBody::CreateSession {
-                        scenario_json: String::new(),
-                        mode: ActionMode::Direct,
-                        seed,
-                    },
-                )))
-                .await
-                .unwrap(),
-            )
-            .unwrap();
-            let ResponseBody::Created { session, .. } = r.body else {
-                panic!("{r:?}");
-            };
-            a_sessions.push(session);
-        }
+    for seed in 0..=workers as u64 {
+        a_sessions.push(create(&mut a, "", ActionMode::Direct, seed).await);
     }
+    let a = std::sync::Arc::new(a);
     let theirs = create(&mut b, "", ActionMode::Direct, 10).await;
     let send = |c: std::sync::Arc<Client>, id: u64, body: RequestBody| {
         tokio::spawn(async move {

@@ -99,23 +99,46 @@ async fn client(endpoint: &str) -> Client {
     panic!("the server did not answer");
 }
 
+/// A running server, its heavy workers in `heavy_cgroup`.
+struct Serving {
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<Result<(), String>>,
+}
+
+impl Serving {
+    /// A server on a free loopback port and a client of it that has created one
+    /// direct-mode session (so the heavy pool has run): the server, the client and the
+    /// create's reply.
+    async fn start(heavy_cgroup: Option<std::path::PathBuf>) -> (Self, Client, Response) {
+        let endpoint = endpoint();
+        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(run(config(&endpoint, heavy_cgroup), async move {
+            let _ = rx.await;
+        }));
+        let mut c = client(&endpoint).await;
+        let created = c
+            .request(RequestBody::CreateSession {
+                scenario_json: String::new(),
+                mode: ActionMode::Direct,
+                seed: 1,
+            })
+            .await
+            .unwrap();
+        (Self { stop, task }, c, created)
+    }
+
+    /// Closes `c` and stops the server, which must end cleanly.
+    async fn stop(self, c: Client) {
+        c.close().await.unwrap();
+        let _ = self.stop.send(());
+        self.task.await.unwrap().unwrap();
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn heavy_workers_run_sched_idle_and_the_request_path_asks_for_the_short_slice() {
-    let endpoint = endpoint();
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(run(config(&endpoint, None), async move {
-        let _ = rx.await;
-    }));
-    let mut c = client(&endpoint).await;
     // A create and a step: both pools and zenoh's runtimes have run.
-    let created = c
-        .request(RequestBody::CreateSession {
-            scenario_json: String::new(),
-            mode: ActionMode::Direct,
-            seed: 1,
-        })
-        .await
-        .unwrap();
+    let (server, mut c, created) = Serving::start(None).await;
     let ResponseBody::Created { session, .. } = created.body else {
         panic!("{created:?}");
     };
@@ -168,9 +191,7 @@ async fn heavy_workers_run_sched_idle_and_the_request_path_asks_for_the_short_sl
         let main = all.iter().find(|t| t.name.starts_with("tokio-rt-worker"));
         assert_ne!(main.and_then(|t| t.slice_ns), Some(LATENCY_SLICE_NS));
     }
-    c.close().await.unwrap();
-    let _ = tx.send(());
-    server.await.unwrap().unwrap();
+    server.stop(c).await;
 }
 
 /// A `heavy_cgroup` that is no cgroup: the server does not start, says why, and writes
@@ -263,20 +284,7 @@ async fn heavy_workers_join_an_idle_cgroup() {
         }
     }
     let _remove = Remove(dir.clone());
-    let endpoint = endpoint();
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(run(config(&endpoint, Some(dir.clone())), async move {
-        let _ = rx.await;
-    }));
-    let mut c = client(&endpoint).await;
-    let created = c
-        .request(RequestBody::CreateSession {
-            scenario_json: String::new(),
-            mode: ActionMode::Direct,
-            seed: 1,
-        })
-        .await
-        .unwrap();
+    let (server, c, created) = Serving::start(Some(dir.clone())).await;
     assert!(
         matches!(created.body, ResponseBody::Created { .. }),
         "{created:?}"
@@ -306,9 +314,7 @@ async fn heavy_workers_join_an_idle_cgroup() {
             .trim(),
         "1"
     );
-    c.close().await.unwrap();
-    let _ = tx.send(());
-    server.await.unwrap().unwrap();
+    server.stop(c).await;
     // The workers have ended: the cgroup is empty and goes.
     std::fs::remove_dir(&dir).unwrap();
     std::mem::forget(_remove);
