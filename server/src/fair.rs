@@ -58,6 +58,7 @@ pub struct InFlight {
 pub struct Permit {
     client: ClientId,
     counts: Arc<Mutex<HashMap<ClientId, usize>>>,
+    held: usize,
 }
 
 impl InFlight {
@@ -80,6 +81,7 @@ impl InFlight {
         Some(Permit {
             client: client.clone(),
             counts: self.counts.clone(),
+            held: *n,
         })
     }
 
@@ -87,6 +89,13 @@ impl InFlight {
     pub fn of(&self, client: &ClientId) -> usize {
         let c = self.counts.lock().unwrap_or_else(|p| p.into_inner());
         c.get(client).copied().unwrap_or(0)
+    }
+}
+
+impl Permit {
+    /// Requests of its client in flight when this place was taken, this one included.
+    pub fn held(&self) -> usize {
+        self.held
     }
 }
 

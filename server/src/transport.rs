@@ -373,13 +373,13 @@ pub async fn run_sessions(
                 return refuse(&query, &busy_key, ErrorKind::QuotaExceeded, msg);
             };
             let heavy_req = query.payload().is_some_and(|p| is_heavy(&p.to_bytes()));
-            let who = client.clone();
+            let (who, alone) = (client.clone(), sparse(permit.held()));
             let item = (query, client, permit, Instant::now());
             // The request path serves sparse clients (`sparse`); a backlog's light request
             // that finds the heavy queue full waits in the light one.
             let pushed = if heavy_req {
                 heavy.push(&who, item)
-            } else if sparse(in_flight.of(&who)) {
+            } else if alone {
                 light.push(&who, item)
             } else {
                 match heavy.push(&who, item) {

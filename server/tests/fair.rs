@@ -242,8 +242,13 @@ fn one_client_with_128_requests_in_flight_holds_its_cap_and_the_other_is_let_in(
     let held: Vec<_> = (0..128).filter_map(|_| gate.try_acquire(&a)).collect();
     assert_eq!(held.len(), 32, "a holds its cap, the other 96 are refused");
     assert_eq!(gate.of(&a), 32);
+    // Each place knows how many of its client's were in flight with it (what
+    // `transport::sparse` reads): a's 1 to 32, b's first alone.
+    let counts: Vec<usize> = held.iter().map(|p| p.held()).collect();
+    assert_eq!(counts, (1..=32).collect::<Vec<_>>());
     let theirs = gate.try_acquire(&b).expect("b is let in beside a's flood");
     assert_eq!(gate.of(&b), 1);
+    assert_eq!(theirs.held(), 1);
     drop(held);
     assert_eq!(gate.of(&a), 0, "a's places come back with its replies");
     assert!(gate.try_acquire(&a).is_some());
