@@ -3,6 +3,9 @@
 //! within the bound (no termination, RMS vertical error under 3 cm) on every
 //! scenario of the paper's grid.
 
+/// The guard on what a step costs (its own module, in this test binary).
+mod cost;
+
 use excavator_baselines::{make, BaselineConfig, ClosedLoop, ControlInput, Residual};
 use excavator_env::task::{Episode, Scenario};
 use rand::{Rng, SeedableRng};

@@ -10,6 +10,7 @@
 //! - `admission.rs` ([`AdmissionLimits`]), `reply.rs` (replies and error kinds),
 //!   `scenario.rs` ([`parse_scenario`]), `limits.rs` ([`Limits`]); `ranges.rs`: the
 //!   declared ranges of the scenario fields that the spec publishes;
+//! - `pool.rs`: the persistent worker pools that step a large batch on all cores;
 //! - `fair.rs`: who a request comes from ([`ClientId`]) and the cap on each client's
 //!   requests in flight ([`InFlight`]); `sequence.rs`: the `SequenceMismatch` reply;
 //! - `transport.rs`: the zenoh transport (`excavator serve`), built on
@@ -27,6 +28,7 @@ mod admission;
 mod cmd;
 pub mod fair;
 mod limits;
+mod pool;
 pub mod profile;
 pub mod ranges;
 mod reply;

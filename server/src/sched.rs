@@ -53,10 +53,22 @@ pub enum Classes {
 }
 
 /// Puts the calling thread, a heavy worker, in the heavy class: `SCHED_IDLE` (at nice 10
-/// where the kernel refuses it). The threads that a parallel batch starts from it inherit
-/// the class.
+/// where the kernel refuses it). The heavy batch pool's threads ([`crate::pool`]) put
+/// themselves in the class too.
 pub fn heavy_worker() {
+    HEAVY.with(|h| h.set(true));
     set_heavy(0, Classes::Split);
+}
+
+thread_local! {
+    /// Whether this thread is a heavy worker ([`heavy_worker`]).
+    static HEAVY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether the calling thread put itself in the heavy class ([`heavy_worker`]): a batch
+/// it runs goes to the heavy pool ([`crate::pool`]).
+pub fn is_heavy() -> bool {
+    HEAVY.with(|h| h.get())
 }
 
 /// The filesystem magic numbers of cgroup v1 and v2 (`statfs(2)`).

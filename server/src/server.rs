@@ -30,6 +30,8 @@ pub struct Sessions {
     pub(crate) bounds: ReplyBounds,
     /// Test hook: called with the episode seed inside every create and reset handler.
     pub(crate) hook: Option<SeedHook>,
+    /// The worker pools that step large batches on all cores, started on first use.
+    pub(crate) pools: crate::pool::Pools,
 }
 
 /// The version check of every request, on its header or its decoded value alike: a
@@ -66,6 +68,7 @@ impl Sessions {
             limits,
             baseline,
             hook: None,
+            pools: crate::pool::Pools::default(),
         }
     }
 

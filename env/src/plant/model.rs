@@ -35,6 +35,35 @@ pub(crate) struct Model {
     pub(crate) terrain: Option<Terrain>,
     /// The terrain's starting profile (validated; empty: level), kept for a new soil.
     pub(crate) profile: Vec<[f64; 2]>,
+    /// Evaluations of the derivative since the model was built
+    /// ([`super::Plant::derivative_evaluations`]).
+    pub(crate) evaluations: Counter,
+}
+
+/// A count that `&self` methods add to: the derivative is evaluated through `&Model`. A
+/// relaxed load and store (not an atomic add: one thread steps a plant at a time), so
+/// the count costs two plain moves per evaluation and the model stays `Sync`.
+#[derive(Debug, Default)]
+pub(crate) struct Counter(std::sync::atomic::AtomicU64);
+
+impl Counter {
+    /// Adds one.
+    #[inline(always)]
+    pub(crate) fn bump(&self) {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.0.store(self.0.load(Relaxed).wrapping_add(1), Relaxed);
+    }
+
+    /// The count.
+    pub(crate) fn get(&self) -> u64 {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+impl Clone for Counter {
+    fn clone(&self) -> Self {
+        Self(std::sync::atomic::AtomicU64::new(self.get()))
+    }
 }
 
 impl Model {
@@ -65,6 +94,7 @@ impl Model {
             prep,
             terrain,
             profile: Vec::new(),
+            evaluations: Counter::default(),
         })
     }
 

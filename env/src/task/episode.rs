@@ -3,6 +3,7 @@
 //! observation (`observation.rs`), the reward (`reward.rs`) and the termination
 //! (`termination.rs`); the plant owns the physics.
 
+use super::memo;
 use super::metrics::{EpisodeMetrics, MetricsAccumulator};
 use super::observation::{observe, surface_ahead, ObservationSource, SurfaceAhead};
 pub use super::observation::{Observation, OBSERVATION_LAYOUT, OBS_DIM, PREVIEW_STEPS};
@@ -193,16 +194,24 @@ impl Episode {
         let params = Self::validate_scenario(&scenario)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let params = scenario.randomization.apply(&params, &mut rng);
-        let mut plant = Plant::new(params.clone()).map_err(in_plant)?;
         let margin = scenario.joint_margin_deg.to_radians();
-        let reference = Reference::new(
-            &scenario.line,
-            plant.front(),
-            plant.linkage(),
-            plant.control_period(),
-            scenario.settle_s,
-            margin,
-        )?;
+        let inputs = memo::ReferenceInputs {
+            line: &scenario.line,
+            settle_s: scenario.settle_s,
+            margin_rad: margin,
+        };
+        let (mut plant, reference) = memo::plant_and_reference(&params, &inputs, || {
+            let plant = Plant::new(params.clone()).map_err(in_plant)?;
+            let reference = Reference::new(
+                &scenario.line,
+                plant.front(),
+                plant.linkage(),
+                plant.control_period(),
+                scenario.settle_s,
+                margin,
+            )?;
+            Ok::<_, TaskError>((plant, reference))
+        })?;
         if let Contact::Scraping {
             soil,
             depth_m,

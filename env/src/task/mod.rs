@@ -4,9 +4,11 @@
 //!
 //! The task owns the reference (`reference.rs`), the observation (`observation.rs`), the
 //! reward (`reward.rs`) and the termination (`termination.rs`); an episode (`episode.rs`)
-//! owns time and the RNG and steps the plant.
+//! owns time and the RNG and steps the plant; `memo.rs` keeps the plants and references
+//! of recent episodes' parameters for the next reset.
 
 pub mod episode;
+mod memo;
 pub mod metrics;
 mod observation;
 pub mod reference;

@@ -7,7 +7,7 @@ use crate::reply::{err, unknown_session};
 use crate::server::Sessions;
 use crate::table::Entry;
 use excavator_protocol::{BatchOp, BatchResult, ErrorKind, ResponseBody, MAX_MESSAGE_BYTES};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 /// Batches of at least this many distinct sessions are stepped on all cores.
 const PARALLEL_BATCH: usize = 32;
@@ -32,7 +32,8 @@ impl Sessions {
     }
 
     /// Steps and resets; each op succeeds or fails on its own. Batches of at least
-    /// [`PARALLEL_BATCH`] distinct sessions run on all cores. The table is locked once, to
+    /// [`PARALLEL_BATCH`] distinct sessions run on all cores, on the persistent worker
+    /// pool of the calling thread's class ([`crate::pool::Pools`]). The table is locked once, to
     /// find the sessions; each op then locks only its session.
     pub(crate) fn on_batch(&self, ops: &[BatchOp], now_s: f64) -> ResponseBody {
         if ops.len() > self.limits.max_batch {
@@ -60,9 +61,9 @@ impl Sessions {
         let found = distinct.len();
         distinct.sort_unstable();
         distinct.dedup();
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let pool = self.pools.for_this_thread();
         // Sequential: a session named twice is used twice, in order.
-        let sequential = distinct.len() < found || work.len() < PARALLEL_BATCH || threads < 2;
+        let sequential = distinct.len() < found || work.len() < PARALLEL_BATCH || pool.is_none();
         // In slices: between two, the worker may serve another client's waiting request
         // (`fair::between_slices`), so a long batch delays it by one slice, not the whole.
         let mut out = Vec::with_capacity(work.len());
@@ -70,47 +71,13 @@ impl Sessions {
             if k > 0 {
                 between_slices();
             }
-            if sequential || slice.len() < PARALLEL_BATCH {
-                out.extend(slice.iter().map(run));
-            } else {
-                out.extend(parallel(slice, &run, threads));
+            match pool {
+                Some(pool) if !sequential && slice.len() >= PARALLEL_BATCH => {
+                    out.extend(pool.run(slice, &run));
+                }
+                _ => out.extend(slice.iter().map(run)),
             }
         }
         ResponseBody::Batch(out)
     }
-}
-
-/// The results of `work`'s ops (distinct sessions) on `threads` threads, in order.
-fn parallel<W: Sync>(
-    work: &[W],
-    run: &(impl Fn(&W) -> BatchResult + Sync),
-    threads: usize,
-) -> Vec<BatchResult> {
-    let mut results: Vec<Option<BatchResult>> = vec![None; work.len()];
-    // Small chunks handed out from a shared iterator: a thread that is preempted (by
-    // zenoh's threads or a client on the same cores) does not hold up the others.
-    let chunk = (work.len() / (threads * 8)).max(4);
-    let chunks = Mutex::new(work.chunks(chunk).zip(results.chunks_mut(chunk)));
-    let worker = || loop {
-        let next = chunks.lock().unwrap_or_else(|p| p.into_inner()).next();
-        match next {
-            Some((w, r)) => {
-                for (item, out) in w.iter().zip(r.iter_mut()) {
-                    *out = Some(run(item));
-                }
-            }
-            None => break,
-        }
-    };
-    std::thread::scope(|scope| {
-        for _ in 1..threads {
-            scope.spawn(worker);
-        }
-        // The calling thread works too: one thread fewer to start and to wait for.
-        worker();
-    });
-    results
-        .into_iter()
-        .map(|r| r.expect("every op answered"))
-        .collect()
 }

@@ -154,6 +154,7 @@ impl Model {
         modes: &[Mode; 3],
         out: &mut Outputs,
     ) -> ([f64; N_STATES], Holding) {
+        self.evaluations.bump();
         let mut dx = [0.0; N_STATES];
         self.pilot_stage(x, u, &mut dx);
         let kin = self.kinematics_stage(x, sq);

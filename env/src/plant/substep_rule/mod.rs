@@ -130,6 +130,14 @@ impl Plant {
         self.substeps_taken
     }
 
+    /// Evaluations of the derivative since the plant was built (every RK4 stage, the
+    /// re-evaluations at stick-slip events, the diagnostic outputs): with
+    /// [`Self::substeps_taken`], the exact cost of the steps taken, which the cost guard
+    /// (`baselines/tests/cost`) compares with its budget.
+    pub fn derivative_evaluations(&self) -> u64 {
+        self.model.evaluations.get()
+    }
+
     /// The number of equal substeps the rule splits a control period into at the state
     /// `s` under command `u`: the first substep of a control step from `s` is the
     /// control period over it (but no shorter than over
