@@ -1,6 +1,7 @@
 //! `excavator`: command-line front end of the excavator simulator.
 
 mod bench;
+mod bench_batch;
 mod eval;
 mod excite;
 mod identify;
@@ -67,6 +68,22 @@ enum BenchWhat {
         #[arg(long, default_value_t = 5000)]
         queries: usize,
     },
+    /// The server's batch path in process (no network): N residual sessions stepped by one
+    /// Batch request per round on all cores, beside the same episodes on one thread.
+    Batch {
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Sessions per batch.
+        #[arg(long, default_value_t = 256)]
+        sessions: usize,
+        /// Batches.
+        #[arg(long, default_value_t = 100)]
+        rounds: usize,
+        /// Scenario file or preset name (default: the server's default scenario).
+        #[arg(long)]
+        scenario: Option<String>,
+    },
     /// Episode steps (plant, reference, observation, reward) per second on one thread.
     Episode {
         /// Print one JSON object instead of a table.
@@ -110,6 +127,15 @@ fn main() -> ExitCode {
         Command::Bench {
             what: BenchWhat::Serve { json, queries },
         } => bench::serve(json, queries),
+        Command::Bench {
+            what:
+                BenchWhat::Batch {
+                    json,
+                    sessions,
+                    rounds,
+                    scenario,
+                },
+        } => bench_batch::batch(json, sessions, rounds, scenario.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
