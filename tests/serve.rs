@@ -1589,3 +1589,126 @@ async fn a_wildcard_query_is_refused_and_not_run() {
     z.close().await.unwrap();
     srv.stop().await;
 }
+
+/// Fair shares of the heavy queue: 3, then 16, busy clients, each keeping its
+/// `max_in_flight_per_client` resets in flight, fill the 64-place heavy queue many times
+/// over; a fourth client sending one reset at a time is never refused (a full queue takes
+/// the place of a client with more waiting: `FairQueue::push`), while the busy clients
+/// get `Unavailable` for their excess (and back off 2 ms). First with every heavy worker
+/// held (so the queue is certainly full when the sparse client's reset arrives), then 10
+/// resets in a row
+/// beside the flood; their p99 is printed, not asserted (timings are the benchmarks').
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn busy_clients_at_their_caps_never_get_a_sparse_clients_reset_refused() {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::Arc;
+    use std::time::Instant;
+    let _serial = SERIAL.lock().await;
+    for busy in [3usize, 16] {
+        let limits = Limits {
+            max_sessions_per_client: 2,
+            ..Limits::default()
+        };
+        let cap = limits.max_in_flight_per_client;
+        let (srv, gate) = start_held("share", limits);
+        let stop = Arc::new(AtomicBool::new(false));
+        let (unavailable, served) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
+        // Every session first: a create is a heavy request too.
+        let mut sparse = srv.client("share").await;
+        let mine = create(&mut sparse, "", ActionMode::Direct, 99).await;
+        let mut busy_clients = Vec::new();
+        for k in 0..busy {
+            let mut c = srv.client("share").await;
+            let session = create(&mut c, "", ActionMode::Direct, k as u64).await;
+            busy_clients.push((Arc::new(c), session));
+        }
+        let mut flood = tokio::task::JoinSet::new();
+        for (c, session) in &busy_clients {
+            let session = *session;
+            for j in 0..cap {
+                let (c, stop, unavailable, served) =
+                    (c.clone(), stop.clone(), unavailable.clone(), served.clone());
+                flood.spawn(async move {
+                    let mut n = 0u64;
+                    while !stop.load(Ordering::Relaxed) {
+                        // The first round of each held; then real resets at seq 0 (each
+                        // after the first answered from the session's cache or refused).
+                        let seed = if n == 0 { Gate::HOLD_SEED } else { 1 };
+                        let bytes = encode(&Request {
+                            version: PROTOCOL_VERSION,
+                            id: (j as u64) << 32 | n,
+                            body: RequestBody::Reset {
+                                session,
+                                seq: 0,
+                                seed: Some(seed),
+                                scenario_json: None,
+                            },
+                        });
+                        n += 1;
+                        let Ok(reply) = c.request_bytes(bytes).await else {
+                            continue;
+                        };
+                        match decode_response(&reply).unwrap().body {
+                            ResponseBody::Error(e) if e.kind == ErrorKind::Unavailable => {
+                                unavailable.fetch_add(1, Ordering::Relaxed);
+                                // A client told to retry later backs off a little.
+                                tokio::time::sleep(Duration::from_millis(2)).await;
+                            }
+                            _ => {
+                                served.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                });
+            }
+        }
+        // Wait until both heavy workers are held and the queue has filled.
+        let t0 = Instant::now();
+        while (gate.held() < 2 || unavailable.load(Ordering::Relaxed) == 0)
+            && t0.elapsed() < Duration::from_secs(30)
+        {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        assert!(
+            unavailable.load(Ordering::Relaxed) > 0,
+            "{busy} busy clients never filled the heavy queue"
+        );
+        let reset = move |seq: u64| RequestBody::Reset {
+            session: mine,
+            seq,
+            seed: Some(5),
+            scenario_json: None,
+        };
+        let first = tokio::spawn(async move {
+            let r = sparse.request(reset(0)).await.unwrap();
+            (sparse, r)
+        });
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        gate.open();
+        let (mut sparse, r) = first.await.unwrap();
+        assert!(
+            matches!(r.body, ResponseBody::Reset(_)),
+            "{busy} busy clients, held: {r:?}"
+        );
+        let mut rtts = Vec::new();
+        for seq in 1..=10 {
+            let t = Instant::now();
+            let r = sparse.request(reset(seq)).await.unwrap();
+            rtts.push(t.elapsed().as_secs_f64());
+            assert!(
+                matches!(r.body, ResponseBody::Reset(_)),
+                "{busy} busy clients, reset {seq}: {r:?}"
+            );
+        }
+        stop.store(true, Ordering::Relaxed);
+        while flood.join_next().await.is_some() {}
+        println!(
+            "{busy} busy clients: the sparse client's 11 resets 0 refused, p99 {:.1} ms; the busy clients' {} served, {} Unavailable",
+            p99(&mut rtts) * 1e3,
+            served.load(Ordering::Relaxed),
+            unavailable.load(Ordering::Relaxed)
+        );
+        sparse.close().await.unwrap();
+        srv.stop().await;
+    }
+}

@@ -150,11 +150,40 @@ impl<T> FairQueue<T> {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Queues `item` of `client`; gives it back if the queue is full or closed.
-    pub fn push(&self, client: &ClientId, item: T) -> Result<(), T> {
+    /// Queues `item` of `client`. A full queue makes room by fair share: if another
+    /// client has at least two more requests waiting than `client` would have without
+    /// this one, the newest waiting request of the client with the most is taken out and
+    /// handed back as `Ok(Some(..))` (the caller refuses it: its client is the one over
+    /// its share), and `item` is queued. Otherwise a full or closed queue gives `item`
+    /// back (`Err`). So a client that keeps at most one request waiting is never refused
+    /// while some other client has two or more waiting, however many clients fill the
+    /// queue (FQ-CoDel's drop from the fattest flow, RFC 8290), and the queue never holds
+    /// more than its capacity.
+    pub fn push(&self, client: &ClientId, item: T) -> Result<Option<T>, T> {
         let mut s = self.lock();
-        if s.closed || s.len >= self.capacity {
+        if s.closed {
             return Err(item);
+        }
+        let mut evicted = None;
+        if s.len >= self.capacity {
+            let mine = s.waiting.get(client).map_or(0, VecDeque::len);
+            let fattest = s
+                .waiting
+                .iter()
+                .max_by_key(|(_, q)| q.len())
+                .map(|(c, q)| (c.clone(), q.len()));
+            match fattest {
+                Some((f, n)) if mine + 1 < n => {
+                    let q = s.waiting.get_mut(&f).expect("the fattest waits");
+                    evicted = q.pop_back();
+                    if q.is_empty() {
+                        s.waiting.remove(&f);
+                        s.turn.retain(|c| c != &f);
+                    }
+                    s.len -= 1;
+                }
+                _ => return Err(item),
+            }
         }
         let q = s.waiting.entry(client.clone()).or_default();
         q.push_back(item);
@@ -164,7 +193,7 @@ impl<T> FairQueue<T> {
         s.len += 1;
         drop(s);
         self.ready.notify_one();
-        Ok(())
+        Ok(evicted)
     }
 
     /// The next request, round-robin between clients; waits for one. `None` once the queue

@@ -14,7 +14,9 @@
 //! serves sparse clients only ([`sparse`]): a light request of a client with others in
 //! flight goes to the heavy queue too (to the light one if the heavy one is full), so that
 //! one client's pipelined flood of steps waits for the background workers as well. A full
-//! queue answers at once with `Unavailable`. Each queue is served round-robin between clients
+//! queue makes room by fair share: the newest waiting request of the client with the most
+//! waiting is answered `Unavailable` (where that client has at least two more waiting than
+//! the newcomer), else the newcomer is. Each queue is served round-robin between clients
 //! ([`FairQueue`]): a client's request waits for at most one request of each other
 //! client, however many those have queued.
 //!
@@ -383,12 +385,19 @@ pub async fn run_sessions(
                 light.push(&who, item)
             } else {
                 match heavy.push(&who, item) {
-                    Ok(()) => Ok(()),
                     Err(item) => light.push(&who, item),
+                    done => done,
                 }
             };
             match pushed {
-                Ok(()) => {}
+                Ok(None) => {}
+                // Room made by fair share: the request taken out is of the client with the
+                // most waiting.
+                Ok(Some((query, _, permit, _))) => {
+                    drop(permit);
+                    let msg = "server busy: this request waited in a full queue and gave its place to a client with fewer waiting (fair share); retry later".to_string();
+                    refuse(&query, &busy_key, ErrorKind::Unavailable, msg);
+                }
                 Err((query, _, permit, _)) => {
                     drop(permit);
                     let msg = "server busy: request queue full, retry later".to_string();

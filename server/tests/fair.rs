@@ -287,13 +287,13 @@ fn the_queues_serve_clients_round_robin() {
     let q = FairQueue::new(8);
     let (a, b, c) = (client("a"), client("b"), client("c"));
     for k in 0..5 {
-        q.push(&a, ("a", k)).unwrap();
+        assert_eq!(q.push(&a, ("a", k)), Ok(None));
     }
-    q.push(&b, ("b", 0)).unwrap();
-    q.push(&c, ("c", 0)).unwrap();
-    q.push(&b, ("b", 1)).unwrap();
-    // Full: the ninth is given back.
-    assert_eq!(q.push(&c, ("c", 1)), Err(("c", 1)));
+    assert_eq!(q.push(&b, ("b", 0)), Ok(None));
+    assert_eq!(q.push(&c, ("c", 0)), Ok(None));
+    assert_eq!(q.push(&b, ("b", 1)), Ok(None));
+    // Full: C's second request takes the place of A's newest (A has 5 waiting, C 1).
+    assert_eq!(q.push(&c, ("c", 1)), Ok(Some(("a", 4))));
     assert_eq!(q.len(), 8);
     let order: Vec<(&str, i32)> = (0..8).map(|_| q.pop().unwrap()).collect();
     // B's first request waits for one of A's, not for A's five.
@@ -305,18 +305,68 @@ fn the_queues_serve_clients_round_robin() {
             ("c", 0),
             ("a", 1),
             ("b", 1),
+            ("c", 1),
             ("a", 2),
-            ("a", 3),
-            ("a", 4)
+            ("a", 3)
         ]
     );
     assert!(q.is_empty());
     // Closed: the waiting ones are still handed out, new ones are refused, then `None`.
-    q.push(&a, ("a", 9)).unwrap();
+    assert_eq!(q.push(&a, ("a", 9)), Ok(None));
     q.close();
     assert_eq!(q.push(&b, ("b", 9)), Err(("b", 9)));
     assert_eq!(q.pop(), Some(("a", 9)));
     assert_eq!(q.pop(), None);
+}
+
+/// A full queue refuses a client only when no other client has two more waiting than it
+/// would: with 3 or 16 busy clients filling the queue, a client with one request at a
+/// time is never refused, and its request is served after at most one of each other
+/// client's.
+#[test]
+fn a_full_queue_makes_room_for_a_client_below_its_share() {
+    for busy in [3usize, 16] {
+        let q = FairQueue::new(64);
+        let clients: Vec<ClientId> = (0..busy).map(|k| client(&format!("busy{k}"))).collect();
+        let sparse = client("sparse");
+        let mut refused_busy = 0;
+        for round in 0..200 {
+            // Each busy client tries to queue 32 more (its in-flight cap).
+            for (k, c) in clients.iter().enumerate() {
+                for j in 0..32 {
+                    match q.push(c, (k, round * 32 + j)) {
+                        Ok(None) => {}
+                        Ok(Some(_)) | Err(_) => refused_busy += 1,
+                    }
+                }
+            }
+            assert_eq!(q.len(), 64, "the queue holds its capacity, no more");
+            // The sparse client's one request: admitted, by taking a busy client's place.
+            let taken = q.push(&sparse, (usize::MAX, round));
+            assert!(
+                matches!(taken, Ok(Some((k, _))) if k < busy),
+                "{busy} busy clients: the sparse client's request was refused in round {round}"
+            );
+            // It is served after at most one request of each other client.
+            let mut before = 0;
+            loop {
+                let (k, _) = q.pop().unwrap();
+                if k == usize::MAX {
+                    break;
+                }
+                before += 1;
+            }
+            assert!(before <= busy, "{busy} busy clients: {before} served first");
+        }
+        assert!(refused_busy > 0, "the busy clients were over their share");
+    }
+    // At equal shares the newcomer is the one refused (no place is taken for nothing).
+    let q = FairQueue::new(2);
+    let (a, b) = (client("a"), client("b"));
+    assert_eq!(q.push(&a, 0), Ok(None));
+    assert_eq!(q.push(&b, 1), Ok(None));
+    assert_eq!(q.push(&b, 2), Err(2));
+    assert_eq!(q.push(&client("c"), 3), Err(3));
 }
 
 #[test]
