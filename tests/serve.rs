@@ -1712,3 +1712,83 @@ async fn busy_clients_at_their_caps_never_get_a_sparse_clients_reset_refused() {
         srv.stop().await;
     }
 }
+
+/// Identity over zenoh: client A (its secret in every attachment) creates two sessions; a
+/// second zenoh session that knows A's session ids and sends A's zenoh id, A's shown id or
+/// nothing as its attachment lists none of them and gets `UnknownSession` for a step, a
+/// reset and a close of each; an attachment with a malformed secret is
+/// `MalformedMessage`, not run. A's sessions are untouched.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_knows_anothers_name_and_sessions_cannot_use_them() {
+    let _serial = SERIAL.lock().await;
+    let srv = start("ident", Limits::default()).await;
+    let mut a = srv.client("ident").await;
+    let ids = [
+        create(&mut a, "", ActionMode::Direct, 1).await,
+        create(&mut a, "", ActionMode::Direct, 2).await,
+    ];
+    let net = NetConfig {
+        connect: vec![srv.endpoint.clone()],
+        ..Default::default()
+    };
+    let m = zenoh::open(net.zenoh_config().unwrap()).await.unwrap();
+    let key = excavator_server::transport::rpc_key("ident");
+    let ask = |attachment: Option<String>, body: RequestBody| {
+        let (m, key) = (&m, key.clone());
+        async move {
+            let bytes = encode(&Request::new(9, body));
+            let mut get = m.get(&key).payload(bytes).timeout(Duration::from_secs(5));
+            if let Some(a) = attachment {
+                get = get.attachment(a);
+            }
+            let replies = get.await.unwrap();
+            let r = replies.recv_async().await.unwrap();
+            decode_response(&r.result().unwrap().payload().to_bytes()).unwrap()
+        }
+    };
+    let names = [
+        Some(a.zenoh_session().zid().to_string()),
+        Some(a.client_id().to_string()),
+        Some("secret".to_string()),
+        None,
+    ];
+    for name in names {
+        match ask(name.clone(), RequestBody::ListSessions).await.body {
+            ResponseBody::Sessions(v) => assert!(v.is_empty(), "{name:?} listed {v:?}"),
+            other => panic!("{other:?}"),
+        }
+        for id in ids {
+            for body in [
+                RequestBody::Step {
+                    session: id,
+                    seq: 0,
+                    action: vec![0.0; 3],
+                },
+                RequestBody::Reset {
+                    session: id,
+                    seq: 0,
+                    seed: None,
+                    scenario_json: None,
+                },
+                RequestBody::Close { session: id },
+            ] {
+                let r = ask(name.clone(), body).await;
+                assert_eq!(error_kind(&r), ErrorKind::UnknownSession, "{name:?}: {r:?}");
+            }
+        }
+    }
+    let bad = ask(Some("secret:0123".into()), RequestBody::ListSessions).await;
+    assert_eq!(error_kind(&bad), ErrorKind::MalformedMessage, "{bad:?}");
+    // Nothing changed: A lists both, at seq 0.
+    let r = a.request(RequestBody::ListSessions).await.unwrap();
+    match r.body {
+        ResponseBody::Sessions(v) => {
+            assert_eq!(v.len(), 2);
+            assert!(v.iter().all(|s| s.seq == 0), "{v:?}");
+        }
+        other => panic!("{other:?}"),
+    }
+    m.close().await.unwrap();
+    a.close().await.unwrap();
+    srv.stop().await;
+}

@@ -5,11 +5,13 @@
 //! zenoh 1.10 tells a queryable nothing stable about its querier: `Query::source_info` is
 //! behind zenoh's `unstable` feature and is set by the querier itself, and the
 //! authenticated user of a link is not attached to the queries that cross it. A client
-//! therefore names itself in the query's attachment (WIRE.md, "Clients"; the reference
-//! clients send their zenoh session id). That name is as sound as zenoh's own session id,
-//! which every peer also picks itself: it separates well-behaved clients and keeps one
-//! client's flood from starving the others, while the server-wide limits (`max_sessions`,
-//! the queue sizes) still bound what a client that takes many names can hold.
+//! therefore identifies itself in the query's attachment (WIRE.md, "Clients"): the
+//! reference clients send a random secret of their own (`secret:` and 64 hex digits),
+//! and the server names the client by the secret's SHA-256 ([`ClientId::from_attachment`]),
+//! so that knowing a client's sessions, its zenoh id or any label it uses does not make
+//! one that client. A plain name is still accepted (a label anyone may send). The
+//! server-wide limits (`max_sessions`, the queue sizes) bound what a client that takes
+//! many identities can hold.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Condvar, Mutex};
@@ -17,31 +19,90 @@ use std::sync::{Arc, Condvar, Mutex};
 /// Longest client name, bytes (a longer attachment is cut to it).
 pub const MAX_CLIENT_ID_BYTES: usize = 64;
 
-/// Who sent a request: the name in the query's attachment, or [`ClientId::anonymous`]
-/// (every request without one, and the in-process API, share that one client's quotas).
-#[derive(Debug, Clone, PartialEq, Eq, Hash, Default)]
-pub struct ClientId(Vec<u8>);
+/// The prefix of an attachment that carries a client secret (WIRE.md, "Clients").
+pub const SECRET_PREFIX: &str = "secret:";
+
+/// How many hexadecimal digits a client secret has: at least 32 (128 bits), at most 128.
+pub const SECRET_HEX_DIGITS: std::ops::RangeInclusive<usize> = 32..=128;
+
+/// Who sent a request: a client secret's hash, a name, or [`ClientId::anonymous`] (every
+/// request without an attachment, and the in-process API, share that one client's quotas).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ClientId(Who);
+
+/// A [`ClientId`]'s two kinds: never equal to each other, so no name is a key's id.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum Who {
+    /// A name anyone may send (the anonymous client: the empty name).
+    Named(Vec<u8>),
+    /// The first 16 bytes of the SHA-256 of a client secret: only who knows the secret
+    /// is this client.
+    Keyed([u8; 16]),
+}
+
+impl Default for ClientId {
+    fn default() -> Self {
+        Self::anonymous()
+    }
+}
 
 impl ClientId {
     /// The client of requests that name none.
     pub fn anonymous() -> Self {
-        Self(Vec::new())
+        Self(Who::Named(Vec::new()))
     }
 
-    /// The client named by `bytes` (at most [`MAX_CLIENT_ID_BYTES`] of them are kept).
+    /// The client named by `bytes` (at most [`MAX_CLIENT_ID_BYTES`] of them are kept): a
+    /// label, which anyone who knows it can send.
     pub fn from_bytes(bytes: &[u8]) -> Self {
-        Self(bytes[..bytes.len().min(MAX_CLIENT_ID_BYTES)].to_vec())
+        Self(Who::Named(
+            bytes[..bytes.len().min(MAX_CLIENT_ID_BYTES)].to_vec(),
+        ))
+    }
+
+    /// The client of a query's attachment: `secret:` and 32 to 128 hexadecimal digits
+    /// ([`SECRET_PREFIX`]) names the client by the secret's SHA-256, so that it cannot be
+    /// borrowed by one who knows its sessions or its name; anything else is a name
+    /// ([`Self::from_bytes`]). A malformed secret is an error (the query is refused, not
+    /// taken for a name).
+    pub fn from_attachment(bytes: &[u8]) -> Result<Self, String> {
+        use sha2::Digest;
+        let Some(secret) = bytes.strip_prefix(SECRET_PREFIX.as_bytes()) else {
+            return Ok(Self::from_bytes(bytes));
+        };
+        if !SECRET_HEX_DIGITS.contains(&secret.len()) || !secret.iter().all(u8::is_ascii_hexdigit) {
+            return Err(format!(
+                "the attachment's client secret has {} bytes: `{SECRET_PREFIX}` must be followed by {} to {} hexadecimal digits",
+                secret.len(),
+                SECRET_HEX_DIGITS.start(),
+                SECRET_HEX_DIGITS.end()
+            ));
+        }
+        let digest = sha2::Sha256::digest(secret.to_ascii_lowercase());
+        let mut id = [0u8; 16];
+        id.copy_from_slice(&digest[..16]);
+        Ok(Self(Who::Keyed(id)))
+    }
+
+    /// The attachment text of a client secret (`secret:` and the secret's hex digits).
+    pub fn secret_attachment(secret: &[u8; 32]) -> String {
+        let hex: String = secret.iter().map(|b| format!("{b:02x}")).collect();
+        format!("{SECRET_PREFIX}{hex}")
     }
 }
 
 impl std::fmt::Display for ClientId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.0.is_empty() {
-            return write!(f, "anonymous");
-        }
-        match std::str::from_utf8(&self.0) {
-            Ok(s) if s.chars().all(|c| c.is_ascii_graphic()) => write!(f, "{s}"),
-            _ => self.0.iter().try_for_each(|b| write!(f, "{b:02x}")),
+        match &self.0 {
+            Who::Named(n) if n.is_empty() => write!(f, "anonymous"),
+            Who::Named(n) => match std::str::from_utf8(n) {
+                Ok(s) if s.chars().all(|c| c.is_ascii_graphic()) => write!(f, "{s}"),
+                _ => n.iter().try_for_each(|b| write!(f, "{b:02x}")),
+            },
+            Who::Keyed(k) => {
+                write!(f, "key:")?;
+                k.iter().try_for_each(|b| write!(f, "{b:02x}"))
+            }
         }
     }
 }

@@ -197,24 +197,35 @@ impl SessionTable {
         Ok(id)
     }
 
-    /// The entry of a session (its idle clock is renewed by [`Entry::touch`] when the
-    /// request succeeds, not here).
-    pub(crate) fn get(&self, id: &SessionId) -> Option<Arc<Entry>> {
-        self.lock().get(id).cloned()
+    /// The entry of a session of `client`: `None` for an id that is not there or is
+    /// another client's (a client that learnt another's session id can neither step,
+    /// reset nor close it, and learns nothing from the reply: `UnknownSession` either
+    /// way). Its idle clock is renewed by [`Entry::touch`] when the request succeeds, not
+    /// here.
+    pub(crate) fn get(&self, id: &SessionId, client: &ClientId) -> Option<Arc<Entry>> {
+        self.lock().get(id).filter(|e| e.owner == *client).cloned()
     }
 
-    /// The entries of many sessions, found under one lock of the table.
+    /// The entries of many sessions of `client`, found under one lock of the table (`None`
+    /// for an id it does not own, as [`Self::get`]).
     pub(crate) fn get_many<'a>(
         &self,
         ids: impl Iterator<Item = &'a SessionId>,
+        client: &ClientId,
     ) -> Vec<Option<Arc<Entry>>> {
         let t = self.lock();
-        ids.map(|id| t.get(id).cloned()).collect()
+        ids.map(|id| t.get(id).filter(|e| e.owner == *client).cloned())
+            .collect()
     }
 
-    /// Removes a session; whether it was there.
-    pub(crate) fn remove(&self, id: &SessionId) -> bool {
-        self.lock().remove(id).is_some()
+    /// Removes a session of `client`; whether it was there (and its).
+    pub(crate) fn remove(&self, id: &SessionId, client: &ClientId) -> bool {
+        let mut t = self.lock();
+        if t.get(id).is_some_and(|e| e.owner == *client) {
+            t.remove(id);
+            return true;
+        }
+        false
     }
 
     /// Removes the sessions whose lock a panicking handler poisoned (their state may be

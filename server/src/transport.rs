@@ -63,11 +63,13 @@ pub fn sparse(in_flight: usize) -> bool {
 /// answered, with the time it was queued (read only when [`crate::profile`] is on).
 type Queued = (zenoh::query::Query, ClientId, Permit, Instant);
 
-/// The client a query names in its attachment (the anonymous one without).
-pub fn client_of(query: &zenoh::query::Query) -> ClientId {
-    query
-        .attachment()
-        .map_or_else(ClientId::anonymous, |a| ClientId::from_bytes(&a.to_bytes()))
+/// The client a query names in its attachment (the anonymous one without;
+/// [`ClientId::from_attachment`]), or why the attachment names none.
+pub fn client_of(query: &zenoh::query::Query) -> Result<ClientId, String> {
+    query.attachment().map_or_else(
+        || Ok(ClientId::anonymous()),
+        |a| ClientId::from_attachment(&a.to_bytes()),
+    )
 }
 
 /// Answers a query at once with an error of `kind`, without running it.
@@ -89,7 +91,7 @@ fn refuse(query: &zenoh::query::Query, key: &str, kind: ErrorKind, message: Stri
     let _ = query.reply(key, reply).wait();
     if crate::profile::on() {
         crate::profile::record(crate::profile::Sample {
-            client: client_of(query),
+            client: client_of(query).unwrap_or_default(),
             id,
             arrived: t0,
             heavy: false,
@@ -369,7 +371,10 @@ pub async fn run_sessions(
                 );
                 return refuse(&query, &busy_key, ErrorKind::MalformedMessage, msg);
             }
-            let client = client_of(&query);
+            let client = match client_of(&query) {
+                Ok(c) => c,
+                Err(msg) => return refuse(&query, &busy_key, ErrorKind::MalformedMessage, msg),
+            };
             let Some(permit) = in_flight.try_acquire(&client) else {
                 let msg = format!("this client has its most requests in flight ({max_in_flight}, max_in_flight_per_client): wait for a reply before sending more");
                 return refuse(&query, &busy_key, ErrorKind::QuotaExceeded, msg);
@@ -593,6 +598,8 @@ pub struct Client {
     key: String,
     timeout: Duration,
     next_id: u64,
+    /// The attachment of every query: this client's secret (WIRE.md, "Clients").
+    attachment: String,
 }
 
 impl Client {
@@ -605,18 +612,30 @@ impl Client {
         let session = zenoh::open(net.zenoh_config()?)
             .await
             .map_err(|e| format!("zenoh open: {e}"))?;
+        let mut secret = [0u8; 32];
+        rand::RngCore::fill_bytes(
+            &mut <rand::rngs::StdRng as rand::SeedableRng>::from_os_rng(),
+            &mut secret,
+        );
         Ok(Self {
             session,
             key: rpc_key(server_id),
             timeout,
             next_id: 1,
+            attachment: ClientId::secret_attachment(&secret),
         })
     }
 
-    /// The name this client gives itself in its queries' attachment: its zenoh session id
-    /// (WIRE.md, "Clients").
-    pub fn name(&self) -> String {
-        self.session.zid().to_string()
+    /// The attachment of this client's queries: `secret:` and its 64-digit random secret,
+    /// drawn from the OS when it connected (WIRE.md, "Clients").
+    pub fn attachment(&self) -> &str {
+        &self.attachment
+    }
+
+    /// Who the server takes this client for ([`ClientId::from_attachment`] of its
+    /// attachment).
+    pub fn client_id(&self) -> ClientId {
+        ClientId::from_attachment(self.attachment.as_bytes()).expect("a well-formed secret")
     }
 
     /// The zenoh session (diagnostics).
@@ -625,14 +644,14 @@ impl Client {
         &self.session
     }
 
-    /// Sends raw bytes and returns the raw reply. The query's attachment names this client
-    /// by its zenoh session id (WIRE.md, "Clients").
+    /// Sends raw bytes and returns the raw reply. The query's attachment is this client's
+    /// secret ([`Self::attachment`]; WIRE.md, "Clients").
     pub async fn request_bytes(&self, bytes: Vec<u8>) -> Result<Vec<u8>, String> {
         let replies = self
             .session
             .get(&self.key)
             .payload(bytes)
-            .attachment(self.name())
+            .attachment(self.attachment.clone())
             .timeout(self.timeout)
             .await
             .map_err(|e| format!("query: {e}"))?;

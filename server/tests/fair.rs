@@ -428,3 +428,124 @@ fn a_long_batch_runs_in_slices_and_serves_the_hook_between_them() {
     // others: every session is at seq 2.
     assert!(ids.iter().all(|id| s.seq_of(id) == Some(2)));
 }
+
+/// A client secret names its client: another client that knows the first's session ids,
+/// its zenoh id or any label cannot list, step, reset or close its sessions (each is
+/// `UnknownSession`, as for an id that does not exist), alone or in a batch; a malformed
+/// secret names no client.
+#[test]
+fn a_client_that_knows_anothers_sessions_can_neither_use_nor_see_them() {
+    let s = server(Limits::default());
+    let alice =
+        ClientId::from_attachment(format!("secret:{}", "a1".repeat(32)).as_bytes()).unwrap();
+    let mallory =
+        ClientId::from_attachment(format!("secret:{}", "b2".repeat(32)).as_bytes()).unwrap();
+    assert_ne!(alice, mallory);
+    // The same secret is the same client, whatever the case of its digits.
+    assert_eq!(
+        alice,
+        ClientId::from_attachment(format!("secret:{}", "A1".repeat(32)).as_bytes()).unwrap()
+    );
+    // No name is a secret's client: not the attachment's text, not the id it shows.
+    assert_ne!(client(&format!("secret:{}", "a1".repeat(32))), alice);
+    assert_ne!(client(&alice.to_string()), alice);
+    for bad in [
+        "secret:",
+        "secret:abc",
+        &format!("secret:{}", "g".repeat(32)),
+        &format!("secret:{}", "a".repeat(130)),
+    ] {
+        assert!(
+            ClientId::from_attachment(bad.as_bytes()).is_err(),
+            "{bad} was taken"
+        );
+    }
+    let ids: Vec<SessionId> = (0..2)
+        .map(|k| created(create_as(&s, &alice, k, 0.0)))
+        .collect();
+    let as_ = |c: &ClientId, body: RequestBody| s.handle_as(c, Request::new(7, body), 0.0).body;
+    assert!(list(&s, &mallory).is_empty());
+    for who in [&mallory, &ClientId::anonymous(), &client("alice")] {
+        let b = as_(
+            who,
+            RequestBody::Step {
+                session: ids[0],
+                seq: 0,
+                action: vec![0.0; 3],
+            },
+        );
+        assert_eq!(error(&b).kind, ErrorKind::UnknownSession, "{who}: step");
+        let b = as_(
+            who,
+            RequestBody::Reset {
+                session: ids[0],
+                seq: 0,
+                seed: None,
+                scenario_json: None,
+            },
+        );
+        assert_eq!(error(&b).kind, ErrorKind::UnknownSession, "{who}: reset");
+        let b = as_(who, RequestBody::Close { session: ids[1] });
+        assert_eq!(error(&b).kind, ErrorKind::UnknownSession, "{who}: close");
+        let ops = ids
+            .iter()
+            .map(|id| BatchOp::Step {
+                session: *id,
+                seq: 0,
+                action: vec![0.0; 3],
+            })
+            .collect();
+        match as_(who, RequestBody::Batch { ops }) {
+            ResponseBody::Batch(v) => {
+                for r in &v {
+                    assert!(
+                        matches!(r, BatchResult::Err(e) if e.kind == ErrorKind::UnknownSession),
+                        "{who}: batch {r:?}"
+                    );
+                }
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    // Nothing changed: Alice's sessions are hers, at seq 0, and she steps them.
+    assert_eq!(list(&s, &alice).len(), 2);
+    assert_eq!(s.seq_of(&ids[0]), Some(0));
+    assert!(matches!(
+        as_(
+            &alice,
+            RequestBody::Step {
+                session: ids[0],
+                seq: 0,
+                action: vec![0.0; 3]
+            }
+        ),
+        ResponseBody::Step(_)
+    ));
+    assert!(matches!(
+        as_(&alice, RequestBody::Close { session: ids[1] }),
+        ResponseBody::Closed
+    ));
+}
+
+/// Each identity has its own in-flight places: a client flooding under another's label or
+/// with its own secret takes none of a secret client's.
+#[test]
+fn a_clients_in_flight_places_are_its_own() {
+    let f = InFlight::new(2);
+    let alice =
+        ClientId::from_attachment(format!("secret:{}", "c3".repeat(32)).as_bytes()).unwrap();
+    let others = [
+        client(&alice.to_string()),
+        client("alice"),
+        ClientId::anonymous(),
+    ];
+    let held: Vec<_> = others
+        .iter()
+        .flat_map(|c| [f.try_acquire(c), f.try_acquire(c)])
+        .collect();
+    assert!(held.iter().all(Option::is_some));
+    assert_eq!(f.of(&alice), 0);
+    let mine = [f.try_acquire(&alice), f.try_acquire(&alice)];
+    assert!(mine.iter().all(Option::is_some));
+    assert!(f.try_acquire(&alice).is_none());
+}

@@ -114,7 +114,7 @@ async fn step_timed(
     c.zenoh_session()
         .get(excavator_server::transport::rpc_key("fair"))
         .payload(bytes)
-        .attachment(c.name())
+        .attachment(c.attachment().to_string())
         .callback(move |reply| {
             let at = Instant::now();
             if let (Ok(s), Some(tx)) = (reply.result(), tx.lock().unwrap().take()) {
@@ -348,7 +348,7 @@ async fn main() {
         config_file: std::env::var_os("FAIR_CLIENT_CONFIG").map(Into::into),
         ..Default::default()
     };
-    let good_id = excavator_server::ClientId::from_bytes(good.name().as_bytes());
+    let good_id = good.client_id();
     let mut hostile = if own_process {
         Hostile::child(&ep, quota, flood_steps, pause_ms, setsid)
     } else {

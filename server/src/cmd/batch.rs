@@ -2,7 +2,7 @@
 //! its own. An op runs exactly as the request of its kind does (the same
 //! [`Sessions::step_session`] and [`Sessions::reset_session`]).
 
-use crate::fair::{between_slices, BATCH_SLICE};
+use crate::fair::{between_slices, ClientId, BATCH_SLICE};
 use crate::reply::{err, unknown_session};
 use crate::server::Sessions;
 use crate::table::Entry;
@@ -35,7 +35,7 @@ impl Sessions {
     /// [`PARALLEL_BATCH`] distinct sessions run on all cores, on the persistent worker
     /// pool of the calling thread's class ([`crate::pool::Pools`]). The table is locked once, to
     /// find the sessions; each op then locks only its session.
-    pub(crate) fn on_batch(&self, ops: &[BatchOp], now_s: f64) -> ResponseBody {
+    pub(crate) fn on_batch(&self, client: &ClientId, ops: &[BatchOp], now_s: f64) -> ResponseBody {
         if ops.len() > self.limits.max_batch {
             return err(
                 ErrorKind::BatchTooLarge,
@@ -46,9 +46,12 @@ impl Sessions {
         if bound > MAX_MESSAGE_BYTES {
             return err(ErrorKind::ReplyTooLarge, format!("the reply to {} ops could take {bound} bytes, more than the {MAX_MESSAGE_BYTES}-byte limit: send fewer ops", ops.len()));
         }
-        let entries = self.table.get_many(ops.iter().map(|op| match op {
-            BatchOp::Step { session, .. } | BatchOp::Reset { session, .. } => session,
-        }));
+        let entries = self.table.get_many(
+            ops.iter().map(|op| match op {
+                BatchOp::Step { session, .. } | BatchOp::Reset { session, .. } => session,
+            }),
+            client,
+        );
         let work: Vec<(&BatchOp, Option<Arc<Entry>>)> = ops.iter().zip(entries).collect();
         let run = |(op, e): &(&BatchOp, Option<Arc<Entry>>)| match e {
             Some(e) => self.run_op(e, op, now_s),

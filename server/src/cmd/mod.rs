@@ -34,14 +34,14 @@ impl Sessions {
                 seq,
                 seed,
                 scenario_json,
-            } => self.on_reset(session, seq, seed, scenario_json.as_deref(), now_s),
+            } => self.on_reset(client, session, seq, seed, scenario_json.as_deref(), now_s),
             RequestBody::Step {
                 session,
                 seq,
                 action,
-            } => self.on_step(session, seq, &action, now_s),
-            RequestBody::Batch { ops } => self.on_batch(&ops, now_s),
-            RequestBody::Close { session } => self.on_close(session),
+            } => self.on_step(client, session, seq, &action, now_s),
+            RequestBody::Batch { ops } => self.on_batch(client, &ops, now_s),
+            RequestBody::Close { session } => self.on_close(client, session),
             RequestBody::ListSessions => self.on_list(client, now_s),
         }
     }

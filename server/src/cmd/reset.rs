@@ -1,5 +1,6 @@
 //! `Reset`: a new episode of a session (a new seed, and a new scenario if given).
 
+use crate::fair::ClientId;
 use crate::reply::unknown_session;
 use crate::server::Sessions;
 use crate::table::Entry;
@@ -29,6 +30,7 @@ impl Sessions {
 
     pub(crate) fn on_reset(
         &self,
+        client: &ClientId,
         id: SessionId,
         seq: u64,
         seed: Option<u64>,
@@ -37,7 +39,7 @@ impl Sessions {
     ) -> ResponseBody {
         let r = self
             .table
-            .get(&id)
+            .get(&id, client)
             .ok_or_else(unknown_session)
             .and_then(|e| self.reset_session(&e, seq, seed, scenario_json, now_s));
         match r {

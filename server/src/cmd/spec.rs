@@ -51,7 +51,7 @@ impl Sessions {
             heavy_queue: self.limits.heavy_queue as u64,
             max_sessions_per_client: self.limits.max_sessions_per_client as u64,
             max_in_flight_per_client: self.limits.max_in_flight_per_client as u64,
-            ranges: crate::ranges::declared_ranges().to_vec(),
+            ranges: crate::ranges::served_ranges(a),
             surface_ahead: SURFACE_AHEAD_LAYOUT.iter().map(field).collect(),
         })
     }

@@ -1,5 +1,6 @@
 //! `Step`: one control period of a session.
 
+use crate::fair::ClientId;
 use crate::reply::unknown_session;
 use crate::server::Sessions;
 use crate::table::Entry;
@@ -20,6 +21,7 @@ impl Sessions {
 
     pub(crate) fn on_step(
         &self,
+        client: &ClientId,
         id: SessionId,
         seq: u64,
         action: &[f64],
@@ -27,7 +29,7 @@ impl Sessions {
     ) -> ResponseBody {
         let r = self
             .table
-            .get(&id)
+            .get(&id, client)
             .ok_or_else(unknown_session)
             .and_then(|e| self.step_session(&e, seq, action, now_s));
         match r {
