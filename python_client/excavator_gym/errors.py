@@ -9,7 +9,10 @@ Every failure a user can meet is an :class:`ExcavatorError`:
   the server refused the request and changed nothing; the exception carries the server's
   message;
 - :class:`ProtocolError`: a reply that does not answer the request (bad bytes, wrong id);
-- :class:`InvalidAction`: an action the client can reject before sending (wrong shape).
+- :class:`InvalidAction`: an action the client can reject before sending (wrong shape);
+- :class:`AsyncUsageError` (:class:`AlreadyInFlight`, :class:`NothingInFlight`) and
+  :class:`InvalidEnvIds`: the vector env's ``send``/``recv`` called out of turn or with
+  bad sub-environment ids, refused before anything is sent or changed.
 """
 
 from __future__ import annotations
@@ -55,6 +58,34 @@ class ProtocolError(ExcavatorError):
 
 class InvalidAction(ExcavatorError, ValueError):
     """An action with the wrong shape (checked before anything is sent)."""
+
+
+class InvalidEnvIds(ExcavatorError, ValueError):
+    """Sub-environment ids that ``send`` cannot take (not integers in ``[0, num_envs)``,
+    repeated, or none given and no ``recv`` to take them from); nothing was sent."""
+
+
+class AsyncUsageError(ExcavatorError, RuntimeError):
+    """The vector env's asynchronous interface called out of turn; nothing was sent or
+    changed."""
+
+
+class AlreadyInFlight(AsyncUsageError):
+    """``send`` (or ``step``) for a sub-environment whose last ``send`` has not been
+    returned by ``recv`` yet.
+
+    Attributes:
+        env_ids: those sub-environments.
+    """
+
+    def __init__(self, message: str, env_ids: list[int]):
+        super().__init__(message)
+        self.env_ids = env_ids
+
+
+class NothingInFlight(AsyncUsageError):
+    """``recv`` with fewer sub-environments sent and not yet received than it returns
+    (``batch_size``): nothing, usually; it would wait for ever."""
 
 
 class ServerError(ExcavatorError):

@@ -7,6 +7,10 @@ one batched request per step for all sub-environments (``pip install
     env = ExcavatorSB3VecEnv(64, endpoint="tcp/127.0.0.1:7447", scenario=TRAIN_SCENARIOS * 16)
     PPO("MlpPolicy", env).learn(1_000_000)
 
+``step_async`` sends the actions of every sub-environment (the vector env's ``send``)
+and returns at once; ``step_wait`` waits for them (its ``recv``), so whatever runs in
+between overlaps the server's step.
+
 SB3's autoreset contract: when a sub-environment's episode ends, ``step_wait`` returns the
 first observation of its next episode, with the last one in
 ``infos[i]["terminal_observation"]``; ``infos[i]["TimeLimit.truncated"]`` is true when the
@@ -85,9 +89,11 @@ class ExcavatorSB3VecEnv(VecEnv):
 
     def __init__(self, num_envs: int, **kwargs: Any):
         kwargs.pop("autoreset_mode", None)
+        # step_wait returns every sub-environment: one group of all of them.
+        kwargs.pop("batch_size", None)
         self.venv = ExcavatorVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
         self._subs = [_SubEnv(self.venv, i) for i in range(self.venv.num_envs)]
-        self._actions: np.ndarray | None = None
+        self._all = np.arange(self.venv.num_envs)
         super().__init__(self.venv.num_envs, self.venv.single_observation_space, self.venv.single_action_space)
 
     # -- VecEnv API ---------------------------------------------------------------------------
@@ -105,10 +111,10 @@ class ExcavatorSB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
+        self.venv.send(actions, self._all)
 
     def step_wait(self):
-        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+        obs, rewards, terminated, truncated, info = self.venv.recv()
         dones = terminated | truncated
         verr, terms, cmd = info["vertical_error_m"], info["reward_terms"], info["command"]
         time_limit = truncated & ~terminated

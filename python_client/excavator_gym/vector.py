@@ -1,4 +1,6 @@
-"""Many sessions stepped together: one batched request per server per step."""
+"""Many sessions stepped together: one batched request per server per step, or, with
+``send``/``recv``, groups of them in flight on their own (EnvPool's asynchronous
+interface)."""
 
 from __future__ import annotations
 
@@ -11,11 +13,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import scenarios as sc
-from .errors import QuotaExceeded, RequestTimeout, SequenceMismatch, Unavailable, UnknownSession
+from .errors import AlreadyInFlight, InvalidAction, InvalidEnvIds, NothingInFlight, QuotaExceeded, RequestTimeout, Unavailable, UnknownSession
 from .render import draw
 from .spaces import WIRE_MODE, ObservationMap, action_space, check_action, check_mode, to_obs
+from .transport.batches import IDLE, Batches
 from .transport.client import DEFAULT_TIMEOUT_S, Connection, Server
-from .transport.fast import FAILED, SOIL_FIELDS, STEPPED, WAS_RESET, BatchReply, decode_batch, encode_batch
+from .transport.fast import FAILED, SOIL_FIELDS, STEPPED, WAS_RESET, BatchReply
 
 __all__ = ["ExcavatorVectorEnv"]
 
@@ -56,6 +59,8 @@ class ExcavatorVectorEnv(VectorEnv):
     - ``normalize``, ``last_action``: as :class:`~excavator_gym.env.ExcavatorEnv`'s (the
       scaled observation, the previous action appended; ``observation_names`` names the
       elements).
+    - ``batch_size``: how many sub-environments :meth:`recv` returns (``None``, the
+      default: ``num_envs``); see below.
 
     ``reset(seed=..., options=...)``: as :class:`~excavator_gym.env.ExcavatorEnv`'s
     (``options={"scenario": ...}`` replaces the scenarios, one or a list; other keys are
@@ -66,11 +71,43 @@ class ExcavatorVectorEnv(VectorEnv):
     ``reward_terms`` (``(N, 3)``: the costs of :data:`~excavator_gym.env.REWARD_TERMS`),
     each with its ``_name`` mask of the sub-environments that stepped.
 
+    ## Asynchronous: ``async_reset``, ``send``, ``recv`` (EnvPool's interface)
+
+    ``async_reset(seed=..., options=...)`` sends the resets without waiting;
+    ``send(actions, env_ids)`` sends the actions of some sub-environments (``actions`` of
+    shape ``(len(env_ids), 3)``; ``env_ids`` default: those of the last ``recv``) without
+    waiting; ``recv()`` returns ``(obs, rewards, terminated, truncated, infos)`` of the
+    ``batch_size`` sub-environments that were answered first, their ids in
+    ``infos["env_id"]`` (ascending; the rows follow them) and the other infos keys as
+    ``step``'s. With ``batch_size = num_envs / 2`` the server steps one half while the
+    caller computes the other half's actions::
+
+        venv = ExcavatorVectorEnv(16, batch_size=8, endpoint=...)
+        venv.async_reset(seed=0)
+        while training:
+            obs, rew, term, trunc, info = venv.recv()
+            venv.send(policy(obs), info["env_id"])
+
+    Each ``send`` is one ``Batch`` request per server, in flight on its own; ``recv``
+    reads whichever replies come first. Exactly-once, retries, autoreset and errors are
+    ``step``'s: ``step`` is a ``send`` of every sub-environment and a ``recv`` of all of
+    them, so a sub-environment's trajectory does not depend on the batching. One thing
+    does: the seeds of automatic resets are drawn from the vector env's generator in the
+    order the resets are sent (ids ascending within a ``send``), the same draws as
+    ``step``'s when the groups are sent in id order, as the loop above does while the
+    groups are answered in the order they were sent. Misuse raises before anything is
+    sent or changed: :class:`~excavator_gym.errors.AlreadyInFlight` (a ``send``, or a
+    ``step``, for a sub-environment whose results ``recv`` has not returned),
+    :class:`~excavator_gym.errors.NothingInFlight` (``recv`` with fewer than
+    ``batch_size`` sent and not received), :class:`~excavator_gym.errors.InvalidEnvIds`,
+    :class:`~excavator_gym.errors.InvalidAction`. ``reset`` and ``async_reset`` first
+    wait for the requests in flight and drop their results.
+
     ## Several servers, and one of them failing
 
     Each step sends one ``Batch`` per server, all in flight at once, and every op carries
     its session's sequence number, so a batch that timed out is sent again (within
-    ``timeout``) and applied once. A server that still does not answer raises
+    ``timeout``) and applied once (:mod:`excavator_gym.transport.batches`). A server that still does not answer raises
     :class:`~excavator_gym.errors.RequestTimeout` naming it, within ``timeout``; the
     other servers' results of that step are kept, so their sessions stay consistent. From
     then on the server is in ``servers_down`` and the step skips it: its
@@ -95,6 +132,7 @@ class ExcavatorVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         normalize: bool = False,
         last_action: bool = False,
+        batch_size: int | None = None,
     ):
         check_mode(mode)
         autoreset_mode = AutoresetMode(autoreset_mode)
@@ -110,6 +148,9 @@ class ExcavatorVectorEnv(VectorEnv):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
+        self.batch_size = self.num_envs if batch_size is None else int(batch_size)
+        if not 1 <= self.batch_size <= self.num_envs:
+            raise ValueError(f"batch_size must be in [1, num_envs = {self.num_envs}] or None, got {batch_size}")
         self.mode = mode
         if isinstance(scenario, (list, tuple)):
             if len(scenario) != self.num_envs:
@@ -137,9 +178,15 @@ class ExcavatorVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         # Sub-environment i lives on server i % S.
         self._server_of = [i % len(self.servers) for i in range(self.num_envs)]
-        self._groups = [[i for i in range(self.num_envs) if self._server_of[i] == s] for s in range(len(self.servers))]
+        # The list the requests read the sessions from: changed in place only.
         self._sessions: list[bytes | None] = [None] * self.num_envs
-        self._group_sessions: list[list[bytes]] = []
+        self._batches = Batches(self._conn, self.servers, self._server_of, self._sessions, len(first.spec.observation))
+        self._all_ids = np.arange(self.num_envs, dtype=np.intp)
+        # Each sub-environment's last action sent; the ids the last recv() returned; the
+        # resets of async_reset() not yet received, {i: (seed, scenario_json)}.
+        self._sent_a = np.zeros((self.num_envs, 3))
+        self._last_ids: np.ndarray | None = None
+        self._resetting: dict[int, tuple[int, str]] = {}
         self._ready = False
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
@@ -155,106 +202,16 @@ class ExcavatorVectorEnv(VectorEnv):
 
     # -- helpers ---------------------------------------------------------------------------
 
-    def _batch(self, resets: dict[int, tuple[int | None, str | None]], actions: np.ndarray | None) -> tuple[BatchReply, list[tuple[Server, list[int], RequestTimeout]]]:
-        """Sends one Batch request per live server (all in flight at once); the results are
-        gathered into one :class:`BatchReply` indexed by sub-environment (a skipped or
-        failed server's rows are errors). With ``actions`` every sub-environment steps or
-        resets; without, only those in ``resets`` reset. Returns the reply and the servers
-        that timed out, with their sub-environments."""
-        d = self._obs.shape[1]
-        jobs = []
-        for s, group in enumerate(self._groups):
-            server = self.servers[s]
-            if server.server_id in self.servers_down and actions is not None:
-                continue
-            if actions is None:
-                group = [i for i in group if i in resets]
-            if group:
-                jobs.append((server, group))
-        out = BatchReply.empty(self.num_envs, d)
-        out.kind[:] = FAILED
-        failed = []
-        per_try = self._conn.timeout / (self._conn.retries + 1)
-
-        def send(server: Server, group: list[int], seqs: list[int]):
-            sess = [self._sessions[i] for i in group]
-            acts = np.zeros((len(group), 3)) if actions is None else actions[group]
-            local = {k: resets[i] for k, i in enumerate(group) if i in resets} if resets else None
-            rid = self._conn.next_id()
-            return rid, server.send(encode_batch(rid, sess, seqs, acts, local), per_try)
-
-        def seqs_of(server: Server, group: list[int], ahead: bool) -> list[int]:
-            return [server.seq[self._sessions[i]] + (1 if ahead and self._sessions[i] in server.uncertain else 0) for i in group]
-
-        # Sessions left uncertain by an earlier timeout are sent as if the lost op had been
-        # applied; a SequenceMismatch row says it was not, and that row is sent again with
-        # the old number in the retry round.
-        todo = [(server, group, seqs_of(server, group, True)) for server, group in jobs]
-        for attempt in range(self._conn.retries + 1):
-            pending = [(server, group, seqs, send(server, group, seqs)) for server, group, seqs in todo]
-            todo = []
-            for server, group, seqs, (rid, handle) in pending:
-                try:
-                    r = decode_batch(server.receive(handle, per_try), rid, len(group), d)
-                except RequestTimeout as e:
-                    if attempt == self._conn.retries:
-                        for i in group:
-                            server.uncertain.add(self._sessions[i])
-                        failed.append((server, group, e))
-                    else:
-                        todo.append((server, group, seqs))
-                    continue
-                if not r.errors and not server.uncertain:
-                    # The common case, every row applied: the rows are copied as arrays
-                    # (a Python loop over the rows was a third of a large batch's time).
-                    for k, i in enumerate(group):
-                        server.seq[self._sessions[i]] = seqs[k] + 1
-                    self._take_rows(out, r, group)
-                    continue
-                retry_rows = []
-                for k, i in enumerate(group):
-                    sid = self._sessions[i]
-                    err = r.errors.get(k)
-                    if isinstance(err, SequenceMismatch) and sid in server.uncertain and seqs[k] == server.seq[sid] + 1:
-                        server.uncertain.discard(sid)
-                        retry_rows.append(k)
-                        continue
-                    if err is None or (sid in server.uncertain and not isinstance(err, SequenceMismatch)):
-                        # Applied (or refused after passing the sequence check).
-                        server.seq[sid] = seqs[k] + (1 if err is None else 0)
-                        server.uncertain.discard(sid)
-                    self._take(out, r, k, i)
-                if retry_rows:
-                    g = [group[k] for k in retry_rows]
-                    todo.append((server, g, seqs_of(server, g, False)))
-            if not todo:
-                break
-        return out, failed
-
-    _ROW_FIELDS = ("kind",) + BatchReply.ROW_FIELDS
-
-    @classmethod
-    def _take_rows(cls, out: BatchReply, r: BatchReply, group: list[int]) -> None:
-        """Every row of ``r`` into rows ``group`` of ``out`` (``r`` has no errors)."""
-        idx = np.asarray(group, dtype=np.intp)
-        for name in cls._ROW_FIELDS:
-            getattr(out, name)[idx] = getattr(r, name)
-        for name in ("termination", "resets", "surface_ahead"):
-            src = getattr(r, name)
-            if src:
-                dst = getattr(out, name)
-                for k, v in src.items():
-                    dst[group[k]] = v
-
-    @staticmethod
-    def _take(out: BatchReply, r: BatchReply, k: int, i: int) -> None:
-        """Row ``k`` of ``r`` into row ``i`` of ``out``."""
-        for name in ExcavatorVectorEnv._ROW_FIELDS:
-            getattr(out, name)[i] = getattr(r, name)[k]
-        for name in ("termination", "errors", "resets", "surface_ahead"):
-            src = getattr(r, name)
-            if k in src:
-                getattr(out, name)[i] = src[k]
+    def _batch(self, resets: dict[int, tuple[int | None, str | None]]) -> tuple[BatchReply, list[tuple[Server, list[int], RequestTimeout]]]:
+        """Resets sub-environments ``sorted(resets)`` (``{i: (seed, scenario_json)}``), one
+        ``Batch`` request per server, and waits for them (other requests in flight are read
+        meanwhile and stay in flight or ready): their rows (row ``k`` is the ``k``-th of
+        them) and the servers that timed out, with their sub-environments."""
+        ids = sorted(resets)
+        self._batches.launch(ids, resets, None, public=False)
+        self._batches.wait_for(ids)
+        idx = np.asarray(ids, dtype=np.intp)
+        return self._batches.take(idx), self._batches.failures(idx)
 
     #: Creates in flight at once, at most: fewer where a server's spec asks for it (see
     #: :meth:`creates_in_flight`). A create refused as ``Unavailable`` (queue full, e.g. by
@@ -285,14 +242,16 @@ class ExcavatorVectorEnv(VectorEnv):
                     f"this vector env needs {want} there: use fewer sub-environments per server, or more servers"
                 )
 
-    def _create_missing(self, seeds: list[int], texts: list[str]) -> None:
-        """Creates the sessions that do not exist yet (up to :meth:`creates_in_flight`
-        requests in flight together). If any create fails, every session this call created
-        is closed (also those whose reply came after the failure) and the first error is
-        raised. ``QuotaExceeded`` is never retried: it is raised with the server's limits
-        (checked against the spec before anything is sent, where it can be)."""
+    def _create_missing(self, seeds, texts, ids=None) -> dict[int, tuple[np.ndarray, dict]]:
+        """Creates the sessions that do not exist yet (of sub-environments ``ids``, default
+        all; ``seeds[i]`` and ``texts[i]`` theirs), up to :meth:`creates_in_flight` requests
+        in flight together, and returns ``{i: (obs, task)}`` of those created. If any create
+        fails, every session this call created is closed (also those whose reply came after
+        the failure) and the first error is raised. ``QuotaExceeded`` is never retried: it
+        is raised with the server's limits (checked against the spec before anything is
+        sent, where it can be)."""
         todo = []
-        for i in range(self.num_envs):
+        for i in range(self.num_envs) if ids is None else ids:
             if self._sessions[i] is None:
                 server = self.servers[self._server_of[i]]
                 if server.server_id in self.servers_down:
@@ -339,10 +298,13 @@ class ExcavatorVectorEnv(VectorEnv):
                 except Exception:
                     pass
             raise first_error
+        created = {}
         for i, _, sid, obs, task in made:
             self._sessions[i] = sid
             self._obs[i] = to_obs(obs)
             self._started(i, task)
+            created[i] = (self._obs[i].copy(), task)
+        return created
 
     def _raise_failed(self, failed) -> None:
         """Marks the servers that timed out as down and raises for the first."""
@@ -357,7 +319,9 @@ class ExcavatorVectorEnv(VectorEnv):
 
     # -- VectorEnv API ------------------------------------------------------------------------
 
-    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
+    def _reset_plan(self, seed, options) -> tuple[list[int], list[str]]:
+        """Seeds the generator and returns each sub-environment's episode seed and scenario
+        text for a reset (see :meth:`reset`)."""
         # The vector env's own generator (for later automatic resets) is seeded by the
         # first seed.
         super().reset(seed=None if seed is None else int(seed if isinstance(seed, (int, np.integer)) else list(seed)[0]))
@@ -376,96 +340,262 @@ class ExcavatorVectorEnv(VectorEnv):
         # Other options: fields over each scenario for this reset (and the automatic resets
         # after it, which keep a session's scenario), merged by the server (``"preset"``).
         texts = [sc.to_json(sc.with_overrides(s, options) if options else s) for s in self.scenarios]
-        existing = {i: (seeds[i], texts[i]) for i in range(self.num_envs) if self._sessions[i] is not None}
-        if existing:
-            r, failed = self._batch(existing, None)
-            self._raise_failed(failed)
-            for i in existing:
-                if i in r.resets:
-                    self._obs[i] = to_obs(r.resets[i][0])
-                    self._started(i, r.resets[i][1])
-                    self.servers_down.discard(self.servers[self._server_of[i]].server_id)
-                elif isinstance(r.errors.get(i), UnknownSession):
-                    self._sessions[i] = None  # reclaimed, or the server restarted
-                    self._ready = False
-                else:
-                    raise r.errors[i]
-        self._create_missing(seeds, texts)
-        self._group_sessions = [[self._sessions[i] for i in g] for g in self._groups]
+        return seeds, texts
+
+    def _begin_episodes(self) -> None:
         self._ready = True
         self._needs_reset[:] = False
         self._elapsed[:] = 0
         self._last_a[:] = 0.0
+        self._last_ids = None
+        self._resetting = {}
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
+        # Requests still in flight from send() are read first (their results dropped).
+        self._batches.drain()
+        seeds, texts = self._reset_plan(seed, options)
+        existing = [i for i in range(self.num_envs) if self._sessions[i] is not None]
+        if existing:
+            r, failed = self._batch({i: (seeds[i], texts[i]) for i in existing})
+            self._raise_failed(failed)
+            for k, i in enumerate(existing):
+                if k in r.resets:
+                    self._obs[i] = to_obs(r.resets[k][0])
+                    self._started(i, r.resets[k][1])
+                    self.servers_down.discard(self.servers[self._server_of[i]].server_id)
+                elif isinstance(r.errors.get(k), UnknownSession):
+                    self._sessions[i] = None  # reclaimed, or the server restarted
+                    self._ready = False
+                else:
+                    raise r.errors[k]
+        self._create_missing(seeds, texts)
+        self._begin_episodes()
         return self._obs_map(self._obs, self._last_a), {}
+
+    def async_reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None) -> None:
+        """Sends the reset of every sub-environment without waiting (``seed`` and
+        ``options`` as :meth:`reset`'s); :meth:`recv` returns them, ``batch_size`` at a
+        time, with reward 0 and neither terminated nor truncated. The resets go as one
+        ``Batch`` per server and group of ``batch_size`` sub-environments. Sessions that do
+        not exist yet (the first reset) are created here, waited for (a create is not a
+        ``Batch`` op), and are ready at once. Requests still in flight are read first
+        (their results dropped)."""
+        self._batches.drain()
+        seeds, texts = self._reset_plan(seed, options)
+        existing = [i for i in range(self.num_envs) if self._sessions[i] is not None]
+        created = self._create_missing(seeds, texts)
+        self._begin_episodes()
+        self._resetting = {i: (seeds[i], texts[i]) for i in existing}
+        self._batches.mark_reset(created)
+        b = self.batch_size
+        for start in range(0, len(existing), b):
+            chunk = existing[start:start + b]
+            self._batches.launch(chunk, {i: self._resetting[i] for i in chunk}, None)
+
+    def send(self, actions, env_ids=None) -> None:
+        """Sends the actions of sub-environments ``env_ids`` (``actions[k]`` is
+        ``env_ids[k]``'s; default: the ids the last :meth:`recv` returned) without waiting:
+        one ``Batch`` request per server. Autoreset as :meth:`step`: a sub-environment whose
+        episode ended is reset instead (its action ignored). Everything is checked before
+        anything is sent: ``actions`` of another shape than ``(len(env_ids), 3)`` raise
+        :class:`~excavator_gym.errors.InvalidAction`, values out of the space its
+        subclasses, bad ids :class:`~excavator_gym.errors.InvalidEnvIds`, and a
+        sub-environment sent and not yet returned by :meth:`recv`
+        :class:`~excavator_gym.errors.AlreadyInFlight`."""
+        if not self._ready:
+            raise gym.error.ResetNeeded("call reset() or async_reset() before send()")
+        ids = self._env_ids(env_ids)
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise InvalidAction(f"actions must be numbers of shape ({len(ids)}, 3), got {actions!r}: {e}") from None
+        if a.shape != (len(ids), 3):
+            raise InvalidAction(f"actions must have shape ({len(ids)}, 3) for {len(ids)} env_ids, got shape {a.shape}")
+        self._check_idle(ids)
+        full = np.zeros((self.num_envs, 3))
+        full[ids] = a
+        live = np.zeros(self.num_envs, dtype=bool)
+        live[ids] = True
+        full = check_action(full, self.action_space, live=live & ~self._needs_reset)
+        self._launch_step(ids, full)
+
+    def recv(self):
+        """The results of ``batch_size`` sub-environments sent and answered, whichever
+        answered first (waiting for them): ``(obs, rewards, terminated, truncated, infos)``
+        with one row each, in the order of ``infos["env_id"]`` (their ids, ascending); the
+        infos keys are :meth:`step`'s. Raises :class:`~excavator_gym.errors.NothingInFlight`
+        when fewer than ``batch_size`` are sent and not yet received. Errors are raised as
+        :meth:`step` raises them, after the other rows' results are kept; the next
+        :meth:`send` without ``env_ids`` is for this call's sub-environments."""
+        b = self._batches
+        if b.n_in_flight + b.n_ready < self.batch_size:
+            raise NothingInFlight(
+                f"recv() returns {self.batch_size} sub-environments (batch_size) and {b.n_in_flight + b.n_ready} are sent and not yet received: send() first"
+            )
+        b.wait(lambda: b.n_ready < self.batch_size)
+        idx = b.take_ready(self.batch_size)
+        self._last_ids = idx
+        obs, rewards, terminated, truncated, infos = self._finish(idx)
+        infos["env_id"] = idx.copy()
+        return obs, rewards, terminated, truncated, infos
 
     def step(self, actions):
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
+        self._check_idle(self._all_ids)
         # Checked for the whole batch before anything is sent, so a bad row changes no
         # sub-environment (the server would refuse just that row and step the others).
         a = check_action(actions, self.action_space, live=~self._needs_reset)
+        # A send of every sub-environment and a recv of all of them.
+        self._launch_step(self._all_ids, a)
+        b = self._batches
+        b.wait(lambda: b.n_ready < self.num_envs)
+        return self._finish(b.take_ready(self.num_envs))
+
+    def _env_ids(self, env_ids) -> np.ndarray:
+        if env_ids is None:
+            if self._last_ids is None:
+                raise InvalidEnvIds("send() without env_ids sends to the sub-environments the last recv() returned, and there was none since the reset")
+            return self._last_ids
+        try:
+            ids = np.asarray(env_ids)
+        except (TypeError, ValueError) as e:
+            raise InvalidEnvIds(f"env_ids must be integers, got {env_ids!r}: {e}") from None
+        if ids.ndim == 0:
+            ids = ids[None]
+        if ids.ndim != 1 or not (ids.size == 0 or np.issubdtype(ids.dtype, np.integer)):
+            raise InvalidEnvIds(f"env_ids must be a sequence of integers, got {env_ids!r}")
+        ids = ids.astype(np.intp)
+        if ids.size == 0:
+            raise InvalidEnvIds("env_ids is empty")
+        if ids.min() < 0 or ids.max() >= self.num_envs:
+            raise InvalidEnvIds(f"env_ids must lie in [0, {self.num_envs}), got {ids.tolist()}")
+        if np.unique(ids).size != ids.size:
+            raise InvalidEnvIds(f"env_ids repeat a sub-environment: {ids.tolist()}")
+        return ids
+
+    def _check_idle(self, ids: np.ndarray) -> None:
+        busy = ids[self._batches.state[ids] != IDLE]
+        if busy.size:
+            raise AlreadyInFlight(
+                f"sub-environments {busy.tolist()} were sent and not yet returned by recv(): recv() them first", busy.tolist()
+            )
+
+    def _launch_step(self, ids: np.ndarray, a: np.ndarray) -> None:
+        """Sends ``a[ids]`` (``a`` is ``(num_envs, 3)``, checked), resetting those of
+        ``ids`` whose episode ended (their seeds drawn from the generator in id order)."""
         resets = {}
-        if self._needs_reset.any():
-            draws = self.np_random.integers(0, 2**63 - 1, size=int(self._needs_reset.sum()))
-            for k, i in enumerate(np.flatnonzero(self._needs_reset)):
+        need = ids[self._needs_reset[ids]]
+        if need.size:
+            need = np.sort(need)
+            draws = self.np_random.integers(0, 2**63 - 1, size=int(need.size))
+            for k, i in enumerate(need):
                 resets[int(i)] = (int(draws[k]), None)
-        r, failed = self._batch(resets, a)
-        down = np.array([self.servers[self._server_of[i]].server_id in self.servers_down for i in range(self.num_envs)])
-        for _, group, _ in failed:
-            down[group] = True
+        self._sent_a[ids] = a[ids]
+        self._batches.launch(ids, resets, a, down=self.servers_down)
+
+    def _recreate_lost(self, idx: np.ndarray, r: BatchReply) -> None:
+        """The rows of :meth:`async_reset`'s resets: done; one whose session is gone
+        (``UnknownSession``: reclaimed, or the server restarted) is created again, waited
+        for, and becomes a reset."""
+        lost = {}
+        for k, i in enumerate(idx.tolist()):
+            plan = self._resetting.pop(i, None)
+            if plan is None:
+                continue
+            if k in r.resets:
+                self.servers_down.discard(self.servers[self._server_of[i]].server_id)
+            elif isinstance(r.errors.get(k), UnknownSession) and i not in self._batches.whole:
+                self._sessions[i] = None
+                lost[k] = (i, plan)
+        if lost:
+            made = self._create_missing({i: p[0] for i, p in lost.values()}, {i: p[1] for i, p in lost.values()}, ids=[i for i, _ in lost.values()])
+            for k, (i, _) in lost.items():
+                del r.errors[k]
+                r.kind[k] = WAS_RESET
+                r.resets[k] = made[i]
+
+    def _finish(self, idx: np.ndarray):
+        """``step``'s results for sub-environments ``idx`` (sorted; answered, taken from the
+        ready queue): their rows of ``(obs, rewards, terminated, truncated, infos)``, the
+        client's state of them updated, then errors raised."""
+        r = self._batches.take(idx)
+        if self._resetting:
+            self._recreate_lost(idx, r)
+        n = len(idx)
+        # Every sub-environment (step): the state's rows as views, else copies written back.
+        sel = slice(None) if n == self.num_envs else idx
+        failed = self._batches.failures(idx)
+        down = self._batches.skipped[sel].copy()
+        if failed:
+            pos = {int(i): k for k, i in enumerate(idx)}
+            for _, group, _ in failed:
+                for i in group:
+                    if i in pos:
+                        down[pos[i]] = True
+        whole = [k for k, i in enumerate(idx.tolist()) if i in self._batches.whole] if self._batches.whole else []
+        a = self._sent_a[sel]
         stepped = r.kind == STEPPED
-        obs = np.where(stepped[:, None], r.obs, self._obs)
-        for i, (o, task) in r.resets.items():
-            obs[i] = o
-            self._started(i, task)
-        self._last_a[stepped] = a[stepped]
-        self._last_a[r.kind == WAS_RESET] = 0.0
+        was_reset = r.kind == WAS_RESET
+        obs = np.where(stepped[:, None], r.obs, self._obs[sel])
+        for k, (o, task) in r.resets.items():
+            obs[k] = o
+            self._started(int(idx[k]), task)
+        last_a = self._last_a[sel]
+        last_a[stepped] = a[stepped]
+        last_a[was_reset] = 0.0
+        self._last_a[sel] = last_a
         if self.render_mode is not None:
-            for i in np.flatnonzero(stepped):
-                self._pins[i] = r.pins_m[i]
-                self._traces[i].append((float(r.pins_m[i][4]), float(r.pins_m[i][5])))
+            for k in np.flatnonzero(stepped):
+                i = idx[k]
+                self._pins[i] = r.pins_m[k]
+                self._traces[i].append((float(r.pins_m[k][4]), float(r.pins_m[k][5])))
         terminated = r.terminated & stepped
-        self._elapsed[stepped] += 1
-        self._elapsed[r.kind == WAS_RESET] = 0
+        elapsed = self._elapsed[sel]
+        elapsed[stepped] += 1
+        elapsed[was_reset] = 0
+        self._elapsed[sel] = elapsed
         truncated = r.truncated & stepped
         if self.max_episode_steps is not None:
-            truncated |= stepped & ~terminated & (self._elapsed >= self.max_episode_steps)
+            truncated |= stepped & ~terminated & (elapsed >= self.max_episode_steps)
         rewards = np.where(stepped, r.reward, 0.0)
         ok = r.kind != FAILED
-        self._obs[ok] = to_obs(obs[ok])
+        self._obs[idx[ok]] = to_obs(obs[ok])
         ended = (terminated | truncated) & ok
         final_obs = None
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and ended.any() and not r.errors and not failed:
-            final_obs = np.empty(self.num_envs, dtype=object)
-            for i in np.flatnonzero(ended):
-                final_obs[i] = self._obs_map(self._obs[i], self._last_a[i])
+            final_obs = np.empty(n, dtype=object)
+            for k in np.flatnonzero(ended):
+                final_obs[k] = self._obs_map(self._obs[idx[k]], self._last_a[idx[k]])
             draws = self.np_random.integers(0, 2**63 - 1, size=int(ended.sum()))
-            rr, rfailed = self._batch({int(i): (int(draws[k]), None) for k, i in enumerate(np.flatnonzero(ended))}, None)
-            for i in np.flatnonzero(ended):
-                i = int(i)
-                if i in rr.resets:
-                    self._obs[i] = to_obs(rr.resets[i][0])
+            ends = [int(idx[k]) for k in np.flatnonzero(ended)]
+            rr, rfailed = self._batch({i: (int(draws[j]), None) for j, i in enumerate(ends)})
+            for j, i in enumerate(ends):
+                if j in rr.resets:
+                    self._obs[i] = to_obs(rr.resets[j][0])
                     self._elapsed[i] = 0
                     self._last_a[i] = 0.0
-                    self._started(i, rr.resets[i][1])
+                    self._started(i, rr.resets[j][1])
                 else:
                     self._needs_reset[i] = True  # retried by the next step
             self._raise_failed(rfailed)
             if rr.errors:
-                i = min(rr.errors)
-                raise type(rr.errors[i])(f"sub-environment {i} (reset): {rr.errors[i].message}")
+                j = min(rr.errors)
+                raise type(rr.errors[j])(f"sub-environment {ends[j]} (reset): {rr.errors[j].message}")
         else:
-            self._needs_reset[ok] = ended[ok]
+            self._needs_reset[idx[ok]] = ended[ok]
         self._raise_failed(failed)
         # Sub-environments of a server that is down: truncated, reward 0, obs unchanged.
         truncated = truncated | down
-        r.errors = {i: e for i, e in r.errors.items() if not down[i]}
-        if r.errors:
+        errors = {k: e for k, e in r.errors.items() if not down[k]}
+        if errors:
             # The other sub-environments stepped or reset and stay consistent; the failed
             # ones changed nothing on the server.
-            i = min(r.errors)
-            e = r.errors[i]
-            raise type(e)(f"sub-environment {i}: {e.message}")
+            k = min(errors)
+            e = errors[k]
+            if k in whole:
+                raise e  # the server refused the whole request (or its reply was no reply)
+            raise type(e)(f"sub-environment {idx[k]}: {e.message}")
         infos = {
             "time_s": r.time_s, "_time_s": stepped,
             "vertical_error_m": r.vertical_error_m, "_vertical_error_m": stepped,
@@ -476,9 +606,9 @@ class ExcavatorVectorEnv(VectorEnv):
         for f in SOIL_FIELDS:
             infos[f], infos["_" + f] = getattr(r, f), stepped
         if r.surface_ahead:
-            rows = np.array([i in r.surface_ahead for i in range(self.num_envs)])
+            rows = np.array([k in r.surface_ahead for k in range(n)])
             dim = len(next(iter(r.surface_ahead.values())))
-            infos["surface_ahead"] = np.array([r.surface_ahead.get(i, np.zeros(dim)) for i in range(self.num_envs)])
+            infos["surface_ahead"] = np.array([r.surface_ahead.get(k, np.zeros(dim)) for k in range(n)])
             infos["_surface_ahead"] = rows
         if down.any():
             infos["server_unavailable"] = down.copy()
@@ -486,9 +616,9 @@ class ExcavatorVectorEnv(VectorEnv):
         if final_obs is not None:
             infos["final_obs"], infos["_final_obs"] = final_obs, ended
         if r.termination:
-            infos["termination"] = np.array([r.termination.get(i, "") for i in range(self.num_envs)], dtype=object)
+            infos["termination"] = np.array([r.termination.get(k, "") for k in range(n)], dtype=object)
             infos["_termination"] = stepped
-        return self._obs_map(self._obs, self._last_a), rewards, terminated, truncated, infos
+        return self._obs_map(self._obs[sel], self._last_a[sel]), rewards, terminated, truncated, infos
 
     def _started(self, i: int, task: dict) -> None:
         """Sub-environment ``i`` began an episode of ``task``: what render() draws."""
@@ -507,8 +637,9 @@ class ExcavatorVectorEnv(VectorEnv):
         return tuple(draw(t, p, tr) for t, p, tr in zip(self._tasks, self._pins, self._traces))
 
     def close_extras(self, **kwargs):
-        """Closes every session and the zenoh session (idempotent)."""
-        if self._closed:
+        """Closes every session and the zenoh session (idempotent; nothing for an env whose
+        constructor raised, which Gymnasium's ``__del__`` closes too)."""
+        if getattr(self, "_closed", True):
             return
         self._closed = True
         for i, sid in enumerate(self._sessions):
@@ -517,6 +648,6 @@ class ExcavatorVectorEnv(VectorEnv):
                     self.servers[self._server_of[i]].close_session(sid)
                 except Exception:
                     pass
-        self._sessions = [None] * self.num_envs
+        self._sessions[:] = [None] * self.num_envs
         self._ready = False
         self._conn.close()

@@ -348,3 +348,26 @@ def test_step_info_carries_the_grounds_figures_and_the_surface_ahead(server):
     info = free.step(np.zeros(3, dtype=np.float32))[4]
     assert all(info[f] == 0.0 for f in SOIL_FIELDS if f != "base_pitch_deg") and "surface_ahead" not in info
     free.close()
+
+
+def test_a_connection_is_its_own_client_and_cannot_use_anothers_sessions(server):
+    """Each connection identifies itself by a secret of its own (WIRE.md, "Clients"): a
+    second connection that knows the first's session id lists none of its sessions and
+    gets ``UnknownSession`` for a step of it; the first steps on."""
+    env = ExcavatorEnv(endpoint=server.endpoint, server_id=server.server_id)
+    other = Connection(server.endpoint)
+    try:
+        env.reset(seed=0)
+        assert env.server.conn.attachment.startswith("secret:") and len(env.server.conn.attachment) == 7 + 64
+        assert env.server.conn.attachment != other.attachment
+        mine = env.server.list_sessions()
+        assert [bytes(s["session"]) for s in mine] == [env._session]
+        theirs = other.server(server.server_id)
+        assert theirs.list_sessions() == []
+        theirs.seq[env._session] = env.server.seq[env._session]
+        with pytest.raises(E.UnknownSession):
+            theirs.step(env._session, np.zeros(3))
+        env.step(np.zeros(3, dtype=np.float32))
+    finally:
+        other.close()
+        env.close()

@@ -76,7 +76,7 @@ def test_a_dead_server_is_a_typed_error_and_the_others_keep_stepping(router_and_
     to_b = []
     handle_b = next(s for s in venv.servers if s.server_id == b)
     plain_send = handle_b.send
-    handle_b.send = lambda payload, timeout=None: (to_b.append(timeout), plain_send(payload, timeout))[1]
+    handle_b.send = lambda payload, timeout=None, handler=None: (to_b.append(timeout), plain_send(payload, timeout, handler))[1]
     t0 = time.monotonic()
     with pytest.raises(RequestTimeout) as e:
         venv.step(zero)

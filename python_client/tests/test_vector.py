@@ -262,3 +262,316 @@ def test_the_spec_publishes_the_declared_ranges(server):
         venv.reset(seed=0, options={"scenario": {"plant": {"mechanics": {"gravity_mps2": 1e9}}}})
     assert len(spec.ranges) > 150 and all(r.unit for r in spec.ranges)
     venv.close()
+
+
+# -- the asynchronous interface (async_reset / send / recv) ------------------------------------
+
+TIGHT = {"preset": "free-0", "limits": {"max_tracking_error_m": 0.02}}
+#: A full residual that takes a TIGHT episode past its tracking limit in about 30 steps.
+PUSH = np.array([-1.0, 1.0, 1.0], np.float32)
+
+
+def _same_step_results(a, b, skip=("env_id",)):
+    """Two (obs, rewards, terminated, truncated, infos) tuples are equal bit for bit."""
+    for x, y in zip(a[:4], b[:4]):
+        assert x.dtype == y.dtype and np.array_equal(x, y)
+    ia, ib = ({k: v for k, v in i.items() if k not in skip} for i in (a[4], b[4]))
+    assert sorted(ia) == sorted(ib)
+    for k in ia:
+        if ia[k].dtype == object:
+            assert all((p is None and q is None) or np.array_equal(p, q) for p, q in zip(ia[k], ib[k])), k
+        else:
+            assert ia[k].dtype == ib[k].dtype and np.array_equal(ia[k], ib[k]), k
+
+
+@pytest.mark.parametrize("autoreset", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_async_with_one_batch_of_all_is_the_sync_step_bit_for_bit(server, autoreset):
+    # Terminations (TIGHT), client truncations (40 steps) and their automatic resets: the
+    # async path with batch_size = num_envs returns what step returns, bit for bit.
+    n = 6
+    scen = ["free-0", TIGHT, "gravel-p30", {"preset": "cut-gravel-10", "observation": {"surface_ahead": True}}, TIGHT, "free-m30"]
+    kw = dict(endpoint=server.endpoint, server_id=server.server_id, scenario=scen, max_episode_steps=40, autoreset_mode=autoreset, normalize=True, last_action=True)
+    sync, asyn = ExcavatorVectorEnv(n, **kw), ExcavatorVectorEnv(n, batch_size=n, **kw)
+    try:
+        obs, _ = sync.reset(seed=9)
+        asyn.async_reset(seed=9)
+        o, r, te, tr, info = asyn.recv()
+        assert info["env_id"].tolist() == list(range(n)) and np.array_equal(o, obs)
+        assert not r.any() and not te.any() and not tr.any() and not info["_time_s"].any()
+        rng = np.random.default_rng(4)
+        ended = 0
+        for _ in range(100):
+            a = rng.uniform(-1, 1, size=(n, 3)).astype(np.float32)
+            a[[1, 4]] = PUSH
+            want = sync.step(a)
+            asyn.send(a)  # the ids of the last recv: all of them
+            got = asyn.recv()
+            assert got[4]["env_id"].tolist() == list(range(n))
+            _same_step_results(want, got)
+            ended += int((want[2] | want[3]).sum())
+        assert ended >= 12, "the run went through terminations and truncations"
+        # And the sync step of the async env is the same engine: it goes on as the other.
+        a = np.zeros((n, 3), np.float32)
+        _same_step_results(sync.step(a), asyn.step(a))
+    finally:
+        sync.close()
+        asyn.close()
+
+
+def test_half_batches_pipeline_and_each_trajectory_is_the_sync_one(server):
+    # 16 sub-environments in two groups of 8: each recv returns 8 distinct ids, the other
+    # group is in flight meanwhile, every sub-environment advances, and each one's
+    # trajectory (its own actions, by its own step count) is the sync run's bit for bit,
+    # through the automatic resets of sub-environment 5 (the only one that ends, so the
+    # autoreset seeds it draws do not depend on the order the groups are answered in).
+    n, b, T = 16, 8, 80
+    scen = ["gravel-p30"] * n
+    scen[5] = TIGHT
+    kw = dict(endpoint=server.endpoint, server_id=server.server_id, scenario=scen)
+    rng = np.random.default_rng(7)
+    acts = rng.uniform(-0.5, 0.5, size=(T, n, 3)).astype(np.float32)
+    acts[:, 5] = PUSH
+    sync = ExcavatorVectorEnv(n, **kw)
+    o, _ = sync.reset(seed=21)
+    want = [[(o[i], 0.0, False, False)] for i in range(n)]
+    for t in range(T):
+        o, r, te, tr, _ = sync.step(acts[t])
+        for i in range(n):
+            want[i].append((o[i], r[i], te[i], tr[i]))
+    sync.close()
+    assert sum(x[2] for x in want[5]) >= 2, "sub-environment 5 terminated and was reset"
+    venv = ExcavatorVectorEnv(n, batch_size=b, **kw)
+    try:
+        venv.async_reset(seed=21)
+        got = [[] for _ in range(n)]
+        overlapped = 0
+        while any(len(g) <= T for g in got):
+            o, r, te, tr, info = venv.recv()
+            ids = info["env_id"]
+            assert ids.dtype.kind == "i" and len(set(ids.tolist())) == b == len(o) == len(r)
+            assert (np.diff(ids) > 0).all()
+            for k, i in enumerate(ids):
+                got[i].append((o[k], r[k], te[k], tr[k]))
+            # The other group is in flight (or answered) while this one's actions are made.
+            overlapped += venv._batches.n_in_flight + venv._batches.n_ready == n - b
+            steps = np.array([len(got[i]) - 1 for i in ids])
+            if (steps < T).all():
+                venv.send(acts[steps, ids], ids)
+        assert [len(g) for g in got] == [T + 1] * n, "every sub-environment advanced, none ran ahead"
+        # All but the last few recvs (once a group has finished; a group answered first may
+        # have got a step or two ahead by then).
+        assert overlapped >= 2 * T - 20, overlapped
+        for i in range(n):
+            for t, (w, g) in enumerate(zip(want[i], got[i])):
+                assert np.array_equal(w[0], g[0]) and w[1:] == g[1:], f"sub-environment {i}, step {t}"
+    finally:
+        venv.close()
+
+
+def test_async_misuse_raises_typed_errors_that_change_nothing(server):
+    n = 8
+    kw = dict(endpoint=server.endpoint, server_id=server.server_id, scenario="gravel-0", mode="direct")
+    venv, twin = ExcavatorVectorEnv(n, batch_size=4, **kw), ExcavatorVectorEnv(n, **kw)
+    try:
+        with pytest.raises(gym.error.ResetNeeded):
+            venv.send(np.zeros((4, 3)), [0, 1, 2, 3])
+        with pytest.raises(ValueError, match="batch_size"):
+            ExcavatorVectorEnv(n, batch_size=9, **kw)
+        venv.reset(seed=2)
+        twin.reset(seed=2)
+        with pytest.raises(E.NothingInFlight, match="0 are sent"):
+            venv.recv()
+        with pytest.raises(E.InvalidEnvIds, match="no"):
+            venv.send(np.zeros((4, 3)))  # no recv yet: no ids to default to
+        venv.async_reset(seed=2)
+        twin.reset(seed=2)
+        with pytest.raises(E.AlreadyInFlight) as e:
+            venv.send(np.zeros((2, 3)), [6, 1])
+        assert e.value.env_ids == [6, 1]
+        with pytest.raises(E.AlreadyInFlight):
+            venv.step(np.zeros((n, 3)))
+        o, _, _, _, info = venv.recv()
+        first = info["env_id"]
+        assert len(first) == 4
+        good = np.full((4, 3), 0.2)
+        for bad_ids, match in ([[0, 1, 2, 8]], "lie in"), ([[0, 0, 1, 2]], "repeat"), ([[0.5, 1, 2, 3]], "integers"), ([[]], "empty"):
+            with pytest.raises(E.InvalidEnvIds, match=match):
+                venv.send(good if len(bad_ids[0]) == 4 else np.zeros((0, 3)), bad_ids[0])
+        with pytest.raises(E.InvalidAction, match=r"shape \(4, 3\)"):
+            venv.send(np.zeros((3, 3)), first)
+        bad = good.copy()
+        bad[2, 1] = np.nan
+        with pytest.raises(E.NonFiniteAction, match=f"sub-environment {first[2]}"):
+            venv.send(bad, first)
+        bad[2, 1] = 1.5
+        with pytest.raises(E.ActionOutOfRange, match=f"sub-environment {first[2]}"):
+            venv.send(bad, first)
+        # None of that sent anything: these sub-environments are idle, the others ready.
+        assert (venv._batches.state[first] == 0).all()
+        o2, _, _, _, info2 = venv.recv()
+        rest = info2["env_id"]
+        assert sorted(first.tolist() + rest.tolist()) == list(range(n))
+        with pytest.raises(E.NothingInFlight, match="0 are sent"):
+            venv.recv()
+        # One good step of everyone: the same as the twin's (nothing was applied twice,
+        # nothing lost); then a reset with requests in flight reads them first.
+        a = np.full((n, 3), 0.2)
+        venv.send(a[first], first)
+        venv.send(a[rest], rest)
+        res = {}
+        for _ in range(2):
+            o, r, *_, info = venv.recv()
+            res.update({int(i): o[k] for k, i in enumerate(info["env_id"])})
+        tw, *_ = twin.step(a)
+        assert all(np.array_equal(res[i], tw[i]) for i in range(n))
+        assert [x["seq"] for x in venv.servers[0].list_sessions()] == [2] * n, "reset + one step each"
+        venv.send(a[first], first)
+        obs, _ = venv.reset(seed=3)
+        assert np.array_equal(obs, twin.reset(seed=3)[0])
+        assert venv._batches.n_in_flight == venv._batches.n_ready == 0
+    finally:
+        venv.close()
+        twin.close()
+
+
+def test_a_timed_out_async_batch_is_sent_again_and_applied_once(fresh_server):
+    # The server is frozen while one group's batch is in flight, until its retry is sent:
+    # the first try times out, the retry (the same ops, the same sequence numbers) is queued
+    # behind it, and after the thaw the server applies the batch once and answers the retry
+    # from its cache. Every trajectory stays the sync one's, and the server counts each step
+    # once.
+    from test_exactly_once import _stop
+    import signal
+
+    n, T = 4, 12
+    kw = dict(endpoint=fresh_server.endpoint, server_id=fresh_server.server_id, scenario="gravel-0", mode="direct")
+    venv = ExcavatorVectorEnv(n, batch_size=2, timeout=2.0, **kw)
+    ref = ExcavatorVectorEnv(n, **kw)
+    acts = np.random.default_rng(5).uniform(-0.5, 0.5, size=(T, n, 3))
+    want = [ref.reset(seed=8)[0]] + [ref.step(acts[t])[0] for t in range(T)]
+    venv.async_reset(seed=8)
+    ids_a = venv.recv()[4]["env_id"]
+    ids_b = venv.recv()[4]["env_id"]  # nothing in flight now
+    server = venv.servers[0]
+    plain, sent = server.send, []
+
+    def send(payload, timeout=None, handler=None):
+        sent.append(payload)
+        out = plain(payload, timeout, handler)
+        if len(sent) == 2:
+            fresh_server.proc.send_signal(signal.SIGCONT)
+            server.send = plain
+        return out
+
+    steps = np.zeros(n, dtype=int)
+    got = {i: [want[0][i]] for i in range(n)}
+    _stop(fresh_server.proc)
+    server.send = send
+    t0 = time.monotonic()
+    venv.send(acts[0, ids_a], ids_a)
+    steps[ids_a] += 1
+    o, r, te, tr, info = venv.recv()  # waits through the timeout and the retry
+    assert time.monotonic() - t0 >= 1.0, "the first try timed out"
+    assert len(sent) == 2 and sent[0][:4] == sent[1][:4] and sent[0][12:] == sent[1][12:], "the retry is the same batch"
+    assert info["env_id"].tolist() == ids_a.tolist() and not info.get("server_unavailable", np.zeros(1)).any()
+    for k, i in enumerate(ids_a):
+        got[i].append(o[k])
+    venv.send(acts[0, ids_b], ids_b)
+    steps[ids_b] += 1
+    venv.send(acts[1, ids_a], ids_a)
+    steps[ids_a] += 1
+    while any(len(got[i]) <= T for i in range(n)):
+        o, r, te, tr, info = venv.recv()
+        ids = info["env_id"]
+        for k, i in enumerate(ids):
+            got[i].append(o[k])
+        if (steps[ids] < T).all():
+            venv.send(acts[steps[ids], ids], ids)
+            steps[ids] += 1
+    for i in range(n):
+        assert all(np.array_equal(want[t][i], got[i][t]) for t in range(T + 1)), f"sub-environment {i}"
+    ref.close()
+    # The server agrees: each session (created by the first reset) applied T steps once.
+    assert [(x["steps"], x["seq"]) for x in server.list_sessions()] == [(T, T)] * n
+    venv.close()
+
+
+def _async_in_child(endpoint, server_id, out):
+    """In a forked child: 4 sub-environments in groups of 2 through the zenoh proxy."""
+    from excavator_gym.transport.proxy import ProxySession
+
+    venv = ExcavatorVectorEnv(4, batch_size=2, endpoint=endpoint, server_id=server_id, scenario="gravel-0")
+    try:
+        assert isinstance(venv._conn.session, ProxySession)
+        venv.async_reset(seed=3)
+        got = {i: [] for i in range(4)}
+        for _ in range(10):
+            o, _, _, _, info = venv.recv()
+            for k, i in enumerate(info["env_id"]):
+                got[int(i)].append(o[k])
+            venv.send(np.full((2, 3), 0.1), info["env_id"])
+        venv.recv()
+        venv.recv()
+        last = venv.step(np.full((4, 3), 0.1))[0]
+        out.put(({i: np.stack(x) for i, x in got.items()}, last))
+    except BaseException as e:
+        out.put(repr(e))
+    finally:
+        venv.close()
+
+
+def test_async_in_a_forked_child_goes_through_the_proxy(server):
+    # zenoh runs in this process, so a forked child reaches it through the proxy helper,
+    # whose answers come in the order the queries were sent: send/recv work there as here.
+    import multiprocessing
+
+    ref = ExcavatorVectorEnv(4, endpoint=server.endpoint, server_id=server.server_id, scenario="gravel-0")
+    want = [ref.reset(seed=3)[0]] + [ref.step(np.full((4, 3), 0.1))[0] for _ in range(6)]
+    ctx = multiprocessing.get_context("fork")
+    out = ctx.Queue()
+    p = ctx.Process(target=_async_in_child, args=(server.endpoint, server.server_id, out))
+    p.start()
+    try:
+        res = out.get(timeout=60)
+    finally:
+        p.join(30)
+        ref.close()
+    assert not isinstance(res, str), res
+    got, last = res
+    # Each sub-environment was received 5 times (its reset and 4 steps), then sent once more.
+    for i in range(4):
+        assert len(got[i]) == 5 and all(np.array_equal(got[i][t], want[t][i]) for t in range(5)), i
+    assert np.array_equal(last, want[6])
+
+
+def test_async_reset_creates_again_a_session_the_server_lost(server):
+    # A session closed behind the env's back (as a reclaimed one, or after a restart):
+    # async_reset's reset of it is answered UnknownSession, and recv creates it again and
+    # returns its first observation with the others', as reset does.
+    kw = dict(endpoint=server.endpoint, server_id=server.server_id, scenario="gravel-p30")
+    venv, twin = ExcavatorVectorEnv(4, batch_size=2, **kw), ExcavatorVectorEnv(4, **kw)
+    try:
+        venv.reset(seed=0)
+        lost = venv._sessions[1]
+        venv.servers[0].request({"Close": {"session": list(lost)}})
+        venv.async_reset(seed=6)
+        obs = {}
+        for _ in range(2):
+            o, r, te, tr, info = venv.recv()
+            obs.update({int(i): o[k] for k, i in enumerate(info["env_id"])})
+            assert not r.any() and not te.any() and not tr.any()
+        want, _ = twin.reset(seed=6)
+        assert all(np.array_equal(obs[i], want[i]) for i in range(4))
+        assert venv._sessions[1] != lost and len(venv.servers[0].list_sessions()) == 4
+        a = np.full((4, 3), 0.2, np.float32)
+        venv.send(a[[0, 1]], [0, 1])
+        venv.send(a[[2, 3]], [2, 3])
+        got = {}
+        for _ in range(2):
+            o, *_, info = venv.recv()
+            got.update({int(i): o[k] for k, i in enumerate(info["env_id"])})
+        want = twin.step(a)[0]
+        assert all(np.array_equal(got[i], want[i]) for i in range(4))
+    finally:
+        venv.close()
+        twin.close()

@@ -14,7 +14,10 @@ So ``AsyncVectorEnv`` and SB3's ``SubprocVecEnv`` work with the default ``fork``
 method.
 
 Every query is read to its end (the reply, then the query's final message), so no query
-is left open (zenoh issue #1409). A server that does not answer within ``timeout`` raises
+is left open (zenoh issue #1409). A query sent with a handler from
+:meth:`Connection.tracked` is read to its end by zenoh's callbacks, which hand the reply
+to :meth:`Connection.wait_reply` as its query ends, so a caller can keep several in flight
+and take whichever answers first (the vector env's ``send``/``recv``). A server that does not answer within ``timeout`` raises
 :class:`~excavator_gym.errors.RequestTimeout` (a
 :class:`~excavator_gym.errors.ServerUnavailable` naming the server); an error reply raises
 the :class:`~excavator_gym.errors.ServerError` subclass of its kind.
@@ -31,6 +34,8 @@ from __future__ import annotations
 
 import itertools
 import os
+import queue
+import secrets
 import time
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
@@ -45,11 +50,13 @@ from .fast import decode_step, encode_step, error_of
 from .proxy import ProxySession
 
 
-def client_name(session) -> str | None:
-    """The name this client gives the server in each query's attachment: its zenoh session
-    id (``None`` for a proxy session, which attaches its own process's id)."""
-    zid = getattr(session, "zid", None)
-    return str(zid()) if zid is not None else None
+def client_secret() -> str:
+    """A new client identity for a query's attachment (``protocol/WIRE.md``, "Clients"):
+    ``secret:`` and 32 random bytes from the OS as 64 hex digits. The server names the
+    client by the secret's SHA-256, so no one who learns this client's session ids or its
+    zenoh id can use its sessions or its quotas; it never leaves this process but in the
+    attachment."""
+    return "secret:" + secrets.token_hex(32)
 
 
 @dataclass(frozen=True)
@@ -183,8 +190,13 @@ class Connection:
         self.target = f"config {config}" if config is not None else ", ".join([endpoint] if isinstance(endpoint, str) else list(endpoint or [DEFAULT_ENDPOINT]))
         self._session = _open(endpoint, config)
         self._pid = os.getpid()
+        #: Every query's attachment: this connection's secret, kept by a forked child
+        #: (which is the same client as its parent).
+        self.attachment = client_secret()
         self._ids = itertools.count(1)
         self._closed = False
+        # Replies of tracked queries, as (token, ok payload, error payload) when each ends.
+        self._replies: queue.SimpleQueue = queue.SimpleQueue()
 
     @property
     def session(self):
@@ -198,6 +210,39 @@ class Connection:
 
     def next_id(self) -> int:
         return next(self._ids)
+
+    def tracked(self, token: Any):
+        """A handler for :meth:`Server.send` whose query, when it ends, is handed to
+        :meth:`wait_reply` as ``(token, ok, err)``: the first reply's payload (``ok``, or
+        ``err`` for an error reply; ``None`` for neither, a query nobody answered). The
+        callbacks run on zenoh's own thread (``indirect=False``: a hop to a Python thread
+        cost about 0.2 ms a query) and only store the bytes and queue them."""
+        first: list = []
+        replies = self._replies
+
+        def on_reply(reply) -> None:
+            if not first:
+                first.append((reply.ok.payload.to_bytes(), None) if reply.ok is not None else (None, reply.err.payload.to_bytes()))
+
+        def on_end() -> None:
+            replies.put((token, *(first[0] if first else (None, None))))
+
+        return zenoh.handlers.Callback(on_reply, on_end, indirect=False)
+
+    def wait_reply(self, timeout: float | None) -> tuple[Any, bytes | None, bytes | None] | None:
+        """The next tracked query that ended, as ``(token, ok, err)`` (see :meth:`tracked`),
+        waiting at most ``timeout`` seconds (``None``: no limit); ``None`` if none ended in
+        time."""
+        session = self.session
+        if isinstance(session, ProxySession):
+            # The helper answers in order: read its answers (each ends within its query's
+            # own timeout) until a tracked query's callbacks have run.
+            while self._replies.empty() and session.waiting():
+                session.pump()
+        try:
+            return self._replies.get(timeout=timeout)
+        except queue.Empty:
+            return None
 
     def discover(self, timeout: float | None = None) -> list[str]:
         """Server ids seen through liveliness tokens, sorted; waits up to ``timeout`` for
@@ -261,10 +306,17 @@ class Server:
 
     # -- transport -----------------------------------------------------------------------
 
-    def send(self, payload: bytes, timeout: float | None = None):
-        """Sends a query; returns the handle that :meth:`receive` reads. Its attachment names
-        this client by its zenoh session id (``protocol/WIRE.md``, "Clients")."""
-        return self.conn.session.get(self.key, payload=payload, timeout=self.conn.timeout if timeout is None else timeout, attachment=client_name(self.conn.session))
+    def send(self, payload: bytes, timeout: float | None = None, handler=None):
+        """Sends a query; returns the handle that :meth:`receive` reads, or with ``handler``
+        (:meth:`Connection.tracked`) nothing: its reply comes through
+        :meth:`Connection.wait_reply`. Its attachment is the connection's secret
+        (:func:`client_secret`; ``protocol/WIRE.md``, "Clients")."""
+        session = self.conn.session
+        t = self.conn.timeout if timeout is None else timeout
+        if handler is None:
+            return session.get(self.key, payload=payload, timeout=t, attachment=self.conn.attachment)
+        session.get(self.key, handler, payload=payload, timeout=t, attachment=self.conn.attachment)
+        return None
 
     def timeout_error(self, timeout: float | None = None) -> RequestTimeout:
         t = self.conn.timeout if timeout is None else timeout
@@ -281,6 +333,13 @@ class Server:
                 out = reply.ok.payload.to_bytes()
             else:
                 err = reply.err.payload.to_bytes()
+        return self.outcome(out, err, timeout)
+
+    def outcome(self, out: bytes | None, err: bytes | None, timeout: float | None = None) -> bytes:
+        """The payload of a query that ended with reply ``out`` or error reply ``err``
+        (the first of either): a timeout, or no reply at all, raises
+        :class:`~excavator_gym.errors.RequestTimeout`, another error reply
+        :class:`~excavator_gym.errors.ProtocolError`."""
         if out is None:
             if err is None or err == b"Timeout":
                 # zenoh reports a query that timed out as an error reply `Timeout`.

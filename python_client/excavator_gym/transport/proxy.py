@@ -7,11 +7,14 @@ process talks to zenoh through a helper, a fresh interpreter started with ``subp
 (``python -m excavator_gym.transport.proxy``, so also from daemonic workers), that holds the
 zenoh session and answers the few calls the client makes (``get``, liveliness ``get``)
 over its stdin and stdout, in order. :class:`ProxySession` offers those calls with the
-shapes of zenoh's own objects, so the client's code is the same either way.
+shapes of zenoh's own objects, so the client's code is the same either way. A query with a
+callback handler (``Connection.tracked``) runs its callbacks when its answer is read: by
+:meth:`ProxySession.pump`, or by reading a later query, since the answers come in order.
 """
 
 from __future__ import annotations
 
+import collections
 import json
 import pickle
 import struct
@@ -60,13 +63,18 @@ class _Reply:
 
 
 class _Pending:
-    """The replies of one query, read from the helper when iterated."""
+    """The replies of one query, read from the helper when iterated (after those of the
+    queries sent before it)."""
 
     def __init__(self, proxy: "ProxySession"):
         self._proxy = proxy
+        self.replies: list | None = None
+        proxy._order.append(self)
 
     def __iter__(self):
-        return iter([_Reply(*r) for r in _read(self._proxy._proc.stdout)])
+        while self.replies is None:
+            self._proxy.pump()
+        return iter(self.replies)
 
 
 class _Liveliness:
@@ -74,7 +82,7 @@ class _Liveliness:
         self._proxy = proxy
 
     def get(self, key: str, timeout: float | None = None):
-        _write(self._proxy._proc.stdin, ("alive", key, None, timeout))
+        _write(self._proxy._proc.stdin, ("alive", key, None, timeout, None))
         return _Pending(self._proxy)
 
 
@@ -83,12 +91,34 @@ class ProxySession:
 
     def __init__(self, endpoint, config):
         self._proc = subprocess.Popen([sys.executable, "-m", "excavator_gym.transport.proxy", json.dumps([endpoint, config])], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        # The queries sent and not yet read, in order: a _Pending or a callback handler.
+        self._order: collections.deque = collections.deque()
 
-    def get(self, key: str, payload: bytes | None = None, timeout: float | None = None, attachment=None):
-        # ``attachment`` (the client's name, WIRE.md "Clients") is the proxy process's own
-        # zenoh session id, which it attaches itself.
-        _write(self._proc.stdin, ("get", key, payload, timeout))
-        return _Pending(self)
+    def get(self, key: str, handler=None, *, payload: bytes | None = None, timeout: float | None = None, attachment=None):
+        # ``attachment`` (the client's secret, WIRE.md "Clients") goes with the query, so a
+        # forked child is the same client as its parent.
+        _write(self._proc.stdin, ("get", key, payload, timeout, attachment))
+        if handler is None:
+            return _Pending(self)
+        self._order.append(handler)
+        return None
+
+    def waiting(self) -> bool:
+        """Whether a query's answer is still to be read."""
+        return bool(self._order)
+
+    def pump(self) -> None:
+        """Reads the oldest query's answer: stores it in its ``_Pending``, or runs its
+        callback handler (each reply, then the end)."""
+        entry = self._order.popleft()
+        replies = [_Reply(*r) for r in _read(self._proc.stdout)]
+        if isinstance(entry, _Pending):
+            entry.replies = replies
+            return
+        for r in replies:
+            entry.callback(r)
+        if entry.drop is not None:
+            entry.drop()
 
     def liveliness(self) -> _Liveliness:
         return _Liveliness(self)
@@ -107,10 +137,10 @@ def _serve(endpoint, config) -> None:
     try:
         while True:
             try:
-                op, key, payload, timeout = _read(inp)
+                op, key, payload, timeout, attachment = _read(inp)
             except EOFError:
                 return
-            src = session.get(key, payload=payload, timeout=timeout, attachment=str(session.zid())) if op == "get" else session.liveliness().get(key, timeout=timeout)
+            src = session.get(key, payload=payload, timeout=timeout, attachment=attachment) if op == "get" else session.liveliness().get(key, timeout=timeout)
             replies = []
             for r in src:
                 if r.ok is not None:
