@@ -100,12 +100,23 @@ lint:
 bench: build
 	./target/release/excavator bench plant
 
-# Client throughput against a server started for the run, next to Pendulum-v1.
-bench-python: build $(VENV)/.installed
+# Opt-in: the benchmark's peers (EnvPool 1.2.5 with its MuJoCo HalfCheetah-v5, gymnasium's
+# MuJoCo environments, threadpoolctl), about 1.1 GB, in their own venv.
+VENV_BENCH ?= .venv-bench
+$(VENV_BENCH)/.installed: python_client/pyproject.toml $(VENV)/.installed
+	$(PYTHON) -m venv $(VENV_BENCH)
+	$(VENV_BENCH)/bin/pip install -q --upgrade pip
+	$(VENV_BENCH)/bin/pip install -q -e 'python_client[bench]'
+	touch $@
+
+# Client throughput against a server started for the run, next to its peers on the same
+# cores in the same run: gymnasium's Pendulum-v1 and HalfCheetah-v5 in process, EnvPool's
+# HalfCheetah-v5 (256 envs, 2 threads); the vector env synchronous and pipelined.
+bench-python: build $(VENV_BENCH)/.installed
 	@mkdir -p $(OUT)
 	./target/release/excavator serve --listen tcp/127.0.0.1:7449 --server-id bench 2>$(OUT)/bench-server.log & pid=$$!; sleep 1; \
-	$(VENV)/bin/python -m excavator_gym.tools.bench --endpoint tcp/127.0.0.1:7449 --server-id bench; rc=$$?; kill $$pid; exit $$rc
+	$(VENV_BENCH)/bin/python -m excavator_gym.tools.bench --endpoint tcp/127.0.0.1:7449 --server-id bench; rc=$$?; kill $$pid; exit $$rc
 
 clean:
 	$(CARGO) clean
-	rm -rf $(OUT) $(VENV) $(VENV_GYM12) $(VENV_SB3) $(VENV_RLLIB)
+	rm -rf $(OUT) $(VENV) $(VENV_GYM12) $(VENV_SB3) $(VENV_RLLIB) $(VENV_BENCH)

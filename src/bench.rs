@@ -72,6 +72,8 @@ pub fn episode(json: bool, seconds: f64, scenario: Option<&str>) -> Result<(), S
     let dt = ep.plant().control_period();
     let steps = (seconds / dt).round().max(1.0) as u64;
     let mut episodes = 1u64;
+    // Substeps over every episode (a reset builds a new plant, whose count starts at 0).
+    let mut substeps = 0u64;
     let start = Instant::now();
     let mut k_ep = 0u64;
     for _ in 0..steps {
@@ -85,6 +87,7 @@ pub fn episode(json: bool, seconds: f64, scenario: Option<&str>) -> Result<(), S
         let r = ep.step(&u).map_err(|e| e.to_string())?;
         k_ep += 1;
         if r.terminated || r.truncated {
+            substeps += ep.plant().substeps_taken();
             ep.reset(episodes, None).map_err(|e| e.to_string())?;
             episodes += 1;
             k_ep = 0;
@@ -92,13 +95,15 @@ pub fn episode(json: bool, seconds: f64, scenario: Option<&str>) -> Result<(), S
     }
     let secs = start.elapsed().as_secs_f64();
     let sps = steps as f64 / secs;
+    let mean = (substeps + ep.plant().substeps_taken()) as f64 / steps as f64;
     if json {
-        println!("{{\"bench\":\"episode\",\"steps\":{steps},\"episodes\":{episodes},\"seconds\":{secs},\"steps_per_second\":{sps},\"real_time_factor\":{}}}", sps * dt);
+        println!("{{\"bench\":\"episode\",\"steps\":{steps},\"episodes\":{episodes},\"seconds\":{secs},\"steps_per_second\":{sps},\"real_time_factor\":{},\"mean_substeps\":{mean}}}", sps * dt);
     } else {
         println!("episode benchmark (one thread: plant + reference + observation + reward)");
         println!("  episode steps        {steps} in {episodes} episodes");
         println!("  wall time            {secs:.3} s");
         println!("  episode steps / s    {sps:.0}");
+        println!("  substeps per step    {mean:.2} on average");
         println!("  real-time factor     {:.0}x", sps * dt);
     }
     Ok(())
