@@ -7,7 +7,7 @@ use excavator_baselines::transfer::{log_grid, magnitude, Loop};
 use excavator_baselines::{BaselineConfig, CONTROLLERS};
 use excavator_env::csvfmt::write_row;
 use excavator_env::randomize::FittedRanges;
-use excavator_env::task::{welch_psd, Scenario};
+use excavator_env::task::{welch_psd, Contact, Scenario};
 use excavator_env::PlantParams;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -46,7 +46,8 @@ pub struct Args {
     #[arg(long)]
     json: bool,
     /// Plant parameter file (JSON or TOML, e.g. one `excavator identify` fitted) for every
-    /// run, in place of each scenario's `plant`.
+    /// run, in place of each scenario's `plant`; its `[soil]`, where it has one, is the
+    /// soil of the scraping scenarios (a scenario's soil is its contact's).
     #[arg(long)]
     params: Option<PathBuf>,
     /// With --seeds: draw each seed's plant from an identification report instead of the
@@ -133,7 +134,15 @@ fn plan(args: &Args) -> Result<Vec<(String, Scenario, u64)>, String> {
     let mut out = Vec::new();
     for (c, mut s) in base {
         if let Some(p) = &plant {
-            s.plant = p.clone();
+            // A scenario's soil is its contact's (a scenario refuses `plant.soil`): the
+            // file's soil, where it has one, is the scraping scenarios'.
+            let mut p = p.clone();
+            if let (Some(file_soil), Contact::Scraping { soil, .. }) =
+                (p.soil.take(), &mut s.contact)
+            {
+                *soil = file_soil;
+            }
+            s.plant = p;
         }
         if args.seeds == 0 {
             out.push((c, s, 0));

@@ -4,6 +4,7 @@ use excavator_env::PlantParams;
 use excavator_identify::fit::Event;
 use excavator_identify::free::Free;
 use excavator_identify::log::{Limits, Log};
+use excavator_identify::stops::EndStops;
 use excavator_identify::{identify, Options, Outcome};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -49,6 +50,15 @@ pub struct Args {
     /// Residuals per second of log.
     #[arg(long, default_value_t = 20.0)]
     residual_rate_hz: f64,
+    /// What the fit does where a joint is at an end stop: `leave-out` (the contacts are in
+    /// no segment; the log restarts after each) or `fit` (through them, with the plant's
+    /// end-stop model); the report lists the contacts either way.
+    #[arg(long, default_value = "leave-out", value_parser = ["leave-out", "fit"])]
+    end_stops: String,
+    /// A joint within this of an end of its range (the base parameters') is at its stop,
+    /// deg.
+    #[arg(long, default_value_t = 0.5)]
+    stop_margin_deg: f64,
     /// No progress display.
     #[arg(long)]
     quiet: bool,
@@ -100,6 +110,11 @@ pub fn run(args: &Args) -> Result<(), String> {
     o.patience = args.patience.max(1);
     o.max_rel_std = positive("max-rel-std", args.max_rel_std)?;
     o.weights.residual_rate_hz = positive("residual-rate-hz", args.residual_rate_hz)?;
+    o.segments.end_stops = match args.end_stops.as_str() {
+        "fit" => EndStops::Fit,
+        _ => EndStops::LeaveOut,
+    };
+    o.segments.stop_margin_deg = positive("stop-margin-deg", args.stop_margin_deg)?;
     if let Some(v) = args.sigma_angle_deg {
         o.weights.sigma_angle_rad = positive("sigma-angle-deg", v)?.to_radians();
     }

@@ -1,6 +1,6 @@
 //! `excavator excite`, `simulate --log-out`, `identify` and the use of its result
 //! (`eval --params`, `eval --randomize-from`, a scenario's `plant`), end to end through
-//! the binary; bad logs write nothing.
+//! the binary; a log into the end stops is fitted without them; bad logs write nothing.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -53,23 +53,34 @@ fn synthetic_log(d: &Path) -> PathBuf {
         "--seed",
         "3",
     ]));
-    // The hidden plant: the valves section written whole (the array of valves is one
-    // value), the arm's meter-in area 1.38e-4 m^2 instead of 1.15e-4.
+    let hidden = hidden_plant(d, "");
+    simulate_log(d, &exc, &hidden, "40")
+}
+
+/// The hidden plant, written to `d`: the valves section written whole (the array of
+/// valves is one value), the arm's meter-in area 1.38e-4 m^2 instead of 1.15e-4, 0.5 bar
+/// pressure noise, and `extra` sections (`"pilot": {...}, `).
+fn hidden_plant(d: &Path, extra: &str) -> PathBuf {
     let hidden = d.join("hidden.json");
-    std::fs::write(&hidden, r#"{"hydraulics": {"valves": [
-        {"overlap": 0.3, "meter_in_area_m2": 1.15e-4, "meter_out_area_m2": 1.495e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 3e-4, "extend_meter_out_fraction": 1.0, "leakage_m3pspa": 1.5e-14},
-        {"overlap": 0.3, "meter_in_area_m2": 1.38e-4, "meter_out_area_m2": 1.495e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 3e-4, "extend_meter_out_fraction": 0.3, "leakage_m3pspa": 1.5e-14},
-        {"overlap": 0.3, "meter_in_area_m2": 0.95e-4, "meter_out_area_m2": 1.2350000000000002e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 5e-5, "extend_meter_out_fraction": 1.0, "leakage_m3pspa": 1.5e-14}]},
-        "sensors": {"pressure_noise_pa": 50000.0}}"#).unwrap();
+    std::fs::write(&hidden, format!(r#"{{"hydraulics": {{"valves": [
+        {{"overlap": 0.3, "meter_in_area_m2": 1.15e-4, "meter_out_area_m2": 1.495e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 3e-4, "extend_meter_out_fraction": 1.0, "leakage_m3pspa": 1.5e-14}},
+        {{"overlap": 0.3, "meter_in_area_m2": 1.38e-4, "meter_out_area_m2": 1.495e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 3e-4, "extend_meter_out_fraction": 0.3, "leakage_m3pspa": 1.5e-14}},
+        {{"overlap": 0.3, "meter_in_area_m2": 0.95e-4, "meter_out_area_m2": 1.2350000000000002e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 5e-5, "extend_meter_out_fraction": 1.0, "leakage_m3pspa": 1.5e-14}}]}},
+        {extra}"sensors": {{"pressure_noise_pa": 50000.0}}}}"#)).unwrap();
+    hidden
+}
+
+/// `simulate --log-out` of the commands `exc` on `params` for `duration` s; the log.
+fn simulate_log(d: &Path, exc: &Path, params: &Path, duration: &str) -> PathBuf {
     let log = d.join("log.csv");
     ok(&run(&[
         "simulate",
         "--commands",
-        s(&exc),
+        s(exc),
         "--params",
-        s(&hidden),
+        s(params),
         "--duration",
-        "40",
+        duration,
         "--out",
         s(&d.join("sim.csv")),
         "--log-out",
@@ -176,6 +187,132 @@ fn identify_recovers_the_meter_in_area_and_its_file_serves_eval_and_a_scenario()
         scenario.plant,
         excavator_env::PlantParams::from_file(&json_out).unwrap()
     );
+}
+
+/// Issue 31, item 7: a log that runs into the end stops (the recipe with no margin, 60 s,
+/// on a plant whose arm is 20 % faster than the base the recipe was kept in range on:
+/// the arm and the bucket past their upper stops by more than the old 1 deg tolerance) is
+/// read, its contacts are left out up to the next rest point and listed in the report,
+/// and the two perturbed parameters come back within 5 %. `--end-stops fit` lists them as
+/// fitted.
+#[test]
+fn identify_reads_a_log_into_the_end_stops_leaves_them_out_and_recovers_the_plant() {
+    let d = dir();
+    let exc = d.join("exc.csv");
+    ok(&run(&[
+        "excite",
+        "--out",
+        s(&exc),
+        "--duration",
+        "60",
+        "--margin",
+        "0",
+        "--amplitude",
+        "1",
+        "--seed",
+        "0",
+    ]));
+    // The arm's meter-in area x1.2 and the EPPR time constant x1.25.
+    let hidden = hidden_plant(&d, r#""pilot": {"eppr_time_constant_s": 0.05625}, "#);
+    let log = simulate_log(&d, &exc, &hidden, "60");
+    // The log is past the stops, by more than the reader's tolerance of before.
+    let base = excavator_env::PlantParams::default();
+    let range = excavator_identify::log::Limits::of(&base)
+        .unwrap()
+        .joint_range_rad;
+    let text = std::fs::read_to_string(&log).unwrap();
+    let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |c: &str| head.iter().position(|h| *h == c).unwrap();
+    let max = |c: &str| {
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(col(c)).unwrap().parse::<f64>().unwrap())
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    for (j, c) in [(1, "q_arm_deg"), (2, "q_bucket_deg")] {
+        let past = max(c) - range[j][1].to_degrees();
+        assert!(past > 1.0, "{c}: {past} deg past its stop");
+    }
+    let out = d.join("fitted.toml");
+    let md = ok(&run(&[
+        "identify",
+        "--log",
+        s(&log),
+        "--free",
+        "hydraulics.valves.arm.meter_in_area_m2",
+        "pilot.eppr_time_constant_s",
+        "--out",
+        s(&out),
+        "--quiet",
+    ]));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("fitted.report.json")).unwrap())
+            .unwrap();
+    for (p, want) in report["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip([1.38e-4, 0.05625])
+    {
+        let v = p["value"].as_f64().unwrap();
+        assert!(
+            (v / want - 1.0).abs() < 0.05 && p["identifiable"] == true,
+            "{}: fitted {v}, true {want}\n{md}",
+            p["path"]
+        );
+    }
+    // The report says which contacts and what became of them: each joint at its stop,
+    // the span of the log left out around it (in no segment).
+    let stops = report["stops"].as_array().unwrap();
+    let says = |what: &str| {
+        stops
+            .iter()
+            .any(|c| c["joints"].as_str().unwrap().contains(what))
+    };
+    assert!(
+        says("arm at its upper stop") && says("bucket at its upper stop"),
+        "{md}"
+    );
+    for c in stops {
+        let t = c["t_s"].as_array().unwrap();
+        let left = c["left_out_s"].as_array().unwrap();
+        assert!(
+            left[0].as_f64() <= t[0].as_f64() && left[1].as_f64() >= t[1].as_f64(),
+            "{c}"
+        );
+        assert!(c["why"].as_str().unwrap().starts_with("left out"), "{c}");
+    }
+    assert!(
+        md.contains("End stops: ") && md.contains("left out of the segments"),
+        "{md}"
+    );
+    // Fitted through them instead (`--patience 1`: the listing, not the fit, is checked).
+    let md = ok(&run(&[
+        "identify",
+        "--log",
+        s(&log),
+        "--free",
+        "hydraulics.valves.arm.meter_in_area_m2",
+        "--out",
+        s(&d.join("through.toml")),
+        "--quiet",
+        "--patience",
+        "1",
+        "--end-stops",
+        "fit",
+    ]));
+    assert!(
+        md.contains("fitted through with the plant's end-stop model"),
+        "{md}"
+    );
+    let through: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("through.report.json")).unwrap())
+            .unwrap();
+    let listed = through["stops"].as_array().unwrap();
+    assert_eq!(listed.len(), stops.len());
+    assert!(listed
+        .iter()
+        .all(|c| c["left_out_s"].is_null() && c["why"].as_str().unwrap().contains("fitted")));
 }
 
 #[test]

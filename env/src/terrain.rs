@@ -12,7 +12,7 @@
 //! it) and updated after each step from the tip's path, deterministically.
 
 use crate::error::ParamError;
-use crate::params::check::{check, require, Range};
+use crate::params::check::{check, declare, End, Range};
 use crate::params::{SoilParams, MAX_PROFILE_POINTS, TERRAIN_HEIGHT, TERRAIN_HEIGHT_M};
 
 /// The starting profile's height above the surface line at `s` (m along it), m: the
@@ -31,26 +31,40 @@ pub fn profile_height(profile: &[[f64; 2]], s: f64) -> f64 {
 /// Checks a starting profile (a scraping contact's `profile_m`): at most
 /// [`MAX_PROFILE_POINTS`], each `s` within 50 m of the soil's point and not before the one
 /// ahead of it, each height in [`TERRAIN_HEIGHT`]. Fields are named `profile_m[i][0]`
-/// (along) and `profile_m[i][1]` (height); the scenario's validation prefixes them.
+/// (along) and `profile_m[i][1]` (height); the scenario's validation prefixes them. The
+/// element checks are declared first as the list's generic entries (`profile_m[i][0]`, any `i`),
+/// so that [`crate::params::check::declared`] lists them for a profile of any length,
+/// none included.
 pub fn validate_profile(profile: &[[f64; 2]]) -> Result<(), ParamError> {
     let n = profile.len();
-    require(
-        n <= MAX_PROFILE_POINTS,
-        "profile_m",
-        n as f64,
-        "must have at most 4096 points (params::MAX_PROFILE_POINTS)",
-    )?;
-    let along = Range::closed(-50.0, 50.0, "m", "admissible: within 50 m of the point");
+    const COUNT: Range = Range::up_to(
+        MAX_PROFILE_POINTS as f64,
+        "points",
+        "admissible: at most 4096 breakpoints (params::MAX_PROFILE_POINTS), bounding the profile's memory",
+    );
+    const ALONG: Range = Range::closed(-50.0, 50.0, "m", "admissible: within 50 m of the point");
+    /// Sorted: `s` not below the breakpoint before it (no bound for the first).
+    fn sorted(before: f64) -> Range {
+        Range::new(
+            if before.is_finite() {
+                End::Closed(before)
+            } else {
+                End::Unbounded
+            },
+            End::Unbounded,
+            "m",
+            "must not be below profile_m[i-1][0], the point before it: the breakpoints sorted along the surface",
+        )
+    }
+    check("profile_m", n as f64, COUNT)?;
+    declare("profile_m[i][0]", ALONG);
+    declare("profile_m[i][0]", sorted(f64::NEG_INFINITY));
+    declare("profile_m[i][1]", TERRAIN_HEIGHT);
     let mut before = f64::NEG_INFINITY;
     for (i, &[s, h]) in profile.iter().enumerate() {
         let field = format!("profile_m[{i}][0]");
-        check(&field, s, along)?;
-        require(
-            s >= before,
-            &field,
-            s,
-            "must not be below the point before it: the breakpoints sorted along the surface",
-        )?;
+        check(&field, s, ALONG)?;
+        check(&field, s, sorted(before))?;
         before = s;
         check(&format!("profile_m[{i}][1]"), h, TERRAIN_HEIGHT)?;
     }

@@ -5,6 +5,7 @@
 //!   written by `excavator simulate --log-out`;
 //! - [`segment`]: multiple shooting, the logs cut into segments that each restart from
 //!   the logged state;
+//! - [`stops`]: the end-stop contacts of a log, left out of the segments or fitted;
 //! - [`free`]: the free parameters (paths into the parameter file, with bounds);
 //! - [`fit`]: simulation-error least squares, Levenberg-Marquardt, the Jacobian in
 //!   parallel;
@@ -20,14 +21,15 @@ pub mod free;
 pub mod log;
 pub mod report;
 pub mod segment;
+pub mod stops;
 
 use excavator_env::{ParamError, PlantParams};
 use fit::{minimise, Event, Problem, Weights};
 use free::Free;
 use log::{Log, PRESSURE_COLUMNS};
 use rayon::prelude::*;
-use report::{Errors, ParamReport, Report};
-use segment::{segment_params, segments, simulate, Segment, SegmentOptions};
+use report::{Errors, ParamReport, Report, StopReport};
+use segment::{cut, segment_params, simulate, Segment, SegmentOptions};
 
 /// Why an identification cannot run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -72,10 +74,14 @@ pub struct Options {
 }
 
 impl Options {
-    /// Defaults, with the residual weights of `base`'s sensors.
+    /// Defaults, with the residual weights of `base`'s sensors and its joint ranges'
+    /// ends as the end stops.
     pub fn for_params(base: &PlantParams) -> Self {
         Self {
-            segments: SegmentOptions::default(),
+            segments: SegmentOptions {
+                joint_range_rad: log::Limits::of(base).ok().map(|l| l.joint_range_rad),
+                ..SegmentOptions::default()
+            },
             weights: Weights::from_sensors(base),
             holdout_every: 5,
             patience: 10,
@@ -224,6 +230,31 @@ fn plot_data(
     })
 }
 
+/// The report's entries of `stops` of `logs`.
+fn stop_reports(
+    logs: &[Log],
+    stops: &[segment::Stop],
+    validation: bool,
+    o: &SegmentOptions,
+) -> Vec<StopReport> {
+    let range = o.joint_range_rad.unwrap_or_default();
+    stops
+        .iter()
+        .map(|st| {
+            let c = &st.contact;
+            let s = &logs[c.log].samples;
+            StopReport {
+                log: logs[c.log].source.clone(),
+                validation,
+                t_s: [s[c.first].t, s[c.last].t],
+                joints: c.describe(&range),
+                left_out_s: st.left_out_s,
+                why: st.why.to_string(),
+            }
+        })
+        .collect()
+}
+
 /// Fits `free` to `logs` from `base` (multiple shooting, Levenberg-Marquardt), holding
 /// out every `holdout_every`-th segment, and predicts `validation` before and after.
 /// `observe` is called after each evaluation and Jacobian (from the calling thread).
@@ -244,7 +275,8 @@ pub fn identify(
             return Err(IdentifyError::Duplicate(f.path.clone()));
         }
     }
-    let all = segments(logs, &o.segments);
+    let fit_cut = cut(logs, &o.segments);
+    let all = fit_cut.segments;
     let (mut fit, mut held): (Vec<Segment>, Vec<Segment>) = (Vec::new(), Vec::new());
     for (i, s) in all.iter().enumerate() {
         if o.holdout_every > 1 && all.len() >= 2 && i % o.holdout_every == o.holdout_every - 1 {
@@ -321,7 +353,8 @@ pub fn identify(
         segment_s: f64::INFINITY,
         ..o.segments
     };
-    let vsegs = segments(validation, &free_run);
+    let validation_cut = cut(validation, &free_run);
+    let vsegs = validation_cut.segments;
     let validation_errors = if vsegs.is_empty() {
         None
     } else {
@@ -357,6 +390,16 @@ pub fn identify(
             [errors(logs, &held, base)?, errors(logs, &held, &fitted)?]
         },
         validation: validation_errors,
+        end_stops: (o.segments.end_stops, o.segments.stop_margin_deg),
+        stops: stop_reports(logs, &fit_cut.stops, false, &o.segments)
+            .into_iter()
+            .chain(stop_reports(
+                validation,
+                &validation_cut.stops,
+                true,
+                &o.segments,
+            ))
+            .collect(),
         wall_s: clock.elapsed().as_secs_f64(),
     };
     Ok(Outcome {

@@ -36,10 +36,15 @@ pub const PRESSURE_RANGE_PA: [f64; 2] = [-1.0e6, 1.0e8];
 /// Admissible payload, kg (the scenario's payload range, 0-5,000 kg).
 pub const PAYLOAD_RANGE_KG: [f64; 2] = [0.0, 5000.0];
 /// How far a logged angle may lie outside the joint range its stroke allows, deg: the
-/// end stops' penetration under load (0.3 deg seen with the bucket curled into its stop
-/// against gravel, `excavator simulate` with a `[soil]`) plus two counts of a 12-bit
-/// resolver (0.18 deg), rounded up (estimated).
-pub const ANGLE_TOLERANCE_DEG: f64 = 1.0;
+/// end stops' penetration when a joint runs into its stop (1.1 deg seen with the arm
+/// driven into its upper stop at full flow, `excavator simulate --log-out` of the
+/// excitation with no margin on a plant 20 % faster than the base; 0.3 deg with the
+/// bucket curled into its stop against gravel), with room for a stop up to four times
+/// softer than the model's and a machine whose stops lie a little off the base's
+/// geometry, plus two counts of a 12-bit resolver (0.18 deg) (estimated). Farther out, the
+/// log is of another machine or in other units. The rows at the stops are then left out
+/// of the fit, or fitted (`crate::stops`).
+pub const ANGLE_TOLERANCE_DEG: f64 = 5.0;
 
 /// Why a log cannot be read. Rows are the file's line numbers (the header is line 1 when
 /// no comment precedes it); columns are named by their header.

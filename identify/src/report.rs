@@ -56,6 +56,24 @@ pub struct FlatDirection {
     pub components: Vec<(String, f64)>,
 }
 
+/// An end-stop contact of a log and what the fit did with it ([`crate::stops`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StopReport {
+    /// The log.
+    pub log: String,
+    /// Whether the log is a validation log (else a log fitted).
+    pub validation: bool,
+    /// Time of the contact's first and last rows, s.
+    pub t_s: [f64; 2],
+    /// The joints at their stops, and how far past them the log went.
+    pub joints: String,
+    /// The span of the log around it that no segment covers, s (`null`: the segments
+    /// run through the contact, fitted with the plant's end-stop model).
+    pub left_out_s: Option<[f64; 2]>,
+    /// What was done with it, and why.
+    pub why: String,
+}
+
 /// The report of one identification.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -95,6 +113,11 @@ pub struct Report {
     pub held_out: [Errors; 2],
     /// Errors on the validation logs, before and after (where given).
     pub validation: Option<[Errors; 2]>,
+    /// What the fit does at the end stops (`leave-out` or `fit`), and the margin within
+    /// which a joint is at its stop, deg.
+    pub end_stops: (crate::stops::EndStops, f64),
+    /// The logs' end-stop contacts, fitted and validation logs', in order.
+    pub stops: Vec<StopReport>,
     /// Wall-clock time of the identification, s.
     pub wall_s: f64,
 }
@@ -287,6 +310,49 @@ impl Report {
         s.push_str(&errors_row("held out", &self.held_out));
         if let Some(v) = &self.validation {
             s.push_str(&errors_row("validation", v));
+        }
+        s.push_str(&self.stops_markdown());
+        s
+    }
+
+    /// The end-stop contacts' section of [`Report::to_markdown`].
+    fn stops_markdown(&self) -> String {
+        let (how, margin) = self.end_stops;
+        let within = format!("a joint within {margin} deg of an end of its range");
+        if self.stops.is_empty() {
+            return format!("\nEnd stops: none ({within}).\n");
+        }
+        let n = self.stops.len();
+        let left: f64 = self
+            .stops
+            .iter()
+            .filter_map(|c| c.left_out_s.map(|[a, b]| b - a))
+            .sum();
+        let mut s = match how {
+            crate::stops::EndStops::LeaveOut => format!(
+                "\nEnd stops: {n} contacts ({within}), left out of the segments: {left:.1} s of \
+                 log in no segment; each log restarts at the first rest point after a contact, \
+                 but a section that works soil runs whole (`--end-stops fit` fits through them \
+                 all with the plant's end-stop model).\n\n"
+            ),
+            crate::stops::EndStops::Fit => format!(
+                "\nEnd stops: {n} contacts ({within}), fitted through with the plant's end-stop \
+                 model (`actuators.end_stop_*`).\n\n"
+            ),
+        };
+        s.push_str("| log | t, s | at its stop | left out, s | why |\n|---|---|---|---|---|\n");
+        for c in &self.stops {
+            s.push_str(&format!(
+                "| {}{} | {:.2}-{:.2} | {} | {} | {} |\n",
+                c.log,
+                if c.validation { " (validation)" } else { "" },
+                c.t_s[0],
+                c.t_s[1],
+                c.joints,
+                c.left_out_s
+                    .map_or("-".to_string(), |[a, b]| format!("{a:.2}-{b:.2}")),
+                c.why
+            ));
         }
         s
     }

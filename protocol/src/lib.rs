@@ -383,7 +383,8 @@ pub struct Spec {
     pub max_in_flight_per_client: u64,
     /// The declared range of every numeric scenario and parameter field, in the order the
     /// server checks them: the same declaration that admission checks (a value outside is
-    /// an [`ErrorKind::InvalidScenario`] naming the field and its range).
+    /// an [`ErrorKind::InvalidScenario`] naming the field and its range), the admission's
+    /// own bounds and the couplings of two fields (`coupled` entries) included.
     pub ranges: Vec<FieldRange>,
     /// The layout of the optional surface observation (`surface_ahead` of a step or reset
     /// reply, present when the scenario's `observation.surface_ahead` is on): the ground's
@@ -420,8 +421,9 @@ impl RangeEnd {
 pub struct FieldRange {
     /// The field, named from the scenario's root as the server's messages name it
     /// (`plant.mechanics.gravity_mps2`, `plant.hydraulics.valves.boom.overlap`,
-    /// `line.start_m[0]`); a condition on several fields names them (the reward weights'
-    /// sum).
+    /// `line.start_m[0]`; a literal `[i]` for every element of a list of any length,
+    /// `contact.profile_m[i][1]`); a condition on several fields names them (the reward
+    /// weights' sum, the episode's length).
     pub field: String,
     /// Lower end.
     pub low: RangeEnd,

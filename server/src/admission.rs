@@ -14,6 +14,40 @@ use excavator_protocol::{ErrorKind, ErrorReply};
 /// substeps) that the other bounds would have to catch.
 pub const CONTROL_PERIOD_S: f64 = 0.01;
 
+/// Why a served scenario's `plant.integrator.control_period_s` is [`CONTROL_PERIOD_S`]:
+/// the source of its range in the spec (`crate::ranges`) and the end of its refusal.
+pub(crate) fn control_period_why() -> String {
+    format!("served sessions run at the fixed {CONTROL_PERIOD_S} s control period (the spec's dt)")
+}
+
+/// The episode-length bound's source, in the spec and its refusal.
+pub(crate) const EPISODE_WHY: &str =
+    "must be at most admission.max_episode_s: a served episode's length bounds its steps and its memory";
+
+/// The substep bound's source, in the spec and its refusal.
+pub(crate) const SUBSTEPS_WHY: &str =
+    "admission.max_substeps: the most plant substeps a served control period may take";
+
+/// The angle noise's bound against the joint ranges, in the spec and its refusal.
+pub(crate) const NOISE_WHY: &str =
+    "at most 5 % of the narrowest joint range / 3: three standard deviations of the resolver noise within 5 % of the narrowest joint range, so that a noisy angle stays inside its stroke range";
+
+/// The largest `angle_noise_rad` of a plant whose narrowest joint range is `narrowest`
+/// rad ([`NOISE_WHY`]), rad.
+pub(crate) fn noise_bound(narrowest: f64) -> f64 {
+    0.05 * narrowest / 3.0
+}
+
+/// The narrowest joint range of `plant`, rad.
+pub(crate) fn narrowest_joint_range(plant: &excavator_env::Plant) -> f64 {
+    (0..3)
+        .map(|i| {
+            let [lo, hi] = plant.linkage().joint_range(i);
+            hi - lo
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// Bounds on what one scenario may cost, checked when a session is created or reset,
 /// before the episode is built.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,14 +113,20 @@ impl AdmissionLimits {
         }
         let dt = sc.plant.integrator.control_period_s;
         if dt != CONTROL_PERIOD_S {
-            return Err(error_reply(ErrorKind::InvalidScenario, format!("plant.integrator.control_period_s = {dt} s: served sessions run at the fixed {CONTROL_PERIOD_S} s control period")));
+            return Err(error_reply(
+                ErrorKind::InvalidScenario,
+                format!(
+                    "plant.integrator.control_period_s = {dt} s: {}",
+                    control_period_why()
+                ),
+            ));
         }
         let len = sc.line.duration_s + sc.settle_s;
         if !(len.is_finite() && len <= self.max_episode_s) {
             return Err(error_reply(
                 ErrorKind::LimitExceeded,
                 format!(
-                    "episode of {len} s (line.duration_s {} + settle_s {}) exceeds the {} s limit",
+                    "episode of {len} s (line.duration_s {} + settle_s {}) exceeds the {} s limit ({EPISODE_WHY})",
                     sc.line.duration_s, sc.settle_s, self.max_episode_s
                 ),
             ));
@@ -95,7 +135,7 @@ impl AdmissionLimits {
             return Err(error_reply(
                 ErrorKind::LimitExceeded,
                 format!(
-                    "plant.integrator.substeps = {} exceeds the limit of {}",
+                    "plant.integrator.substeps = {} exceeds the limit of {} ({SUBSTEPS_WHY})",
                     sc.plant.integrator.substeps, self.max_substeps
                 ),
             ));
@@ -136,15 +176,12 @@ impl AdmissionLimits {
             return invalid(format!("the front's mass ({mass} kg) or its joint mass matrix at the start posture is not physical (finite, positive definite): check plant.mechanics"));
         }
         let sigma = plant.params().sensors.angle_noise_rad;
-        let narrowest = (0..3)
-            .map(|i| {
-                let [lo, hi] = plant.linkage().joint_range(i);
-                hi - lo
-            })
-            .fold(f64::INFINITY, f64::min);
-        let within = 3.0 * sigma <= 0.05 * narrowest;
+        let narrowest = narrowest_joint_range(plant);
+        let bound = noise_bound(narrowest);
+        // Not `sigma > bound`: a NaN is refused too.
+        let within = sigma <= bound;
         if !within {
-            return invalid(format!("angle_noise_rad = {sigma} rad: three standard deviations must stay within 5 % of the narrowest joint range ({narrowest:.4} rad), so that a noisy angle stays inside its stroke range"));
+            return invalid(format!("angle_noise_rad = {sigma} rad: must be at most {bound} rad for this plant's narrowest joint range of {narrowest:.4} rad ({NOISE_WHY})"));
         }
         let n = plant.substep_ceiling();
         if n > self.max_substeps {

@@ -1,8 +1,16 @@
-//! The declared ranges the `Spec` publishes: every `(field, range)` that admission's
-//! validation ([`Episode::validate_scenario`]) checks, recorded while it validates the
-//! gravel preset ([`excavator_env::params::check::declared`]), named from the scenario's
-//! root as the error messages name them.
+//! The declared ranges the `Spec` publishes: every `(field, range)` that admission checks,
+//! in its order ([`served_ranges`]): the admission's own bounds first (the fixed control
+//! period, the episode's length, the substeps: [`crate::AdmissionLimits`]), then every
+//! range that validation ([`Episode::validate_scenario`]) checks, recorded while it
+//! validates the gravel preset ([`excavator_env::params::check::declared`]), named from
+//! the scenario's root as the error messages name them, then the bound of the built
+//! plant's resolver noise against its joint ranges. A coupled range's ends are those of
+//! the gravel preset's fields (the default plant's).
 
+use crate::admission::{
+    control_period_why, narrowest_joint_range, noise_bound, AdmissionLimits, CONTROL_PERIOD_S,
+    EPISODE_WHY, NOISE_WHY, SUBSTEPS_WHY,
+};
 use excavator_env::params::check::{declared, End, Range};
 use excavator_env::task::{Contact, Episode, Scenario};
 use excavator_protocol::{FieldRange, RangeEnd};
@@ -11,6 +19,9 @@ use std::sync::OnceLock;
 /// The scenario the ranges are declared on: the gravel preset, the default scenario with
 /// a scraping contact, so that the soil's fields are checked too.
 pub const RANGES_SCENARIO: &str = "gravel-0";
+
+/// The name of the condition on the episode's length (the two fields' sum).
+pub const EPISODE_LENGTH: &str = "episode length (line.duration_s + settle_s)";
 
 fn end(e: End) -> RangeEnd {
     match e {
@@ -61,34 +72,92 @@ fn compute() -> Vec<FieldRange> {
         ..sc.clone()
     };
     let plant_end = declared(|| Episode::validate_scenario(&free)).len();
-    all.iter()
-        .enumerate()
-        .map(|(i, (name, r))| {
-            let prefix = if i < own {
-                ""
-            } else if i < plant_end {
-                "plant."
-            } else {
-                "contact."
-            };
-            field_range(format!("{prefix}{}", path_of(name)), r)
-        })
-        .collect()
+    let mut out: Vec<FieldRange> = Vec::new();
+    for (i, (name, r)) in all.iter().enumerate() {
+        let prefix = if i < own {
+            ""
+        } else if i < plant_end {
+            "plant."
+        } else {
+            "contact."
+        };
+        let f = field_range(format!("{prefix}{}", path_of(name)), r);
+        // A field checked twice alike is declared once (`plant.sensors.angle_noise_rad`:
+        // the plant's own value, then the scenario's that replaces it).
+        if !out.contains(&f) {
+            out.push(f);
+        }
+    }
+    out
 }
 
-/// The declared ranges (computed once).
+/// The ranges validation checks ([`Episode::validate_scenario`] on the gravel preset),
+/// named from the scenario's root, each once, in its order (computed once).
 pub fn declared_ranges() -> &'static [FieldRange] {
     static RANGES: OnceLock<Vec<FieldRange>> = OnceLock::new();
     RANGES.get_or_init(compute)
 }
 
-/// WIRE.md's "Scenario and parameter ranges" table, generated from
-/// [`declared_ranges`]: one row per field, the three links' entries (`<link>`) and the
-/// elements of an array (`[i]`) folded where their ranges agree; conditions on several
-/// fields (the reward weights' sum) are left to the text.
+/// The narrowest joint range of the gravel preset's plant, rad (computed once).
+fn preset_narrowest_joint_range() -> f64 {
+    static NARROWEST: OnceLock<f64> = OnceLock::new();
+    *NARROWEST.get_or_init(|| {
+        let sc = Scenario::preset(RANGES_SCENARIO).expect("a preset");
+        let plant = excavator_env::Plant::new(sc.plant).expect("the preset's plant");
+        narrowest_joint_range(&plant)
+    })
+}
+
+/// Every range a server with admission bounds `a` checks, in its order (the `Spec`'s
+/// `ranges`): the admission's own bounds (checked before validation), the
+/// [`declared_ranges`] of validation, and the built plant's resolver-noise bound.
+pub fn served_ranges(a: &AdmissionLimits) -> Vec<FieldRange> {
+    let mut out = vec![
+        FieldRange {
+            field: "plant.integrator.control_period_s".into(),
+            low: RangeEnd::Closed(CONTROL_PERIOD_S),
+            high: RangeEnd::Closed(CONTROL_PERIOD_S),
+            unit: "s".into(),
+            source: control_period_why(),
+            coupled: false,
+        },
+        FieldRange {
+            field: EPISODE_LENGTH.into(),
+            low: RangeEnd::Unbounded,
+            high: RangeEnd::Closed(a.max_episode_s),
+            unit: "s".into(),
+            source: EPISODE_WHY.into(),
+            coupled: true,
+        },
+        FieldRange {
+            field: "plant.integrator.substeps".into(),
+            low: RangeEnd::Closed(0.0),
+            high: RangeEnd::Closed(a.max_substeps as f64),
+            unit: "1".into(),
+            source: SUBSTEPS_WHY.into(),
+            coupled: false,
+        },
+    ];
+    out.extend_from_slice(declared_ranges());
+    out.push(FieldRange {
+        field: "angle_noise_rad".into(),
+        low: RangeEnd::Unbounded,
+        high: RangeEnd::Closed(noise_bound(preset_narrowest_joint_range())),
+        unit: "rad".into(),
+        source: NOISE_WHY.into(),
+        coupled: true,
+    });
+    out
+}
+
+/// WIRE.md's "Scenario and parameter ranges" table, generated from the
+/// [`served_ranges`] of the default admission bounds: one row per field, the three links'
+/// entries (`<link>`) and the elements of an array (`[i]`) folded where their ranges
+/// agree; conditions on several fields (the reward weights' sum, the episode's length)
+/// are left to the text.
 pub fn ranges_table() -> String {
     let mut rows: Vec<String> = Vec::new();
-    for r in declared_ranges() {
+    for r in &served_ranges(&AdmissionLimits::default()) {
         if r.field.contains(' ') {
             continue;
         }
@@ -96,8 +165,11 @@ pub fn ranges_table() -> String {
         for link in ["boom", "arm", "bucket"] {
             field = field.replace(&format!(".{link}."), ".<link>.");
         }
-        for i in 0..3 {
-            field = field.replace(&format!("[{i}]"), "[i]");
+        // A list's generic entry (`contact.profile_m[i][0]`) is written as it is.
+        if !field.contains("[i]") {
+            for i in 0..3 {
+                field = field.replace(&format!("[{i}]"), "[i]");
+            }
         }
         let range = if r.coupled {
             "see source".to_string()

@@ -435,11 +435,11 @@ fn a_non_finite_action_is_non_finite_before_out_of_range_over_the_whole_action()
     }
 }
 
-/// A declared field's JSON path in a scenario document, from its name in the
-/// declaration (`mechanics.boom.com_m[0]` is `plant.mechanics.boom.com_m[0]`,
-/// `soil.*` is `contact.soil.*`, the valves' link names are indices); `None` for a check
-/// that is no leaf of its own (the reward weights' sum).
-fn leaf_of(name: &str, doc: &Value) -> Option<Vec<Key>> {
+/// A declared field's name from the scenario's root, from its name in the declaration
+/// (`mechanics.boom.com_m[0]` is `plant.mechanics.boom.com_m[0]`, `soil.*` and the
+/// starting profile's `profile_m*` are the contact's, a note after the path is dropped);
+/// a condition on several fields keeps its name.
+fn full_name(name: &str) -> String {
     const TOP: [&str; 9] = [
         "payload_kg",
         "angle_noise_rad",
@@ -451,16 +451,27 @@ fn leaf_of(name: &str, doc: &Value) -> Option<Vec<Key>> {
         "line",
         "randomization",
     ];
+    if name.starts_with("reward weights") {
+        return name.to_string();
+    }
     let name = name.split(" (").next().unwrap_or(name);
     let first = name.split(['.', '[']).next().unwrap_or("");
     // A name from the root (the spec's) is taken as it is.
-    let full = if TOP.contains(&first) || first == "contact" || first == "plant" {
+    if TOP.contains(&first) || first == "contact" || first == "plant" {
         name.to_string()
-    } else if first == "soil" {
+    } else if first == "soil" || first == "profile_m" {
         format!("contact.{name}")
     } else {
         format!("plant.{name}")
-    };
+    }
+}
+
+/// A declared field's JSON path in a scenario document, from its name in the
+/// declaration (`mechanics.boom.com_m[0]` is `plant.mechanics.boom.com_m[0]`,
+/// `soil.*` is `contact.soil.*`, the valves' link names are indices); `None` for a check
+/// that is no leaf of its own (the reward weights' sum).
+fn leaf_of(name: &str, doc: &Value) -> Option<Vec<Key>> {
+    let full = full_name(name);
     let mut path = Vec::new();
     for part in full.split('.') {
         let (key, index) = match part.split_once('[') {
@@ -689,17 +700,43 @@ fn spec_ranges() -> Vec<FieldRange> {
 
 /// The `Spec`'s ranges are the declaration validation checks, entry by entry: for the
 /// gravel preset (the default scenario with the soil), every `(field, range)` that
-/// `Episode::validate_scenario` checks, in its order, named from the scenario's root
-/// (found in the scenario's JSON by this file's own `leaf_of`), with its ends, unit and
-/// source. A range that validation changes, adds or drops changes the `Spec`.
+/// `Episode::validate_scenario` checks, in its order (a field checked twice alike once),
+/// named from the scenario's root (found in the scenario's JSON by this file's own
+/// `leaf_of`), with its ends, unit and source; before them the admission's own bounds,
+/// after them the built plant's noise bound. A range that validation changes, adds or
+/// drops changes the `Spec`.
 #[test]
 fn the_spec_publishes_the_ranges_validation_checks() {
     use excavator_env::params::check::{declared, End};
     use excavator_env::task::Episode;
     let sc = Scenario::preset("gravel-0").unwrap();
     let doc = serde_json::to_value(&sc).unwrap();
-    let want = declared(|| Episode::validate_scenario(&sc));
-    let got = spec_ranges();
+    let mut want: Vec<(String, excavator_env::params::check::Range)> = Vec::new();
+    for (name, r) in declared(|| Episode::validate_scenario(&sc)) {
+        let same = |(n, q): &(String, excavator_env::params::check::Range)| {
+            full_name(n) == full_name(&name) && *q == r
+        };
+        if !want.iter().any(same) {
+            want.push((name, r));
+        }
+    }
+    let all = spec_ranges();
+    // The admission's own bounds first (the control period, the episode's length, the
+    // substeps), the built plant's noise bound last.
+    let a = Limits::default().admission;
+    let fields: Vec<&str> = all.iter().map(|g| g.field.as_str()).collect();
+    assert_eq!(
+        fields[..3],
+        [
+            "plant.integrator.control_period_s",
+            excavator_server::ranges::EPISODE_LENGTH,
+            "plant.integrator.substeps"
+        ]
+    );
+    assert_eq!(all[1].high, RangeEnd::Closed(a.max_episode_s));
+    assert_eq!(all[2].high, RangeEnd::Closed(a.max_substeps as f64));
+    assert_eq!(fields.last(), Some(&"angle_noise_rad"));
+    let got = &all[3..all.len() - 1];
     assert_eq!(got.len(), want.len());
     assert!(got.len() > 150, "{} ranges", got.len());
     let end = |e: End| match e {
@@ -714,8 +751,10 @@ fn the_spec_publishes_the_ranges_validation_checks() {
                 assert_eq!(g.field, field_name(&path), "{name}");
                 leaves_named += 1;
             }
-            // A condition on several fields keeps its name.
-            None => assert_eq!(g.field, *name),
+            // A condition on several fields keeps its name; an optional field the preset
+            // leaves out (`line.attack_deg`) and a list's generic entry
+            // (`contact.profile_m[i][0]`) are named from the root.
+            None => assert_eq!(g.field, full_name(name), "{name}"),
         }
         assert_eq!((g.low, g.high), (end(r.lo()), end(r.hi())), "{name}");
         assert_eq!(
@@ -732,23 +771,27 @@ fn the_spec_publishes_the_ranges_validation_checks() {
             }
         }
     }
-    // Every entry but the reward weights' sum is a numeric leaf of the scenario.
-    assert_eq!(leaves_named, got.len() - 1);
+    // Every entry is a numeric leaf of the scenario but the reward weights' sum, the
+    // optional line fields the preset leaves out (attack, start) and the starting
+    // profile's count and generic entries (the preset has none).
+    let others = got
+        .iter()
+        .filter(|g| g.field.contains(' ') || g.field.starts_with("contact.profile_m"))
+        .count()
+        + 3;
+    assert_eq!(others, 1 + 3 + 4);
+    assert_eq!(leaves_named, got.len() - others);
     // Each of them is checked as the spec says: a value just beyond the upper end of a
     // field whose range is its own is refused naming that field (by its range, or by an
     // admission bound that applies first: `settle_s` past the 30 s episode).
     let s = Sessions::new("ranges", Limits::default(), BaselineConfig::default());
     let mut tried = 0;
-    // The plant's sensor noises are replaced by the scenario's own before the check (WIRE.md).
-    let replaced = [
-        "plant.sensors.angle_noise_rad",
-        "plant.sensors.pressure_noise_pa",
-    ];
-    for g in got
-        .iter()
-        .filter(|g| !g.coupled && !g.field.contains(' ') && !replaced.contains(&g.field.as_str()))
-    {
+    for g in all.iter().filter(|g| !g.coupled && !g.field.contains(' ')) {
         let (RangeEnd::Closed(hi) | RangeEnd::Open(hi)) = g.high else {
+            continue;
+        };
+        // (server/tests/ranges.rs sets the optional fields and tries every end.)
+        let Some(path) = leaf_of(&g.field, &doc) else {
             continue;
         };
         let beyond = if matches!(g.high, RangeEnd::Open(_)) {
@@ -756,7 +799,6 @@ fn the_spec_publishes_the_ranges_validation_checks() {
         } else {
             hi + hi.abs() * 1e-6 + 1e-9
         };
-        let path = leaf_of(&g.field, &doc).unwrap();
         let scenario = override_doc(&path, &doc, beyond);
         let mut scenario = scenario;
         scenario["preset"] = serde_json::json!("gravel-0");

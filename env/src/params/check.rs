@@ -7,7 +7,7 @@
 use crate::error::ParamError;
 
 /// One end of a [`Range`].
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum End {
     /// No bound on this side (the value must still be finite).
     Unbounded,
@@ -19,7 +19,7 @@ pub enum End {
 
 /// The declared range of a field: the finite values between two ends, in `unit`, with
 /// `why` (its source, or "admissible: " and the reason a range no source gives).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Range {
     lo: End,
     hi: End,
@@ -163,14 +163,21 @@ pub fn declared<T>(validate: impl FnOnce() -> T) -> Vec<(String, Range)> {
     SEEN.with(|s| s.borrow_mut().take().unwrap_or_default())
 }
 
-/// `field` = `value` must lie in `range`: the error names the field, the value and the
-/// range (ends, unit, source).
-pub(crate) fn check(field: &str, value: f64, range: Range) -> Result<(), ParamError> {
+/// Declares `field`'s `range` without a value to check: for an optional field that is
+/// absent (`line.attack_deg` = `None`) or the generic entry of a list of any length
+/// (`profile_m[i][0]`), so that [`declared`] lists it where validation would check it.
+pub(crate) fn declare(field: &str, range: Range) {
     SEEN.with(|s| {
         if let Some(v) = s.borrow_mut().as_mut() {
             v.push((field.to_string(), range));
         }
     });
+}
+
+/// `field` = `value` must lie in `range`: the error names the field, the value and the
+/// range (ends, unit, source).
+pub(crate) fn check(field: &str, value: f64, range: Range) -> Result<(), ParamError> {
+    declare(field, range);
     if range.contains(value) {
         Ok(())
     } else {
@@ -178,25 +185,6 @@ pub(crate) fn check(field: &str, value: f64, range: Range) -> Result<(), ParamEr
             field: field.to_string(),
             value,
             reason: range.describe(),
-        })
-    }
-}
-
-/// `field` = `value` is refused with `reason` unless `ok`: for the one condition that is
-/// not a range of the field's own value (it couples two fields through a function).
-pub(crate) fn require(
-    ok: bool,
-    field: &str,
-    value: f64,
-    reason: &'static str,
-) -> Result<(), ParamError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ParamError::NonPhysical {
-            field: field.to_string(),
-            value,
-            reason: reason.to_string(),
         })
     }
 }

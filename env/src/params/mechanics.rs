@@ -1,6 +1,6 @@
 //! The rigid-body front: links, payload and gravity.
 
-use super::check::{check, require, End, Range};
+use super::check::{check, End, Range};
 use super::constants::{GRAVITY, LINK_NAMES};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
@@ -173,11 +173,17 @@ impl BaseParams {
             BASE_POSITION,
         )?;
         check(&f("rear_tumbler_x_m"), self.rear_tumbler_x_m, BASE_POSITION)?;
-        require(
-            self.front_tumbler_x_m - self.rear_tumbler_x_m >= 0.5,
+        // The coupling as a range whose end is the other field's value, so that it is
+        // declared (`check::declared`) with the front tumbler's position of the plant.
+        check(
             &f("rear_tumbler_x_m"),
             self.rear_tumbler_x_m,
-            "must lie at least 0.5 m behind front_tumbler_x_m (admissible: the class has 3.65 m between tumblers)",
+            Range::new(
+                End::Unbounded,
+                End::Closed(self.front_tumbler_x_m - 0.5),
+                "m",
+                "must lie at least 0.5 m behind front_tumbler_x_m (admissible: the class has 3.65 m between tumblers)",
+            ),
         )?;
         check(&f("track_ground_y_m"), self.track_ground_y_m, BASE_POSITION)?;
         check(

@@ -51,6 +51,7 @@ pub use linkage::LinkageParams;
 pub use mechanics::{BaseParams, LinkParams, MechanicsParams};
 pub use pilot::PilotParams;
 pub use sensors::SensorParams;
+pub(crate) use sensors::{ANGLE_NOISE, PRESSURE_NOISE};
 pub use soil::{SoilParams, MAX_PROFILE_POINTS, TERRAIN_HEIGHT, TERRAIN_HEIGHT_M};
 pub use switches::ModelSwitches;
 pub use valves::{HoldingValveParams, HoldingValves, ReliefParams, ValveParams};

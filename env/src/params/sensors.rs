@@ -27,6 +27,16 @@ impl Default for SensorParams {
     }
 }
 
+/// The range of `angle_noise_rad`, rad.
+pub(crate) const ANGLE_NOISE: Range = Range::up_to(
+    0.0175,
+    "rad",
+    "admissible: up to 1 deg, far above a 14-bit resolver's 0.38 mrad step; admission also bounds it against the joint ranges",
+);
+
+/// The range of `pressure_noise_pa`, Pa.
+pub(crate) const PRESSURE_NOISE: Range = Range::up_to(1e6, "Pa", "admissible: up to 10 bar");
+
 impl SensorParams {
     /// Checks the section; fields are named `sensors.*`.
     pub(crate) fn validate(&self) -> Result<(), ParamError> {
@@ -35,12 +45,11 @@ impl SensorParams {
             self.resolver_bits as f64,
             Range::closed(1.0, 24.0, "bits", "admissible: 1-24 bits; 14-bit resolvers"),
         )?;
-        check(
-            "sensors.angle_noise_rad", self.angle_noise_rad, Range::up_to(0.0175, "rad", "admissible: up to 1 deg, far above a 14-bit resolver's 0.38 mrad step; admission also bounds it against the joint ranges"))?;
+        check("sensors.angle_noise_rad", self.angle_noise_rad, ANGLE_NOISE)?;
         check(
             "sensors.pressure_noise_pa",
             self.pressure_noise_pa,
-            Range::up_to(1e6, "Pa", "admissible: up to 10 bar"),
+            PRESSURE_NOISE,
         )
     }
 }

@@ -1,6 +1,6 @@
 //! The soil surface: support, friction and the cutting law's soil properties.
 
-use super::check::{check, require, End, Range};
+use super::check::{check, End, Range};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
@@ -348,12 +348,23 @@ impl SoilParams {
                 "admissible: 0-69 deg; gravel 35-45 deg",
             ),
         )?;
-        // Both are finite here (checked above).
-        require(
-            self.friction_coefficient.atan() + self.friction_angle_rad <= 2.0,
+        // Both are finite here (checked above). atan(mu) + phi <= 2 rad as a range of mu
+        // whose end follows from phi (declared with the plant's phi): mu <= tan(2 - phi),
+        // no bound where 2 - phi reaches pi/2 (atan stays below it).
+        let rest = 2.0 - self.friction_angle_rad;
+        check(
             "soil.friction_coefficient",
             self.friction_coefficient,
-            "atan of it plus friction_angle_rad must be below 2 rad",
+            Range::new(
+                End::Unbounded,
+                if rest >= std::f64::consts::FRAC_PI_2 {
+                    End::Unbounded
+                } else {
+                    End::Closed(rest.tan())
+                },
+                "1",
+                "must be at most tan(2 rad - friction_angle_rad): atan of it plus friction_angle_rad at most 2 rad",
+            ),
         )?;
         check(
             "soil.surcharge_pa",

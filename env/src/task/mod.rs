@@ -3,10 +3,12 @@
 //! reward and termination, and metrics.
 //!
 //! The task owns the reference (`reference.rs`), the observation (`observation.rs`), the
-//! reward (`reward.rs`) and the termination (`termination.rs`); an episode (`episode.rs`)
+//! reward (`reward.rs`) and the termination (`termination.rs`); a scenario
+//! (`scenario.rs`) is read from its JSON document (`document.rs`); an episode (`episode.rs`)
 //! owns time and the RNG and steps the plant; `memo.rs` keeps the plants and references
 //! of recent episodes' parameters for the next reset.
 
+mod document;
 pub mod episode;
 mod memo;
 pub mod metrics;

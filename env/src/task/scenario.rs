@@ -1,18 +1,22 @@
 //! Scenarios: everything that defines an episode of the scraping task, as serde data.
 
+use super::document::{culprit, merge};
 use super::reference::LineSpec;
 pub use super::reward::{RewardKind, RewardWeights};
 use crate::error::ParamError;
-use crate::params::check::{check, End, Range};
-use crate::params::{PlantParams, SoilParams};
+use crate::params::check::{check, declare, End, Range};
+use crate::params::{PlantParams, SoilParams, ANGLE_NOISE, PRESSURE_NOISE};
 use crate::randomize::Randomization;
 use serde::{Deserialize, Serialize};
 
 /// Contact mode of an episode.
 // A scenario holds one contact: the soil's size (a few hundred bytes) is immaterial.
+//
+// Read through [`ContactDoc`]: serde's `deny_unknown_fields` does nothing on the unit
+// variant of an internally tagged enum (`{"mode": "free_space", "zz": 1}` would read).
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "mode", rename_all = "snake_case", from = "ContactDoc")]
 pub enum Contact {
     /// No soil: the tip moves in free space (the paper's free-space experiments).
     FreeSpace,
@@ -42,6 +46,51 @@ pub enum Contact {
         #[serde(default)]
         profile_m: Vec<[f64; 2]>,
     },
+}
+
+/// A contact as a scenario writes it ([`Contact`]'s reading): every variant refuses a key
+/// it does not have, the free space's included (a struct of no fields where [`Contact`]
+/// has a unit variant).
+#[allow(clippy::large_enum_variant)]
+#[derive(Deserialize)]
+#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
+enum ContactDoc {
+    /// [`Contact::FreeSpace`].
+    FreeSpace(NoFields),
+    /// [`Contact::Scraping`], its fields with their defaults.
+    Scraping {
+        /// [`Contact::Scraping`]'s `soil`.
+        #[serde(default)]
+        soil: SoilParams,
+        /// [`Contact::Scraping`]'s `depth_m`, m.
+        #[serde(default)]
+        depth_m: f64,
+        /// [`Contact::Scraping`]'s `profile_m`, m.
+        #[serde(default)]
+        profile_m: Vec<[f64; 2]>,
+    },
+}
+
+/// The fields of a variant that has none: any key is unknown.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NoFields {}
+
+impl From<ContactDoc> for Contact {
+    fn from(d: ContactDoc) -> Self {
+        match d {
+            ContactDoc::FreeSpace(NoFields {}) => Contact::FreeSpace,
+            ContactDoc::Scraping {
+                soil,
+                depth_m,
+                profile_m,
+            } => Contact::Scraping {
+                soil,
+                depth_m,
+                profile_m,
+            },
+        }
+    }
 }
 
 /// Optional parts of the observation (issue 18), appended after the default
@@ -151,6 +200,15 @@ pub enum ScenarioError {
         /// Value.
         value: f64,
         /// Its range: ends, unit and source.
+        reason: String,
+    },
+    /// A field the scenario may not set, and where its value belongs (`plant.soil`: the
+    /// soil is the contact's).
+    #[error("invalid scenario field `{field}`: {reason}")]
+    Misplaced {
+        /// Field name (dotted path from the scenario's root).
+        field: String,
+        /// Why, and where the value belongs.
         reason: String,
     },
     /// A scenario document that does not match the schema (the parser's message names
@@ -331,7 +389,16 @@ impl Scenario {
             // A scenario object as the base: fields layered over a scenario (what the
             // Python client sends for `reset(options=...)` over a scenario of its own).
             // Its depth is bounded by the parser's recursion limit (serde_json: 128).
-            Some(inner @ serde_json::Value::Object(_)) => Self::from_document(inner)?,
+            // Its errors are named from the outer document (`preset.line.zz`).
+            Some(inner @ serde_json::Value::Object(_)) => {
+                Self::from_document(inner).map_err(|e| match e {
+                    ScenarioError::Json(m) => ScenarioError::Json(match m.strip_prefix("at `") {
+                        Some(rest) => format!("at `preset.{rest}"),
+                        None => format!("in `preset`: {m}"),
+                    }),
+                    other => other,
+                })?
+            }
             Some(other) => {
                 return Err(ScenarioError::Json(format!(
                     "`preset` must be a preset name or a scenario object, got {other}"
@@ -341,16 +408,32 @@ impl Scenario {
         let base_doc = serde_json::to_value(&base).map_err(json)?;
         let mut merged = base_doc.clone();
         merge(&mut merged, doc.clone());
-        Scenario::deserialize(&merged).map_err(|e| match culprit(&base_doc, &doc) {
-            Some(path) => ScenarioError::Json(format!("at `{path}`: {e}")),
-            None => json(e),
+        Scenario::deserialize(&merged).map_err(|e| {
+            let reads =
+                |d: &serde_json::Value| Scenario::deserialize(d).err().map(|e| e.to_string());
+            match culprit(&base_doc, &doc, &e.to_string(), reads) {
+                Some(path) => ScenarioError::Json(format!("at `{path}`: {e}")),
+                None => json(e),
+            }
         })
     }
 
     /// Checks the fields that are the scenario's own and its line against their declared
-    /// ranges ([`SCENARIO_RANGES`]; the plant is checked when the episode is built); the
-    /// error names the field and its range.
+    /// ranges ([`SCENARIO_RANGES`]; the plant is checked when the episode is built), and
+    /// the plant's fields that the scenario replaces: `plant.soil` must be absent (the soil
+    /// is the contact's), `plant.sensors`' noises within their ranges (the episode takes
+    /// the scenario's own, `angle_noise_rad` and `pressure_noise_pa`). The error names the
+    /// field and its range.
     pub fn validate(&self) -> Result<(), ScenarioError> {
+        if self.plant.soil.is_some() {
+            return Err(ScenarioError::Misplaced {
+                field: "plant.soil".into(),
+                reason: "the soil of a scenario is its contact's: give it as `contact.soil` of a \
+                         scraping contact ({\"contact\": {\"mode\": \"scraping\", \"soil\": {...}}}); \
+                         `plant.soil` must be absent or null"
+                    .into(),
+            });
+        }
         self.check_fields().map_err(|e| match e {
             ParamError::NonPhysical {
                 field,
@@ -395,6 +478,19 @@ impl Scenario {
         for ((field, range), v) in SCENARIO_RANGES.iter().zip(values) {
             check(field, v, *range)?;
         }
+        // The plant's sensor noises, replaced by the scenario's own, are still its fields:
+        // within their ranges, as a parameter file's are.
+        let sensors = &self.plant.sensors;
+        check(
+            "plant.sensors.angle_noise_rad",
+            sensors.angle_noise_rad,
+            ANGLE_NOISE,
+        )?;
+        check(
+            "plant.sensors.pressure_noise_pa",
+            sensors.pressure_noise_pa,
+            PRESSURE_NOISE,
+        )?;
         check(
             "line.ramp_s",
             line.ramp_s,
@@ -405,12 +501,20 @@ impl Scenario {
                 "at most line.duration_s / 2: a ramp up and a ramp down",
             ),
         )?;
-        if let Some(a) = line.attack_deg {
-            check("line.attack_deg", a, ATTACK)?;
+        // Optional: declared where absent, so that the declaration lists them.
+        match line.attack_deg {
+            Some(a) => check("line.attack_deg", a, ATTACK)?,
+            None => declare("line.attack_deg", ATTACK),
         }
-        if let Some([x, y]) = line.start_m {
-            check("line.start_m[0]", x, START)?;
-            check("line.start_m[1]", y, START)?;
+        match line.start_m {
+            Some([x, y]) => {
+                check("line.start_m[0]", x, START)?;
+                check("line.start_m[1]", y, START)?;
+            }
+            None => {
+                declare("line.start_m[0]", START);
+                declare("line.start_m[1]", START);
+            }
         }
         let total = r.vertical_weight + r.joint_weight + r.command_rate_weight;
         check(
@@ -437,9 +541,10 @@ const START: Range = Range::closed(
 );
 
 /// The declared ranges of the scenario's own numeric fields (in [`Scenario::validate`]'s
-/// order; `contact.depth_m` only for a scraping contact). The line's `ramp_s`,
-/// `attack_deg` and `start_m`, the reward weights' sum and the randomisation are checked
-/// after them; the plant's fields have their own declarations in [`crate::params`].
+/// order; `contact.depth_m` only for a scraping contact). The plant's sensor noises
+/// (`plant.sensors.*`, which the scenario's replace), the line's `ramp_s`, `attack_deg`
+/// and `start_m`, the reward weights' sum and the randomisation are checked after them;
+/// the plant's fields have their own declarations in [`crate::params`].
 pub const SCENARIO_RANGES: [(&str, Range); 17] = [
     (
         "payload_kg",
@@ -557,110 +662,6 @@ pub const SCENARIO_RANGES: [(&str, Range); 17] = [
         Range::closed(-0.5, 0.5, "m", "admissible: the bucket's height"),
     ),
 ];
-
-/// The first leaf of `over` that, written alone onto `base` (a scenario that reads), makes
-/// it fail to read: the field a parse error is about, as a dotted path with `[i]` for
-/// array elements (serde_json's errors on a value name no field). At most 512 leaves are
-/// tried, so a refusal costs a bounded number of reads.
-fn culprit(base: &serde_json::Value, over: &serde_json::Value) -> Option<String> {
-    use serde_json::Value;
-    fn walk(v: &Value, path: &mut Vec<Value>, out: &mut Vec<Vec<Value>>) {
-        match v {
-            Value::Object(m) if !m.is_empty() => {
-                for (k, x) in m {
-                    path.push(Value::String(k.clone()));
-                    walk(x, path, out);
-                    path.pop();
-                }
-            }
-            Value::Array(a) if !a.is_empty() => {
-                for (i, x) in a.iter().enumerate() {
-                    path.push(Value::from(i));
-                    walk(x, path, out);
-                    path.pop();
-                }
-            }
-            _ => out.push(path.clone()),
-        }
-    }
-    let mut leaves = Vec::new();
-    walk(over, &mut Vec::new(), &mut leaves);
-    /// Writes `over`'s leaf at `path` into `doc`; false where `doc` has no such field.
-    fn set_at(doc: &mut Value, over: &Value, path: &[Value]) -> bool {
-        let mut slot = doc;
-        let mut src = over;
-        for k in path {
-            let (next, from) = match k {
-                Value::String(f) => (slot.get_mut(f.as_str()), src.get(f.as_str())),
-                i => {
-                    let i = i.as_u64().unwrap_or(0) as usize;
-                    (slot.get_mut(i), src.get(i))
-                }
-            };
-            match (next, from) {
-                (Some(n), Some(f)) => {
-                    slot = n;
-                    src = f;
-                }
-                _ => return false,
-            }
-        }
-        *slot = src.clone();
-        true
-    }
-    for path in leaves.iter().take(512) {
-        let mut doc = base.clone();
-        // A leaf that is not a field of the base (an unknown key, another contact mode)
-        // is named by the parser's own message.
-        if !set_at(&mut doc, over, path) {
-            continue;
-        }
-        if Scenario::deserialize(&doc).is_err() {
-            let mut name = String::new();
-            for k in path {
-                match k {
-                    Value::String(f) => {
-                        if !name.is_empty() {
-                            name.push('.');
-                        }
-                        name.push_str(f);
-                    }
-                    i => name.push_str(&format!("[{i}]")),
-                }
-            }
-            return Some(name);
-        }
-    }
-    None
-}
-
-/// Writes `over` onto `base`: objects key by key (recursively), anything else replaces. An
-/// object whose `mode` or `kind` differs from the base's replaces it whole (another enum
-/// variant; a reward of another kind takes that kind's defaults).
-fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
-    use serde_json::Value;
-    match (base, over) {
-        (Value::Object(b), Value::Object(o)) => {
-            // The tags of the scenario's variants: a contact's `mode`, a reward's `kind`.
-            let retag = ["mode", "kind"]
-                .iter()
-                .any(|t| matches!((b.get(*t), o.get(*t)), (Some(x), Some(y)) if x != y));
-            if retag {
-                *b = o;
-                return;
-            }
-            for (k, v) in o {
-                match b.get_mut(&k) {
-                    Some(slot) => merge(slot, v),
-                    None => {
-                        b.insert(k, v);
-                    }
-                }
-            }
-        }
-        (slot, v) => *slot = v,
-    }
-}
 
 fn incline_tag(deg: f64) -> String {
     if deg == 0.0 {
