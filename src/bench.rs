@@ -15,7 +15,6 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
     let mut plant = Plant::new(params).map_err(|e| e.to_string())?;
     let dt = plant.control_period();
     let steps = (seconds / dt).round().max(1.0) as u64;
-    let per_episode = (10.0 / dt) as u64;
     let posture = Plant::DEFAULT_POSTURE_DEG.map(f64::to_radians);
     // Warm up caches and branch predictors.
     for _ in 0..100 {
@@ -24,21 +23,8 @@ pub fn plant(json: bool, seconds: f64, params: Option<&Path>) -> Result<(), Stri
     plant.reset(posture).map_err(|e| e.to_string())?;
     let start = Instant::now();
     let taken = plant.substeps_taken();
-    let mut resets = 0;
-    for k in 0..steps {
-        let t = (k % per_episode) as f64 * dt;
-        if k % per_episode == 0 && k > 0 {
-            plant.reset(posture).map_err(|e| e.to_string())?;
-            resets += 1;
-        }
-        let w = std::f64::consts::TAU;
-        let u = [
-            0.9 * (w * t / 6.0).sin(),
-            0.8 * (w * t / 5.0).sin(),
-            0.7 * (w * t / 3.0).sin(),
-        ];
-        plant.step(&u).map_err(|e| e.to_string())?;
-    }
+    let resets =
+        excavator_env::open_loop::run_bench_mix(&mut plant, steps).map_err(|e| e.to_string())?;
     let secs = start.elapsed().as_secs_f64();
     let sps = steps as f64 / secs;
     let realtime = sps * dt;

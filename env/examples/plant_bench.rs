@@ -9,29 +9,16 @@ use std::time::Instant;
 
 fn bench(seconds: f64) -> (f64, f64) {
     let mut plant = Plant::new(PlantParams::default()).unwrap();
-    let dt = plant.control_period();
-    let steps = (seconds / dt).round().max(1.0) as u64;
-    let per_episode = (10.0 / dt) as u64;
-    let posture = Plant::DEFAULT_POSTURE_DEG.map(f64::to_radians);
+    let steps = (seconds / plant.control_period()).round().max(1.0) as u64;
     for _ in 0..100 {
         plant.step(&[0.5, -0.5, 0.5]).unwrap();
     }
-    plant.reset(posture).unwrap();
+    plant
+        .reset(Plant::DEFAULT_POSTURE_DEG.map(f64::to_radians))
+        .unwrap();
     let start = Instant::now();
     let taken0 = plant.substeps_taken();
-    for k in 0..steps {
-        let t = (k % per_episode) as f64 * dt;
-        if k % per_episode == 0 && k > 0 {
-            plant.reset(posture).unwrap();
-        }
-        let w = std::f64::consts::TAU;
-        let u = [
-            0.9 * (w * t / 6.0).sin(),
-            0.8 * (w * t / 5.0).sin(),
-            0.7 * (w * t / 3.0).sin(),
-        ];
-        plant.step(&u).unwrap();
-    }
+    excavator_env::open_loop::run_bench_mix(&mut plant, steps).unwrap();
     let sps = steps as f64 / start.elapsed().as_secs_f64();
     (sps, (plant.substeps_taken() - taken0) as f64 / steps as f64)
 }

@@ -63,3 +63,37 @@ pub fn cycle_time(params: &PlantParams, link: usize, extend: bool) -> Result<f64
         seconds: limit,
     })
 }
+
+/// Simulated time after which `excavator bench plant`'s command mix restarts from the
+/// default posture (so the front stays inside its strokes), s.
+pub const BENCH_RESTART_S: f64 = 10.0;
+
+/// `excavator bench plant`'s command mix at time `t` since the last restart: sines of 6,
+/// 5 and 3 s on boom, arm and bucket at 0.9, 0.8 and 0.7 of full command. One definition
+/// for the benchmark, the plant example and the cost guard, so that they run the same
+/// steps.
+pub fn bench_command(t: f64) -> [f64; 3] {
+    let w = std::f64::consts::TAU;
+    [
+        0.9 * (w * t / 6.0).sin(),
+        0.8 * (w * t / 5.0).sin(),
+        0.7 * (w * t / 3.0).sin(),
+    ]
+}
+
+/// Runs `steps` control steps of [`bench_command`] on `plant`, restarting from
+/// [`Plant::DEFAULT_POSTURE_DEG`] every [`BENCH_RESTART_S`]; the number of restarts.
+pub fn run_bench_mix(plant: &mut Plant, steps: u64) -> Result<u64, OpenLoopError> {
+    let dt = plant.control_period();
+    let per_restart = (BENCH_RESTART_S / dt) as u64;
+    let posture = Plant::DEFAULT_POSTURE_DEG.map(f64::to_radians);
+    let mut restarts = 0;
+    for k in 0..steps {
+        if k % per_restart == 0 && k > 0 {
+            plant.reset(posture)?;
+            restarts += 1;
+        }
+        plant.step(&bench_command((k % per_restart) as f64 * dt))?;
+    }
+    Ok(restarts)
+}

@@ -38,23 +38,8 @@ fn budget_path() -> PathBuf {
 /// restarted from the default posture every 10 s of simulated time.
 fn plant_mix(steps: u64) -> Cost {
     let mut plant = Plant::new(PlantParams::default()).unwrap();
-    let dt = plant.control_period();
-    let per_episode = (10.0 / dt) as u64;
-    let posture = Plant::DEFAULT_POSTURE_DEG.map(f64::to_radians);
     let (s0, e0) = (plant.substeps_taken(), plant.derivative_evaluations());
-    for k in 0..steps {
-        let t = (k % per_episode) as f64 * dt;
-        if k % per_episode == 0 && k > 0 {
-            plant.reset(posture).unwrap();
-        }
-        let w = std::f64::consts::TAU;
-        let u = [
-            0.9 * (w * t / 6.0).sin(),
-            0.8 * (w * t / 5.0).sin(),
-            0.7 * (w * t / 3.0).sin(),
-        ];
-        plant.step(&u).unwrap();
-    }
+    excavator_env::open_loop::run_bench_mix(&mut plant, steps).unwrap();
     Cost {
         steps,
         substeps_per_step: (plant.substeps_taken() - s0) as f64 / steps as f64,
