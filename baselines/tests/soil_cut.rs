@@ -49,7 +49,7 @@ fn while_cutting_the_bucket_feels_the_empirical_force_and_the_soil_is_conserved(
     let s = cut(0.0, 0.1);
     let soil = match &s.contact {
         Contact::Scraping { soil, .. } => *soil,
-        Contact::FreeSpace => unreachable!(),
+        Contact::FreeSpace {} => unreachable!(),
     };
     let (mut n, mut force, mut rake) = (0, 0.0, 0.0);
     let ep = each_step(&s, |ep, u| {

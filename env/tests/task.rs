@@ -492,7 +492,7 @@ fn scraping_ground_holds_the_bucket_up() {
         }
         r.unwrap().info.vertical_error_m
     };
-    let free = push(Contact::FreeSpace);
+    let free = push(Contact::FreeSpace {});
     let gravel = push(Scenario::gravel(0.0).contact);
     eprintln!("boom down 1 s: free space {free:.3} m, on gravel {gravel:.3} m");
     assert!(free < -0.3);

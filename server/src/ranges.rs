@@ -68,7 +68,7 @@ fn compute() -> Vec<FieldRange> {
     let all = declared(|| Episode::validate_scenario(&sc));
     let own = declared(|| sc.validate()).len();
     let free = Scenario {
-        contact: Contact::FreeSpace,
+        contact: Contact::FreeSpace {},
         ..sc.clone()
     };
     let plant_end = declared(|| Episode::validate_scenario(&free)).len();

@@ -100,7 +100,7 @@ pub(crate) fn task_info(e: &Episode) -> TaskInfo {
     let len = sc.line.length_m;
     TaskInfo {
         scenario: sc.name.clone(),
-        contact: !matches!(sc.contact, excavator_env::task::Contact::FreeSpace),
+        contact: !matches!(sc.contact, excavator_env::task::Contact::FreeSpace {}),
         line_start_m: r.start.to_vec(),
         line_end_m: vec![
             r.start[0] + len * r.direction[0],

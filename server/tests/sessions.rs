@@ -626,7 +626,7 @@ fn scenario_json_overrides_fields_of_a_preset() {
     assert_eq!(s.line.length_m, Scenario::default().line.length_m);
     // A different contact mode replaces the preset's contact.
     let s = parse_scenario(r#"{"preset": "gravel-0", "contact": {"mode": "free_space"}}"#).unwrap();
-    assert_eq!(s.contact, excavator_env::task::Contact::FreeSpace);
+    assert_eq!(s.contact, excavator_env::task::Contact::FreeSpace {});
     for bad in [
         r#"{"preset": "nope"}"#,
         r#"{"preset": 3}"#,

@@ -468,7 +468,7 @@ impl Episode {
         }
         let depth = match &self.scenario.contact {
             Contact::Scraping { depth_m, .. } => *depth_m,
-            Contact::FreeSpace => 0.0,
+            Contact::FreeSpace {} => 0.0,
         };
         Some(surface_ahead(
             &self.plant,

@@ -12,14 +12,15 @@ use serde::{Deserialize, Serialize};
 /// Contact mode of an episode.
 // A scenario holds one contact: the soil's size (a few hundred bytes) is immaterial.
 //
-// Read through [`ContactDoc`]: serde's `deny_unknown_fields` does nothing on the unit
-// variant of an internally tagged enum (`{"mode": "free_space", "zz": 1}` would read).
+// `FreeSpace {}` is a struct variant of no fields, not a unit variant: serde's
+// `deny_unknown_fields` does nothing on the unit variant of an internally tagged enum
+// (`{"mode": "free_space", "zz": 1}` would read).
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "mode", rename_all = "snake_case", from = "ContactDoc")]
+#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Contact {
     /// No soil: the tip moves in free space (the paper's free-space experiments).
-    FreeSpace,
+    FreeSpace {},
     /// The task surface is soil that the bucket scrapes along (the paper's gravel runs).
     Scraping {
         /// Soil properties; `incline_rad` and `point_m` are replaced by the task line's.
@@ -46,51 +47,6 @@ pub enum Contact {
         #[serde(default)]
         profile_m: Vec<[f64; 2]>,
     },
-}
-
-/// A contact as a scenario writes it ([`Contact`]'s reading): every variant refuses a key
-/// it does not have, the free space's included (a struct of no fields where [`Contact`]
-/// has a unit variant).
-#[allow(clippy::large_enum_variant)]
-#[derive(Deserialize)]
-#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
-enum ContactDoc {
-    /// [`Contact::FreeSpace`].
-    FreeSpace(NoFields),
-    /// [`Contact::Scraping`], its fields with their defaults.
-    Scraping {
-        /// [`Contact::Scraping`]'s `soil`.
-        #[serde(default)]
-        soil: SoilParams,
-        /// [`Contact::Scraping`]'s `depth_m`, m.
-        #[serde(default)]
-        depth_m: f64,
-        /// [`Contact::Scraping`]'s `profile_m`, m.
-        #[serde(default)]
-        profile_m: Vec<[f64; 2]>,
-    },
-}
-
-/// The fields of a variant that has none: any key is unknown.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct NoFields {}
-
-impl From<ContactDoc> for Contact {
-    fn from(d: ContactDoc) -> Self {
-        match d {
-            ContactDoc::FreeSpace(NoFields {}) => Contact::FreeSpace,
-            ContactDoc::Scraping {
-                soil,
-                depth_m,
-                profile_m,
-            } => Contact::Scraping {
-                soil,
-                depth_m,
-                profile_m,
-            },
-        }
-    }
 }
 
 /// Optional parts of the observation (issue 18), appended after the default
@@ -165,7 +121,7 @@ impl Default for Scenario {
         Self {
             name: "free-0".into(),
             line: LineSpec::default(),
-            contact: Contact::FreeSpace,
+            contact: Contact::FreeSpace {},
             payload_kg: 0.0,
             randomization: Randomization::default(),
             angle_noise_rad: 0.0,
@@ -473,7 +429,7 @@ impl Scenario {
         debug_assert_eq!(values.len(), SCENARIO_RANGES.len() - 1);
         values.push(match &self.contact {
             Contact::Scraping { depth_m, .. } => *depth_m,
-            Contact::FreeSpace => 0.0,
+            Contact::FreeSpace {} => 0.0,
         });
         for ((field, range), v) in SCENARIO_RANGES.iter().zip(values) {
             check(field, v, *range)?;
