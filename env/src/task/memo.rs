@@ -67,6 +67,10 @@ pub(crate) fn plant_and_reference<E>(
     }
     let (plant, reference) = build()?;
     let mut memo = MEMO.lock().unwrap_or_else(|p| p.into_inner());
+    // Another thread may have built the same entry meanwhile: it is kept once.
+    if memo.iter().any(|e| e.hash == hash && e.key == key) {
+        return Ok((plant, reference));
+    }
     if memo.len() >= ENTRIES {
         memo.remove(0);
     }

@@ -64,9 +64,14 @@ impl Sessions {
         let found = distinct.len();
         distinct.sort_unstable();
         distinct.dedup();
-        let pool = self.pools.for_this_thread();
-        // Sequential: a session named twice is used twice, in order.
-        let sequential = distinct.len() < found || work.len() < PARALLEL_BATCH || pool.is_none();
+        // Sequential: a session named twice is used twice, in order. The pool is looked up
+        // (and started, the first time) only for a batch that can use it.
+        let sequential = distinct.len() < found || work.len() < PARALLEL_BATCH;
+        let pool = if sequential {
+            None
+        } else {
+            self.pools.for_this_thread()
+        };
         // In slices: between two, the worker may serve another client's waiting request
         // (`fair::between_slices`), so a long batch delays it by one slice, not the whole.
         let mut out = Vec::with_capacity(work.len());
@@ -75,7 +80,7 @@ impl Sessions {
                 between_slices();
             }
             match pool {
-                Some(pool) if !sequential && slice.len() >= PARALLEL_BATCH => {
+                Some(pool) if slice.len() >= PARALLEL_BATCH => {
                     out.extend(pool.run(slice, &run));
                 }
                 _ => out.extend(slice.iter().map(run)),
