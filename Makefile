@@ -33,13 +33,15 @@ $(VENV)/.installed: python_client/pyproject.toml
 venv: $(VENV)/.installed
 
 # Every test: the formatting and lint gates, the Rust workspace (release profile, so
-# physics tests run optimised), then the Python client's tests (gymnasium 1.4), then the
+# physics tests run optimised; libraries, binaries and each crate's one integration-test
+# binary, then the doc tests; the examples are compiled by clippy's check, not built), then the Python client's tests (gymnasium 1.4), then the
 # environment tests again under gymnasium 1.2.2 (RLlib's pin). The two venvs are made
 # while clippy compiles (pip mostly waits on the network): on a fresh machine that saves
 # their minute or so of set-up.
 test:
 	$(MAKE) -j3 lint $(VENV)/.installed $(VENV_GYM12)/.installed
-	$(CARGO) test --release --workspace
+	$(CARGO) test --release --workspace --tests
+	$(CARGO) test --release --workspace --doc
 	$(VENV)/bin/python -m pytest -q python_client/tests
 	$(MAKE) test-gym12
 

@@ -7,12 +7,13 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The workspace's crates: (name, source root).
-const CRATES: [(&str, &str); 5] = [
+const CRATES: [(&str, &str); 6] = [
     ("excavator", "src"),
     ("excavator-env", "env/src"),
     ("excavator-baselines", "baselines/src"),
     ("excavator-protocol", "protocol/src"),
     ("excavator-server", "server/src"),
+    ("excavator-identify", "identify/src"),
 ];
 
 /// The most lines a source file may have (tests excluded).
@@ -310,4 +311,46 @@ fn the_circle_check_finds_a_circle() {
     g.insert(m("eval"), BTreeSet::new());
     g.insert(m("reference"), BTreeSet::new());
     assert_eq!(find_circle(&g), None);
+}
+
+/// The `mod` names a test binary's root declares (`mod x;` lines of its code).
+fn declared_modules(main: &str) -> BTreeSet<String> {
+    code_only(main)
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("mod "))
+        .filter_map(|r| r.strip_suffix(';'))
+        .map(|r| r.trim().to_owned())
+        .collect()
+}
+
+/// Every crate with one integration-test binary (`autotests = false`, `tests/main.rs`)
+/// declares each file of its `tests/` folder as a module there: cargo builds no binary of
+/// its own for such a file, so an undeclared one would compile nowhere and never run.
+#[test]
+fn every_integration_test_file_is_in_its_crates_test_binary() {
+    let mut missing = Vec::new();
+    let mut binaries = 0;
+    for (_, src) in CRATES {
+        let tests = root().join(src).parent().unwrap().join("tests");
+        let Ok(main) = std::fs::read_to_string(tests.join("main.rs")) else {
+            continue;
+        };
+        binaries += 1;
+        let declared = declared_modules(&main);
+        for e in std::fs::read_dir(&tests).unwrap() {
+            let p = e.unwrap().path();
+            let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
+            if p.extension().is_some_and(|x| x == "rs")
+                && stem != "main"
+                && !declared.contains(&stem)
+            {
+                missing.push(p.display().to_string());
+            }
+        }
+    }
+    assert!(binaries >= 5, "only {binaries} crates have tests/main.rs");
+    assert!(
+        missing.is_empty(),
+        "test files no binary declares (add `mod x;` to the folder's main.rs): {missing:?}"
+    );
 }

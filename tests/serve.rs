@@ -787,7 +787,7 @@ async fn hostile_requests_get_typed_errors_and_a_good_client_keeps_stepping() {
 /// The latency bounds beside hostile requests: each hostile request is answered within
 /// 2 s, and the good client's step p99 stays under 50 ms while the 1024-reset batch runs
 /// twice. Wall-clock bounds, so opt-in: on a quiet machine,
-/// `cargo test --release --test serve -- --ignored`.
+/// `cargo test --release --test all serve:: -- --ignored`.
 #[ignore = "wall-clock bounds: run on a quiet machine with --ignored"]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn beside_hostile_requests_a_good_clients_step_p99_is_under_50_ms() {

@@ -3,9 +3,6 @@
 //! within the bound (no termination, RMS vertical error under 3 cm) on every
 //! scenario of the paper's grid.
 
-/// The guard on what a step costs (its own module, in this test binary).
-mod cost;
-
 use excavator_baselines::{make, BaselineConfig, ClosedLoop, ControlInput, Residual};
 use excavator_env::task::{Episode, Scenario};
 use rand::{Rng, SeedableRng};
@@ -159,7 +156,7 @@ fn bad_actions_are_refused_and_change_nothing() {
 /// on one), except progress, held at 1 through the settle time; and the units keep every
 /// element within +/-10, as `OBSERVATION_LAYOUT` says they are chosen to (largest
 /// measured: 3.63, the arm's rod pressure in 10 MPa; `cargo test --release -p
-/// excavator-baselines --test closed_loop observations -- --nocapture` prints them all).
+/// excavator-baselines --test all closed_loop::observations -- --nocapture` prints them all).
 #[test]
 fn observations_of_the_papers_runs_stay_inside_their_bounds() {
     use excavator_env::task::OBSERVATION_LAYOUT;

@@ -9,7 +9,7 @@
 //! commands. The 0.5 cm improvement is the baseline's own error sequence scaled by
 //! `1 - 0.5 cm / RMS` (to zero where the RMS is below 0.5 cm, so the improvement is at most
 //! 0.5 cm: the claim is tested conservatively). Prints the table of docs/task.md#reward:
-//! `cargo test --release -p excavator-baselines --test reward_scale -- --nocapture`.
+//! `cargo test --release -p excavator-baselines --test all reward_scale:: -- --nocapture`.
 
 use excavator_baselines::{make, BaselineConfig, ClosedLoop, Residual};
 use excavator_env::task::reward::{reward, reward_terms};

@@ -3,7 +3,7 @@
 //! effort (issue 10, item 5); the empirical force, the soil's conservation and the
 //! terrain's memory over a full cut (issue 18).
 //!
-//! `cargo test --release -p excavator-baselines --test soil_cut -- --nocapture` prints the
+//! `cargo test --release -p excavator-baselines --test all soil_cut:: -- --nocapture` prints the
 //! figures of docs/model.md: mean arm effort (time mean of u_arm^2) free vs cut at 10 cm, and free
 //! vs scraping on the paper's three surface lines.
 

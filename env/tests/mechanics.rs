@@ -52,7 +52,7 @@ fn passive_front_conserves_energy_over_10_s() {
         "energy drift {max_dev} J over max KE {max_ke} J: {rel:e}"
     );
     // Regression band, about 10x the measured drift: 4.27e-8 (8.6e-3 J of 2.01e5 J) by
-    // `cargo test --release -p excavator-env --test mechanics -- --nocapture` at ec05d08;
+    // `cargo test --release -p excavator-env --test all mechanics:: -- --nocapture` at ec05d08;
     // a 10x worse integrator fails here although it still meets the 1e-6 requirement.
     assert!(
         rel < 5e-7,

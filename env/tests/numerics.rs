@@ -267,7 +267,7 @@ fn solution_converges_with_the_chosen_substep() {
         "max joint angle difference {:.2e} deg",
         err.to_degrees()
     );
-    // Measured 5.15e-4 deg (`cargo test --release -p excavator-env --test numerics --
+    // Measured 5.15e-4 deg (`cargo test --release -p excavator-env --test all numerics:: --
     // --nocapture` at ec05d08): the requirement above is within 4x of it, tighter than a
     // 10x band. From below: the two runs must differ (a substep rule that fell back to
     // the fixed count would compare a run with itself and pass any bound), by no less

@@ -3,7 +3,7 @@
 //!
 //! `make test` runs the first 1,000 sequences (about 14 s on 2 cores); the whole 10,000
 //! (about 140 s) run with `make test-long`, i.e.
-//! `cargo test --release -p excavator-env --test robustness -- --ignored`.
+//! `cargo test --release -p excavator-env --test all robustness:: -- --ignored`.
 
 use excavator_env::params::SoilParams;
 use excavator_env::{Plant, PlantParams, Randomization};

@@ -3,7 +3,7 @@
 //! plant; the carried soil's inertia against the same mass as a payload; the pile and
 //! bucket volumes conserving what was cut; a cut that lowers the terrain.
 //!
-//! `cargo test --release -p excavator-env --test soil -- --nocapture` prints the figures of
+//! `cargo test --release -p excavator-env --test all soil:: -- --nocapture` prints the figures of
 //! docs/model.md ("Soil").
 
 use excavator_env::mechanics::absolute_angles;

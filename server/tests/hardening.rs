@@ -10,10 +10,7 @@ use rand::{Rng, SeedableRng};
 use std::sync::Arc;
 use std::time::Instant;
 
-mod common {
-    pub mod hostile;
-}
-use common::hostile::hostile_scenarios;
+use crate::common::hostile::hostile_scenarios;
 
 fn server(limits: Limits) -> Sessions {
     Sessions::new("hard", limits, BaselineConfig::default())

@@ -90,7 +90,7 @@ fn to_json(costs: &BTreeMap<String, Cost>) -> String {
         })
         .collect();
     format!(
-        "{{\n  \"about\": \"Exact cost per control step of fixed workloads (baselines/tests/cost): substeps and evaluations of the derivative. Written by COST_BUDGET_WRITE=1 cargo test --release -p excavator-baselines --test closed_loop cost; the guard fails when a workload is more than 10 % dearer or cheaper than this.\",\n  \"workloads\": {{\n{}\n  }}\n}}\n",
+        "{{\n  \"about\": \"Exact cost per control step of fixed workloads (baselines/tests/cost): substeps and evaluations of the derivative. Written by COST_BUDGET_WRITE=1 cargo test --release -p excavator-baselines --test all cost::; the guard fails when a workload is more than 10 % dearer or cheaper than this.\",\n  \"workloads\": {{\n{}\n  }}\n}}\n",
         rows.join(",\n")
     )
 }
