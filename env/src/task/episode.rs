@@ -1,20 +1,16 @@
-//! Episodes of the scraping task: reset and step at 100 Hz. The episode owns time (the
-//! control step count), the RNG and the reference, and assembles each step from the
-//! observation (`observation.rs`), the reward (`reward.rs`) and the termination
-//! (`termination.rs`); the plant owns the physics.
+//! The environment of a task, as in dm_control: the [`Environment`] owns time (the
+//! control step count), the plant and its sensing, and the RNG; a [`Task`] owns what the
+//! episode is for (its reference, observation, reward and termination) and fills each
+//! step's [`StepResult`], the one schema of what a step returns. The paper's straight
+//! line is one task (`straight_line.rs`); the plant owns the physics.
 
-use super::memo;
-use super::metrics::{EpisodeMetrics, MetricsAccumulator};
-use super::observation::{observe, surface_ahead, ObservationSource, SurfaceAhead};
+use super::observation::SurfaceAhead;
 pub use super::observation::{Observation, OBSERVATION_LAYOUT, OBS_DIM, PREVIEW_STEPS};
-use super::reference::{RefPoint, Reference, ReferenceError};
-use super::reward::{reward, reward_terms};
-use super::scenario::{Contact, Scenario, ScenarioError};
+use super::reference::ReferenceError;
+use super::scenario::ScenarioError;
 use crate::command::Command;
 use crate::error::{CommandError, ParamError};
-use crate::params::SoilParams;
 use crate::plant::{Measurement, Plant};
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// Why an episode call failed. The episode is unchanged.
@@ -53,7 +49,7 @@ pub enum TaskError {
 /// A plant parameter's error with the field named from the scenario's root. A linkage
 /// that does not close over its stroke (`actuators.linkage (arm)`) names the fields
 /// that set that link's mounting.
-fn in_plant(e: ParamError) -> ParamError {
+pub(super) fn in_plant(e: ParamError) -> ParamError {
     match e {
         ParamError::NonPhysical {
             field,
@@ -95,7 +91,7 @@ fn in_plant(e: ParamError) -> ParamError {
 }
 
 /// `e` with its field prefixed by `prefix`.
-fn in_section(prefix: &str, e: ParamError) -> ParamError {
+pub(super) fn in_section(prefix: &str, e: ParamError) -> ParamError {
     match e {
         ParamError::NonPhysical {
             field,
@@ -162,100 +158,89 @@ pub struct StepResult {
     pub surface_ahead: Option<SurfaceAhead>,
 }
 
-/// One episode of the straight-line scraping task.
-///
-/// Reward per step, in [0, 1]: `1 - w_v g(e_v / s_v) - w_q mean_i g(e_qi / s_q)
-/// - w_u g(|u - u_prev| / s_u)` with `g(x) = x^2 / (1 + x^2)`, the true vertical error
-/// `e_v` (tip above the line), joint errors `e_q` and the weights and scales of
-/// [`super::reward::RewardWeights`] (weights summing to at most 1; their defaults are
-/// those of the scenario's `reward.kind`, see [`super::reward::RewardKind`]). Positive, so ending
-/// an episode early loses reward. Terminated on divergence, when the tip is
-/// farther than `limits.max_tracking_error_m` from its reference, or deeper than
-/// `limits.max_dig_depth_m` below the line; truncated after the motion plus `settle_s`.
-#[derive(Debug, Clone)]
-pub struct Episode {
-    scenario: Scenario,
-    seed: u64,
-    plant: Plant,
-    reference: Reference,
-    rng: ChaCha8Rng,
-    k: usize,
-    meas: Measurement,
-    prev_meas_q: [f64; 3],
-    prev_u: [f64; 3],
-    err_int: [f64; 3],
-    metrics: MetricsAccumulator,
-    ended: bool,
+/// What a task sees of the environment: the plant, the control steps taken, and the
+/// latest and previous sensor readings.
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    /// The plant, after the latest step.
+    pub plant: &'a Plant,
+    /// Control steps taken.
+    pub k: usize,
+    /// The latest sensor readings.
+    pub meas: &'a Measurement,
+    /// The joint angles of the readings before them, rad.
+    pub prev_meas_q: &'a [f64; 3],
 }
 
-impl Episode {
-    /// Builds an episode of `scenario` with `seed` (randomisation and sensor noise).
-    pub fn new(scenario: Scenario, seed: u64) -> Result<(Self, Observation), TaskError> {
-        let params = Self::validate_scenario(&scenario)?;
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let params = scenario.randomization.apply(&params, &mut rng);
-        let margin = scenario.joint_margin_deg.to_radians();
-        let inputs = memo::ReferenceInputs {
-            line: &scenario.line,
-            settle_s: scenario.settle_s,
-            margin_rad: margin,
-        };
-        let (mut plant, reference) = memo::plant_and_reference(&params, &inputs, || {
-            let plant = Plant::new(params.clone()).map_err(in_plant)?;
-            let reference = Reference::new(
-                &scenario.line,
-                plant.front(),
-                plant.linkage(),
-                plant.control_period(),
-                scenario.settle_s,
-                margin,
-            )?;
-            Ok::<_, TaskError>((plant, reference))
-        })?;
-        if let Contact::Scraping {
-            soil,
-            depth_m,
-            profile_m,
-        } = &scenario.contact
-        {
-            let n = reference.normal;
-            let s = SoilParams {
-                incline_rad: scenario.line.incline_deg.to_radians(),
-                point_m: [
-                    reference.start[0] + depth_m * n[0],
-                    reference.start[1] + depth_m * n[1],
-                ],
-                ..*soil
-            };
-            // The soil's fields are the scenario's `contact.soil.*`.
-            plant
-                .set_soil(Some(s))
-                .map_err(|e| in_section("contact.", e))?;
-            if !profile_m.is_empty() {
-                plant
-                    .set_profile(profile_m)
-                    .map_err(|e| in_section("contact.", e))?;
-            }
-        }
-        plant.reset(reference.points[0].q)?;
+/// A task on the plant (dm_control's `Task`): it sets up each episode on the plant the
+/// environment built, observes, and turns each plant step into a [`StepResult`] (reward,
+/// termination, truncation and the step's details). It holds no physics and no time of
+/// its own: the [`Environment`] steps the plant and counts the steps.
+pub trait Task {
+    /// The task's part of an episode's start, on the plant built from the scenario's
+    /// (randomised) parameters: place what the task defines (the soil against its line,
+    /// the initial pose). The environment measures after it.
+    fn initialize_episode(&mut self, plant: &mut Plant) -> Result<(), TaskError>;
+
+    /// The observation now.
+    fn observe(&self, env: &View) -> Observation;
+
+    /// The task's part of a step after the plant's: `plant_failure` says why the plant
+    /// could not step, if it could not (the environment then kept its readings); `u` is
+    /// the command applied.
+    fn after_step(&mut self, env: &View, u: &[f64; 3], plant_failure: Option<String>)
+        -> StepResult;
+}
+
+/// The environment of one episode of a [`Task`]: the plant, time and the RNG (sensor
+/// noise; the scenario's randomisation drew from it first).
+#[derive(Debug, Clone)]
+pub struct Environment<T> {
+    pub(super) seed: u64,
+    pub(super) plant: Plant,
+    pub(super) rng: ChaCha8Rng,
+    pub(super) k: usize,
+    pub(super) meas: Measurement,
+    pub(super) prev_meas_q: [f64; 3],
+    pub(super) ended: bool,
+    pub(super) task: T,
+}
+
+impl<T: Task> Environment<T> {
+    /// The environment of `task` on `plant` with the RNG `rng` (drawn from `seed`): the
+    /// task sets the episode up ([`Task::initialize_episode`]), the plant is measured, and
+    /// the first observation returned.
+    pub fn with_task(
+        mut plant: Plant,
+        mut rng: ChaCha8Rng,
+        seed: u64,
+        mut task: T,
+    ) -> Result<(Self, Observation), TaskError> {
+        task.initialize_episode(&mut plant)?;
         let meas = plant.measure(&mut rng);
-        let ep = Self {
-            scenario,
+        let env = Self {
             seed,
             plant,
-            reference,
             rng,
             k: 0,
             meas,
             prev_meas_q: meas.q,
-            prev_u: [0.0; 3],
-            err_int: [0.0; 3],
-            metrics: MetricsAccumulator::default(),
             ended: false,
+            task,
         };
-        let obs = ep.observe();
-        ep.check_finite(&obs, None)?;
-        Ok((ep, obs))
+        let obs = env.task.observe(&env.view());
+        env.check_finite(&obs, None)?;
+        Ok((env, obs))
+    }
+
+    /// What the task sees now.
+    fn view(&self) -> View<'_> {
+        View {
+            plant: &self.plant,
+            k: self.k,
+            meas: &self.meas,
+            prev_meas_q: &self.prev_meas_q,
+        }
     }
 
     /// The stage that produced a non-finite value among the latest measurement, the
@@ -316,42 +301,6 @@ impl Episode {
         }
     }
 
-    /// Checks every field of `scenario` against its declared range (the scenario's own
-    /// fields, its line, and its plant's parameters with the scenario's payload and sensor
-    /// noise in them), without building anything; returns the plant parameters before
-    /// randomisation. The error names the field from the scenario's root
-    /// (`plant.mechanics.gravity_mps2`) and its range. [`Self::new`] runs it first.
-    pub fn validate_scenario(scenario: &Scenario) -> Result<crate::PlantParams, TaskError> {
-        scenario.validate()?;
-        let mut params = scenario.plant.clone();
-        params.mechanics.payload_kg += scenario.payload_kg;
-        params.sensors.angle_noise_rad = scenario.angle_noise_rad;
-        params.sensors.pressure_noise_pa = scenario.pressure_noise_pa;
-        params.soil = None;
-        // The plant's fields are named from the scenario's root (`plant.mechanics...`).
-        params.validate().map_err(in_plant)?;
-        if let Contact::Scraping {
-            soil, profile_m, ..
-        } = &scenario.contact
-        {
-            soil.validate().map_err(|e| in_section("contact.", e))?;
-            crate::terrain::validate_profile(profile_m).map_err(|e| in_section("contact.", e))?;
-        }
-        Ok(params)
-    }
-
-    /// Starts a new episode with `seed` and, if given, a new scenario (else the current
-    /// one). On error the current episode is unchanged.
-    pub fn reset(
-        &mut self,
-        seed: u64,
-        scenario: Option<Scenario>,
-    ) -> Result<Observation, TaskError> {
-        let (ep, obs) = Self::new(scenario.unwrap_or_else(|| self.scenario.clone()), seed)?;
-        *self = ep;
-        Ok(obs)
-    }
-
     /// Applies valve commands `u` (boom, arm, bucket in [-1, 1]) for one control period.
     /// Invalid actions return an error and change nothing.
     pub fn step(&mut self, u: &[f64]) -> Result<StepResult, TaskError> {
@@ -372,82 +321,23 @@ impl Episode {
         if self.ended {
             return Err(TaskError::EpisodeOver);
         }
-        let mut termination = None;
-        match self.plant.step_command(command) {
+        let plant_failure = match self.plant.step_command(command) {
             Ok(()) => {
                 self.k += 1;
                 self.prev_meas_q = self.meas.q;
                 self.meas = self.plant.measure(&mut self.rng);
-                let r = *self.reference.at(self.k);
-                let dt = self.plant.control_period();
-                for i in 0..3 {
-                    self.err_int[i] += (r.l[i] - self.meas.piston[i]) * dt;
-                }
+                None
             }
-            Err(e) => termination = Some(format!("plant: {e}")),
-        }
-        let r = *self.reference.at(self.k);
-        let q = self.plant.state().mech.q;
-        // The true pins in the ground's frame (where the task's line is; the base may
-        // pitch).
-        let pins = self.plant.world_pins();
-        let tip = pins.tip;
-        let vertical = self.reference.normal_offset(tip);
-        let joint_err = [r.q[0] - q[0], r.q[1] - q[1], r.q[2] - q[2]];
-        let reward_terms = reward_terms(
-            &self.scenario.reward,
-            vertical,
-            &joint_err,
-            &u,
-            &self.prev_u,
-        );
-        let reward = reward(&reward_terms);
-        if termination.is_none() {
-            termination =
-                super::termination::termination(&self.scenario.limits, tip, r.tip, vertical);
-        }
-        self.prev_u = u;
-        self.metrics.push(vertical, joint_err, &u, reward);
-        let soil = self.plant.params().soil.as_ref().map(|soil| {
-            let o = self.plant.outputs(&u);
-            let (sa, ca) = soil.incline_rad.sin_cos();
-            let f = o.contact_force;
-            let st = self.plant.state().soil;
-            super::metrics::SoilStep {
-                tangential_force_n: (ca * f[0] + sa * f[1]).abs(),
-                normal_force_n: (-sa * f[0] + ca * f[1]).abs(),
-                penetration_m: o.penetration,
-                cut_m3: st.cut_m3,
-                carried_m3: st.carried_m3,
-                pile_m3: st.pile_m3,
-                spilt_m3: st.spilt_m3,
-            }
-        });
-        if let Some(s) = &soil {
-            self.metrics.push_soil(s);
-        }
-        let terminated = termination.is_some();
-        let truncated = !terminated && self.k + 1 >= self.reference.points.len();
-        self.ended = terminated || truncated;
-        let result = StepResult {
-            obs: self.observe(),
-            surface_ahead: self.surface_ahead(),
-            reward,
-            terminated,
-            truncated,
-            info: StepInfo {
-                time_s: self.plant.state().time_s,
-                vertical_error_m: vertical,
-                joint_error_rad: joint_err,
-                tip,
-                pins,
-                reference_tip: r.tip,
-                reward_terms,
-                termination,
-                soil,
-                base_pitch_deg: self.plant.state().base.pitch_rad.to_degrees(),
-            },
+            Err(e) => Some(format!("plant: {e}")),
         };
+        let view = View {
+            plant: &self.plant,
+            k: self.k,
+            meas: &self.meas,
+            prev_meas_q: &self.prev_meas_q,
+        };
+        let result = self.task.after_step(&view, &u, plant_failure);
+        self.ended = result.terminated || result.truncated;
         // The surface observation is finite by construction (heights of the terrain's
         // finite cells, 0 at a position that is not a number).
         if let Err(e) = self.check_finite(&result.obs, Some((&result.info, result.reward))) {
@@ -458,52 +348,9 @@ impl Episode {
         Ok(result)
     }
 
-    /// The observation after the latest step.
-    /// The optional surface observation now (`scenario.observation.surface_ahead`;
-    /// `None` when it is off): the ground's height above the task line ahead of the tip,
-    /// [`super::SURFACE_AHEAD_LAYOUT`].
-    pub fn surface_ahead(&self) -> Option<SurfaceAhead> {
-        if !self.scenario.observation.surface_ahead {
-            return None;
-        }
-        let depth = match &self.scenario.contact {
-            Contact::Scraping { depth_m, .. } => *depth_m,
-            Contact::FreeSpace {} => 0.0,
-        };
-        Some(surface_ahead(
-            &self.plant,
-            &self.meas.q,
-            self.reference.direction,
-            depth,
-        ))
-    }
-
-    fn observe(&self) -> Observation {
-        observe(&ObservationSource {
-            plant: &self.plant,
-            reference: &self.reference,
-            k: self.k,
-            meas: &self.meas,
-            prev_meas_q: &self.prev_meas_q,
-            err_int: &self.err_int,
-            prev_u: &self.prev_u,
-            duration_s: self.scenario.line.duration_s,
-        })
-    }
-
-    /// Metrics of the steps taken so far.
-    pub fn metrics(&self) -> EpisodeMetrics {
-        self.metrics.finish(1.0 / self.plant.control_period())
-    }
-
-    /// The reference trajectory.
-    pub fn reference(&self) -> &Reference {
-        &self.reference
-    }
-
-    /// Reference sample for the current time.
-    pub fn current_reference(&self) -> &RefPoint {
-        self.reference.at(self.k)
+    /// The task.
+    pub fn task(&self) -> &T {
+        &self.task
     }
 
     /// Latest sensor readings.
@@ -519,11 +366,6 @@ impl Episode {
     /// Control steps taken.
     pub fn steps(&self) -> usize {
         self.k
-    }
-
-    /// The scenario.
-    pub fn scenario(&self) -> &Scenario {
-        &self.scenario
     }
 
     /// The seed of this episode.

@@ -2,11 +2,13 @@
 //! reference trajectories and inverse kinematics, scenarios, episodes with observation,
 //! reward and termination, and metrics.
 //!
-//! The task owns the reference (`reference.rs`), the observation (`observation.rs`), the
-//! reward (`reward.rs`) and the termination (`termination.rs`); a scenario
-//! (`scenario.rs`) is read from its JSON document (`document.rs`); an episode (`episode.rs`)
-//! owns time and the RNG and steps the plant; `memo.rs` keeps the plants and references
-//! of recent episodes' parameters for the next reset.
+//! An [`Environment`] (`episode.rs`) owns time, the plant and the RNG and steps the
+//! plant; a [`Task`] owns what the episode is for. The straight line
+//! (`straight_line.rs`, [`StraightLine`]; [`Episode`] is its environment) owns the
+//! reference (`reference.rs`), the observation (`observation.rs`), the reward
+//! (`reward.rs`) and the termination (`termination.rs`); a scenario (`scenario.rs`) is read
+//! from its JSON document (`document.rs`); `memo.rs` keeps the plants and references of
+//! recent episodes' parameters for the next reset.
 
 mod document;
 pub mod episode;
@@ -16,9 +18,10 @@ mod observation;
 pub mod reference;
 pub mod reward;
 pub mod scenario;
+pub mod straight_line;
 mod termination;
 
-pub use episode::{Episode, StepInfo, StepResult, TaskError};
+pub use episode::{Environment, StepInfo, StepResult, Task, TaskError, View};
 pub use metrics::{welch_psd, EpisodeMetrics, SoilMetrics, SoilStep};
 pub use observation::{
     Observation, SurfaceAhead, OBSERVATION_LAYOUT, OBS_DIM, SURFACE_AHEAD_DIM,
@@ -30,3 +33,4 @@ pub use reference::{
 };
 pub use reward::{RewardKind, RewardWeights};
 pub use scenario::{Contact, ObservationOptions, Scenario, ScenarioError, SCENARIO_RANGES};
+pub use straight_line::{Episode, StraightLine};
