@@ -47,9 +47,11 @@ test:
 
 # Not part of `make test` (CI runs it after, see .ci/run): the long explorations that
 # `make test` runs a part of, as `#[ignore]`d tests of the env and baselines crates
-# (e.g. all 10,000 random command sequences of env/tests/robustness.rs, ~140 s on 2 cores).
+# (e.g. all 10,000 random command sequences of env/tests/robustness.rs, ~140 s on 2 cores),
+# and the good client's step p99 beside hostile requests (tests/serve.rs).
 test-long:
 	$(CARGO) test --release -p excavator-env -p excavator-baselines --tests -- --ignored
+	$(CARGO) test --release -p excavator --test all serve:: -- --ignored
 
 # The client under gymnasium 1.2.2 (Ray 2.60 pins it), in its own small venv.
 VENV_GYM12 ?= .venv-gym12

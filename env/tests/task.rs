@@ -524,23 +524,45 @@ fn psd_of_a_sine_peaks_at_its_frequency_and_dc_follows_the_normalisation() {
     assert!(p[5] < 1e-20, "a constant has no power away from DC");
 }
 
-/// The reward is bounded: each term is `weight * g(x)` with `g` in [0, 1), the weights sum
-/// to at most 1, so the reward `1 - sum` lies in [0, 1] even for open-loop commands that
-/// drive the tip far off the line; its terms are reported; weights summing above 1 are
-/// refused.
+/// The reward is the documented function of the true state: `1 - w_v g(e_v / s_v) - w_q
+/// mean_i g(e_qi / s_q) - w_u g(|u - u_prev| / s_u)`, `g(x) = x^2 / (1 + x^2)`, with `e_v`
+/// the true tip's distance above the line (from the plant's pins and the line's geometry,
+/// not from the task's own figure) and `e_q` the reference minus the plant's joint angles;
+/// bounded in [0, 1] even for open-loop commands that drive the tip far off the line;
+/// weights summing above 1 are refused.
 #[test]
-fn reward_is_in_0_1_and_is_one_minus_its_terms() {
+fn reward_is_in_0_1_and_is_the_documented_function_of_the_true_errors() {
     let mut s = Scenario::free_space(0.0);
     s.limits.max_tracking_error_m = 100.0;
     s.limits.max_dig_depth_m = 100.0;
     let (mut ep, _) = Episode::new(s.clone(), 0).unwrap();
+    let w = s.reward.clone();
+    let g = |x: f64| x * x / (1.0 + x * x);
     let mut worst = 1.0f64;
+    let mut prev = [0.0f64; 3];
     for k in 0..900 {
         let t = k as f64 * 0.01;
-        let r = ep.step(&[(3.0 * t).sin(), -(2.0 * t).cos(), 0.8]).unwrap();
-        let sum: f64 = r.info.reward_terms.iter().sum();
+        let u = [(3.0 * t).sin(), -(2.0 * t).cos(), 0.8];
+        let r = ep.step(&u).unwrap();
         assert!((0.0..=1.0).contains(&r.reward), "step {k}: {}", r.reward);
-        assert_eq!(r.reward, 1.0 - sum);
+        // The true errors, from the plant and the line.
+        let tip = ep.plant().world_pins().tip;
+        let line = ep.reference();
+        let e_v =
+            (tip[0] - line.start[0]) * line.normal[0] + (tip[1] - line.start[1]) * line.normal[1];
+        let (q, q_ref) = (ep.plant().state().mech.q, ep.current_reference().q);
+        let js = w.joint_scale_deg.to_radians();
+        let du = (0..3).map(|i| (u[i] - prev[i]).powi(2)).sum::<f64>().sqrt();
+        let expected = 1.0
+            - w.vertical_weight * g(e_v / w.vertical_scale_m)
+            - w.joint_weight * (0..3).map(|i| g((q_ref[i] - q[i]) / js)).sum::<f64>() / 3.0
+            - w.command_rate_weight * g(du / w.command_rate_scale);
+        assert!(
+            (r.reward - expected).abs() < 1e-9,
+            "step {k}: reward {} vs {expected} from the true errors",
+            r.reward
+        );
+        prev = u;
         assert!(r
             .info
             .reward_terms
