@@ -12,18 +12,12 @@ fn iss() -> Box<dyn excavator_baselines::Controller> {
     make("tdcsa-iss", &BaselineConfig::default(), 0.01).unwrap()
 }
 
+/// The paper's grid: the presets ([`excavator_env::task::scenario::PRESETS`]).
 fn grid() -> Vec<Scenario> {
-    [
-        "free-m30",
-        "free-0",
-        "free-p30",
-        "gravel-m30",
-        "gravel-0",
-        "gravel-p30",
-    ]
-    .iter()
-    .map(|n| Scenario::preset(n).unwrap())
-    .collect()
+    excavator_env::task::scenario::PRESETS
+        .iter()
+        .map(|n| Scenario::preset(n).unwrap())
+        .collect()
 }
 
 /// The loop written out by hand (controller, then episode), as `excavator eval` ran it

@@ -19,6 +19,20 @@ pub(crate) fn error_reply(kind: ErrorKind, message: impl Into<String>) -> ErrorR
     }
 }
 
+/// A whole encoded response of an error to the request with `id` (the transport's
+/// refusals and its answer to a handler that panicked).
+pub(crate) fn error_response_bytes(
+    id: u64,
+    kind: ErrorKind,
+    message: impl Into<String>,
+) -> Vec<u8> {
+    excavator_protocol::encode(&excavator_protocol::Response {
+        version: excavator_protocol::PROTOCOL_VERSION,
+        id,
+        body: err(kind, message),
+    })
+}
+
 /// An error reply as a response body.
 pub(crate) fn err(kind: ErrorKind, message: impl Into<String>) -> ResponseBody {
     ResponseBody::Error(error_reply(kind, message))

@@ -32,8 +32,8 @@ use crate::limits::Limits;
 use crate::server::Sessions;
 use excavator_baselines::BaselineConfig;
 use excavator_protocol::{
-    decode_response, encode, keys, ErrorKind, ErrorReply, Request, RequestBody, RequestKind,
-    Response, ResponseBody, HEADER_BYTES, PROTOCOL_VERSION,
+    decode_response, encode, keys, ErrorKind, Request, RequestBody, RequestKind, Response,
+    HEADER_BYTES, PROTOCOL_VERSION,
 };
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
@@ -79,15 +79,7 @@ fn refuse(query: &zenoh::query::Query, key: &str, kind: ErrorKind, message: Stri
         .payload()
         .and_then(|p| excavator_protocol::decode_header(&p.to_bytes()))
         .map_or(0, |(_, id)| id);
-    let reply = encode(&Response {
-        version: PROTOCOL_VERSION,
-        id,
-        body: ResponseBody::Error(ErrorReply {
-            kind,
-            message: excavator_protocol::bounded_text(message),
-            expected_seq: None,
-        }),
-    });
+    let reply = crate::reply::error_response_bytes(id, kind, message);
     let _ = query.reply(key, reply).wait();
     if crate::profile::on() {
         crate::profile::record(crate::profile::Sample {
@@ -562,15 +554,11 @@ fn handle_one(
     }))
     .unwrap_or_else(|_| {
         let id = excavator_protocol::decode_header(&payload).map_or(0, |(_, id)| id);
-        encode(&Response {
-            version: PROTOCOL_VERSION,
+        crate::reply::error_response_bytes(
             id,
-            body: ResponseBody::Error(ErrorReply {
-                kind: ErrorKind::Internal,
-                message: "internal error (reported in the server log)".into(),
-                expected_seq: None,
-            }),
-        })
+            ErrorKind::Internal,
+            "internal error (reported in the server log)",
+        )
     });
     let handled = Instant::now();
     let sample = crate::profile::on().then(|| crate::profile::Sample {
