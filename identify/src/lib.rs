@@ -19,6 +19,7 @@ pub mod excite;
 pub mod fit;
 pub mod free;
 pub mod log;
+pub mod mismatch;
 pub mod report;
 pub mod segment;
 pub mod stops;
@@ -71,6 +72,9 @@ pub struct Options {
     /// A direction whose singular value is below this fraction of the largest is flat, 1.
     /// Default 1e-3.
     pub flat_ratio: f64,
+    /// The parameters held fixed that a structured residual is screened against
+    /// ([`mismatch`]). Default [`mismatch::DEFAULT_SCREEN`].
+    pub screen: &'static [&'static str],
 }
 
 impl Options {
@@ -87,6 +91,7 @@ impl Options {
             patience: 10,
             max_rel_std: 0.01,
             flat_ratio: 1e-3,
+            screen: &mismatch::DEFAULT_SCREEN,
         }
     }
 }
@@ -363,6 +368,19 @@ pub fn identify(
             errors(validation, &vsegs, &fitted)?,
         ])
     };
+    let fit_errors = [errors(logs, &fit, base)?, errors(logs, &fit, &fitted)?];
+    let held_errors = if held.is_empty() {
+        [Errors::default(); 2]
+    } else {
+        [errors(logs, &held, base)?, errors(logs, &held, &fitted)?]
+    };
+    let r = levenberg_marquardt::LeastSquaresProblem::residuals(&problem)
+        .unwrap_or_else(|| nalgebra::DVector::zeros(m));
+    let gap = (!held.is_empty() && fit_errors[1].rms_angle_deg_all > 0.0)
+        .then(|| held_errors[1].rms_angle_deg_all / fit_errors[1].rms_angle_deg_all);
+    let mismatch = mismatch::diagnose(
+        logs, &fit, &fitted, free, &jac, &r, rho, gap, o.weights, o.screen,
+    );
     let plot_seg = held
         .first()
         .or(fit.first())
@@ -383,12 +401,9 @@ pub fn identify(
         cost: [min.cost_before, min.cost_after],
         evaluations: min.evaluations,
         termination: min.termination,
-        fit: [errors(logs, &fit, base)?, errors(logs, &fit, &fitted)?],
-        held_out: if held.is_empty() {
-            [Errors::default(); 2]
-        } else {
-            [errors(logs, &held, base)?, errors(logs, &held, &fitted)?]
-        },
+        fit: fit_errors,
+        held_out: held_errors,
+        mismatch,
         validation: validation_errors,
         end_stops: (o.segments.end_stops, o.segments.stop_margin_deg),
         stops: stop_reports(logs, &fit_cut.stops, false, &o.segments)

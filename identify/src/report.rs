@@ -113,6 +113,9 @@ pub struct Report {
     pub held_out: [Errors; 2],
     /// Errors on the validation logs, before and after (where given).
     pub validation: Option<[Errors; 2]>,
+    /// Whether the residual at the fit is what the sensors explain, and the parameters
+    /// held fixed that could explain the rest ([`crate::mismatch`]).
+    pub mismatch: crate::mismatch::Mismatch,
     /// What the fit does at the end stops (`leave-out` or `fit`), and the margin within
     /// which a joint is at its stop, deg.
     pub end_stops: (crate::stops::EndStops, f64),
@@ -311,6 +314,7 @@ impl Report {
         if let Some(v) = &self.validation {
             s.push_str(&errors_row("validation", v));
         }
+        s.push_str(&self.mismatch.to_markdown());
         s.push_str(&self.stops_markdown());
         s
     }

@@ -104,6 +104,8 @@ fn recovers_three_perturbed_parameters_within_5_percent_from_a_two_minute_log() 
         "{}",
         r.to_markdown()
     );
+    // The model is the log's: the residual is what the sensors explain.
+    assert!(!r.mismatch.structured, "{}", r.to_markdown());
 }
 
 /// Soil from logs (Luengo, Singh & Cannon 1998): the gravel's unit weight and internal
@@ -156,4 +158,80 @@ fn recovers_the_soils_unit_weight_and_friction_angle_from_pressures_during_cuts(
         "{}",
         r.to_markdown()
     );
+}
+
+/// The hidden plant `base` with `hidden`'s paths scaled by their factors (0.5 bar pressure
+/// noise), logged over the one-minute recipe, fitted from `base` with `free` free.
+fn fit_mismatched(
+    base: &PlantParams,
+    hidden: &[(&str, f64)],
+    free: &[&str],
+) -> (PlantParams, Report) {
+    let kv: Vec<(&str, f64)> = hidden
+        .iter()
+        .map(|(p, f)| (*p, f * path::get(base, p).unwrap()))
+        .collect();
+    let mut plant = path::set(base, &kv).unwrap();
+    plant.sensors.pressure_noise_pa = 0.5e5;
+    let e = excite(
+        base,
+        &ExciteOptions {
+            duration_s: 60.0,
+            ..ExciteOptions::default()
+        },
+    )
+    .unwrap();
+    let log = log_of(&plant, &e.u, 1, true);
+    let free: Vec<Free> = free.iter().map(|p| Free::parse(p, base).unwrap()).collect();
+    let o = Options::for_params(&plant);
+    let out = identify(base, &free, &[log], &[], &o, &|_| {}).unwrap();
+    (plant, out.report)
+}
+
+/// Identification against a model mismatch it does not free: the log's plant has twice
+/// the EPPR hysteresis the fit assumes (0.06 against 0.03) and the fit frees the bulk
+/// modulus and the pump's and the EPPR's time constants (all three at their true values
+/// in the base). The report says the residual is structured, beyond what the sensors
+/// explain, and its screen of the parameters held fixed puts the hysteresis first; with
+/// the hysteresis freed as well, the fit recovers every parameter within 5 %, and the
+/// residual is then what the sensors explain.
+#[test]
+fn a_mismatch_the_fit_does_not_free_is_reported_and_found_and_freeing_it_recovers_every_parameter()
+{
+    let base = PlantParams::default();
+    let three = [
+        "hydraulics.bulk_modulus_pa",
+        "hydraulics.pump_time_constant_s",
+        "pilot.eppr_time_constant_s",
+    ];
+    let (plant, r) = fit_mismatched(&base, &[("pilot.eppr_hysteresis", 2.0)], &three);
+    eprintln!("{}", r.to_markdown());
+    let mm = &r.mismatch;
+    assert!(mm.structured, "{}", r.to_markdown());
+    assert!(mm.candidates[0].cost_fraction > 0.5, "{}", r.to_markdown());
+    assert_eq!(
+        mm.candidates.first().map(|c| c.path.as_str()),
+        Some("pilot.eppr_hysteresis"),
+        "{}",
+        r.to_markdown()
+    );
+    let mut four = three.to_vec();
+    // Bounds of its own: the default [x0 / 2, 2 x0] would put the truth on a bound.
+    four.push("pilot.eppr_hysteresis=0.01:0.1");
+    let (_, r) = fit_mismatched(&base, &[("pilot.eppr_hysteresis", 2.0)], &four);
+    eprintln!("{}", r.to_markdown());
+    for p in &r.parameters {
+        let want = path::get(&plant, &p.path).unwrap();
+        let err = (p.value - want) / want;
+        assert!(
+            err.abs() < 0.05,
+            "{}: fitted {} true {} ({:+.2} %)\n{}",
+            p.path,
+            p.value,
+            want,
+            100.0 * err,
+            r.to_markdown()
+        );
+    }
+    assert!(!r.mismatch.structured, "{}", r.to_markdown());
 }
