@@ -247,7 +247,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
             }
         }
         // Fairness: the step p99 of one client, idle and while another client sends
-        // batches of 1024 steps over 1024 sessions back to back (issue 11: under 5x).
+        // batches of 1024 steps over 1024 sessions back to back (the bound: under 5x).
         let p99 = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
             v[(v.len() * 99 / 100).min(v.len() - 1)]
@@ -293,7 +293,7 @@ pub fn serve(json: bool, queries: usize) -> Result<(), String> {
         stop.store(true, std::sync::atomic::Ordering::SeqCst);
         let batches = load.await.map_err(|e| e.to_string())??;
         let loaded_p99 = p99(&mut loaded);
-        // Fair shares (issue 20): another client keeps 128 resets in flight (one per
+        // Fair shares: another client keeps 128 resets in flight (one per
         // session, each sent again as soon as it is answered; the server holds at most
         // `max_in_flight_per_client` of them, the rest come back `QuotaExceeded` at once).
         // The stepping client's step p99 beside it, and how many of its resets are refused.

@@ -223,7 +223,7 @@ pub fn json(results: &[RunResult]) -> String {
                 "effort": m.effort,
                 "steps": m.steps,
                 "terminated": r.termination,
-                // The base (issue 18, item 6).
+                // The base.
                 "base_pitch_max_deg": r.base_pitch_max_deg,
             });
             // What the ground did: scraping runs only (a free-space run's JSON is as

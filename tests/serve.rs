@@ -774,7 +774,7 @@ async fn step_rtts(c: &mut Client, n: usize) -> Vec<f64> {
     out
 }
 
-/// Issue 11's hostile scenarios over zenoh: each gets a typed error and the server lives,
+/// The hostile scenarios over zenoh: each gets a typed error and the server lives,
 /// while a good client steps beside them; then a batch of 1024 resets of the longest
 /// admitted episode (the heaviest request there is) gets its whole reply, within the wire
 /// limit, while the good client still steps. The latency bounds of the same run are

@@ -1,5 +1,5 @@
 //! The paper's incline trend (Lee & Chang 2002, section 4.3: TDC within 3 cm at -30 deg,
-//! 6 cm at +30 deg) with and without the lowering stroke's valves (issue 18, item 7): the
+//! 6 cm at +30 deg) with and without the lowering stroke's valves: the
 //! boom and arm holding valves and the class's EPPR and spool hysteresis (all on by
 //! default), each alone and together, on the free-space lines at -30, 0 and
 //! +30 deg. Prints each controller's max and RMS vertical error, cm.

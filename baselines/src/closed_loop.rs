@@ -12,7 +12,7 @@
 //!   action of +/-1 is `tip_normal_m`, `tip_tangent_m` and `attack_rad`: by default 2 cm,
 //!   2 cm and 0.5 deg, an offset the baseline absorbs like any small reference error (see
 //!   `tests/closed_loop.rs`: uniform random actions over whole episodes stay within 3 cm
-//!   RMS; worst 1.7 cm). The sizes were set on the retuned plant of issue 10, where 3 cm,
+//!   RMS; worst 1.7 cm). The sizes were set on the retuned plant, where 3 cm,
 //!   3 cm and 2 deg took random actions to 3.4 cm RMS at -30 deg and white noise on the
 //!   attack angle alone (1.5 deg) to 4.5 cm at 0 deg: the bucket cannot follow a reference
 //!   that jumps its pin by l3 * dphi each period, so the attack channel got the least. The offset maps to piston references through the first-order (Jacobian)

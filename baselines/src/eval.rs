@@ -39,7 +39,7 @@ pub struct RunResult {
     pub metrics: EpisodeMetrics,
     /// Why the episode terminated early, if it did.
     pub termination: Option<String>,
-    // --- The base (issue 18, item 6) ---
+    // --- The base ---
     /// Largest |pitch| of the base over the run, deg (0 with the base fixed).
     #[serde(default)]
     pub base_pitch_max_deg: f64,
@@ -232,7 +232,7 @@ pub fn held_out() -> Vec<(&'static str, Scenario)> {
     v
 }
 
-/// The cut scenarios (issue 18, [`Scenario::cut`]) split into the three sets: training
+/// The cut scenarios ([`Scenario::cut`]) split into the three sets: training
 /// (5 and 15 cm into loose sand and gravel), validation (5 and 15 cm into dense sandy
 /// gravel and clay) and held-out (10 cm into every soil, and a second pass at 10 cm over
 /// the gravel's first). No cut is in two sets. The tuning ([`training_scenarios`]) uses

@@ -27,7 +27,7 @@
 //! 4. the time-lag boost and its decay (compensators shared by all three) on the sum of
 //!    the TDC, TDCSA-PDSS and TDCSA-ISS objectives: chosen 0.05 and 1 s.
 //!
-//! What the procedure found (issue 18, item 10; its printout is in docs/task.md):
+//! What the procedure found (its printout is in docs/task.md):
 //! - With the class's EPPR and spool hysteresis (on by default since this tuning), the
 //!   earlier gains (`M_bar` 0.003, `omega` 16, `Kw` 5e-4, `phi` 0.15, tuned on nominal
 //!   machines without hysteresis) leave the training runs above 6 cm (TDC: 69 of 72,

@@ -61,7 +61,7 @@ fn zero_action_is_the_controller_alone_bit_for_bit() {
     }
 }
 
-/// Issue 12's acceptance: uniform random residual actions in [-1, 1] at every step of a
+/// The residual mode's acceptance: uniform random residual actions in [-1, 1] at every step of a
 /// whole episode, on each scenario of the paper's grid: no termination and an RMS
 /// vertical error under 3 cm.
 #[test]

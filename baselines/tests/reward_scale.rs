@@ -1,4 +1,4 @@
-//! Issue 21's reward figures, measured on closed-loop rollouts of TDCSA-ISS in residual
+//! The reward's figures, measured on closed-loop rollouts of TDCSA-ISS in residual
 //! mode on the RL training scenarios (`excavator_gym.scenarios.TRAIN_SCENARIOS`, written
 //! out below), and the claim that the tracking reward sees sub-centimetre differences:
 //! a 0.5 cm better RMS vertical error moves the mean return by more than std-0.3 Gaussian

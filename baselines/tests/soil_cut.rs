@@ -1,7 +1,7 @@
 //! Scraping gravel against free space under TDCSA-ISS: what the bucket's resistance
 //! (Balovnev, `excavator_env::soil`) and the cut soil collected in the bucket cost in arm
-//! effort (issue 10, item 5); the empirical force, the soil's conservation and the
-//! terrain's memory over a full cut (issue 18).
+//! effort; the empirical force, the soil's conservation and the
+//! terrain's memory over a full cut.
 //!
 //! `cargo test --release -p excavator-baselines --test all soil_cut:: -- --nocapture` prints the
 //! figures of docs/model.md: mean arm effort (time mean of u_arm^2) free vs cut at 10 cm, and free

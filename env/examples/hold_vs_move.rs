@@ -1,5 +1,5 @@
 //! Wall time of a 300 s hold against a 300 s moving run (the subnormal-slowdown check of
-//! issue 10: a hold must cost at most 1.3x the moving run).
+//! a hold must cost at most 1.3x the moving run).
 //!
 //! `cargo run --release -p excavator-env --example hold_vs_move [seconds] [repeats]`
 //!

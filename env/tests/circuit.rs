@@ -1,6 +1,6 @@
 //! The two circuits against the class's open-loop figures: stop-to-stop cycle times
 //! (production: Caterpillar 323F cylinder-speed check and Hyundai R300LC-9S performance
-//! test, the bands of issue 10; paper circuit: flow-limited by one pump), the pump rest
+//! test, the class's bands; paper circuit: flow-limited by one pump), the pump rest
 //! state after motion, and the selection of the circuit from a parameter file.
 
 use excavator_env::open_loop::cycle_time;
@@ -100,7 +100,7 @@ fn drive(plant: &mut Plant, seconds: f64, u: impl Fn(f64) -> [f64; 3]) {
 
 #[test]
 fn pumps_come_back_to_their_rest_pressure_after_any_motion() {
-    // One rest state whatever the history (issue 10: after any motion the pumps rested at
+    // One rest state whatever the history (after any motion the pumps rested at
     // 31.5 bar instead of the 18.9 bar at reset): after each of these motions, 10 s with
     // every command at zero bring both pumps within 1 bar of their pressure at reset.
     type Motion = (&'static str, f64, fn(f64) -> [f64; 3]);

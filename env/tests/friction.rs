@@ -1,4 +1,4 @@
-//! Friction that sticks (issue 10, item 3): a piston at rest holds any net force below
+//! Friction that sticks: a piston at rest holds any net force below
 //! breakaway without creeping, slides above it, and a slow reversal dwells at zero speed;
 //! decaying states never go subnormal.
 

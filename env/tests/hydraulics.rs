@@ -156,7 +156,7 @@ fn dead_zone_blocks_commands_inside_the_overlap() {
 #[test]
 fn boom_start_lag_matches_the_paper() {
     // Paper, Fig. 5: at full boom-up input the boom does not move until ~0.13 s, when the
-    // pump pressure exceeds the head pressure; the pump pressure rises first. Issue 10:
+    // pump pressure exceeds the head pressure; the pump pressure rises first.
     // 0.10-0.16 s in both circuits.
     for variant in VARIANTS {
         let mut plant = Plant::new(params(variant)).unwrap();

@@ -1,4 +1,4 @@
-//! The ground (issue 18): each soil preset's cutting force on its reference cut inside
+//! The ground: each soil preset's cutting force on its reference cut inside
 //! the empirical band of its soil category (Zelenin's formula), at the law and in the
 //! plant; the carried soil's inertia against the same mass as a payload; the pile and
 //! bucket volumes conserving what was cut; a cut that lowers the terrain.

@@ -1,4 +1,4 @@
-//! The lowering stroke's valves (issue 18, item 7): the boom and arm holding valves'
+//! The lowering stroke's valves: the boom and arm holding valves'
 //! poppets opening at their pilot pressure, and the EPPR and main-spool hysteresis
 //! loops at their stated widths (the class's, on by default);
 //! each is absent from the paper's simplified circuit.

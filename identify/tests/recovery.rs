@@ -114,7 +114,7 @@ fn recovers_three_perturbed_parameters_within_5_percent_from_a_two_minute_log() 
 /// they did in the wedge law: a 1-minute log left the fit 6.7 % off in unit weight.)
 ///
 /// On a machine without the pilot chain's hysteresis: with the class's EPPR and spool
-/// hysteresis (the default since issue 18's item 10) the same fit recovers both within
+/// hysteresis (the default since the robust retune) the same fit recovers both within
 /// 2.0 % (unit weight +2.0 %, friction angle +0.46 %) but stops on its step tolerance
 /// after 15 evaluations with the angle RMS 2.2x lower (0.0303 -> 0.0139 deg), not 3x: the
 /// play's state makes the cost rough in the soil parameters (docs/identify.md). The

@@ -94,7 +94,7 @@ def check_action(action: Any, space: spaces.Box, live: np.ndarray | None = None)
     raise ActionOutOfRange(f"{where}action element {first[-1]} = {v} is outside [{low[first]:g}, {high[first]:g}]")
 
 
-# -- What the client adds to the server's observation (issue 21) ------------------------------
+# -- What the client adds to the server's observation ---------------------------------------
 
 #: The scale of each observation element for ``normalize=True``: ``(name prefix, centre,
 #: scale, why)``; the normalised value is ``(x - centre) / scale``, so that the values of

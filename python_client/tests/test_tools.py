@@ -129,7 +129,7 @@ def test_train_residual_beats_the_baseline_on_its_training_scenario(server, tmp_
     assert rc == 0
     pol = load_policy(str(out))
     # The default recipe: progress bumps and the high-passed velocities and pressures (its
-    # first updates are worse here: on issue 18's plant 12 iterations found no better one,
+    # first updates are worse here: on the real-ground plant 12 iterations found no better one,
     # 24 do).
     assert pol.phase_basis == 20 and len(pol.highpass) == len(train_residual.DEFAULT_HIGHPASS) == 11
     assert pol.meta["policy_rms_cm"] < pol.meta["baseline_rms_cm"]

@@ -43,7 +43,7 @@ fn error(r: &Response) -> &ErrorReply {
     }
 }
 
-/// The hostile scenarios of issue 11: each is refused with a typed error, before its
+/// The hostile scenarios: each is refused with a typed error, before its
 /// episode is built (a test hook counts the episodes about to be built), except the one
 /// whose substeps follow from a stiffness, which only the built plant knows; and the
 /// server goes on.

@@ -135,7 +135,7 @@ pub struct StepInfo {
     pub termination: Option<String>,
     /// The soil's forces and volumes after the step (scraping only).
     pub soil: Option<super::metrics::SoilStep>,
-    // --- The base (issue 18, item 6) ---
+    // --- The base ---
     /// The base's pitch after the step, nose up positive, deg (0 with the base fixed).
     pub base_pitch_deg: f64,
 }

@@ -26,7 +26,7 @@ const MRAD: f64 = 1000.0;
 /// values lie within about +/-10 without running statistics (cm for piston and tip
 /// errors, 10 MPa for pressures).
 ///
-/// The bounds are what the default plant can reach (issue 21: the first ones were
+/// The bounds are what the default plant can reach (the first ones were
 /// ±200 cm and ±2000 cm s for every error): joint angles within the resolver's ±pi;
 /// joint rates and reference piston velocities within the pump-limited speeds (both
 /// pumps' 214.5 L/min into the smaller, rod-side area, over the smallest moment arm

@@ -2,7 +2,7 @@
 //! joint errors and the command rate ([`RewardWeights`]), and the named reward kinds that
 //! set their defaults ([`RewardKind`]).
 //!
-//! Why the default changed (issue 21): with the first reward ([`RewardKind::V0`], a 2 cm
+//! Why the default changed: with the first reward ([`RewardKind::V0`], a 2 cm
 //! vertical scale and a 0.1 command-rate weight) a 0.5 cm better RMS error moved an
 //! episode's return by less than std-0.3 exploration noise did, so returns mostly
 //! reflected the randomised draw and the noise. [`RewardKind::Tracking`] sets the vertical
@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RewardKind {
-    /// The default since issue 21: vertical weight 0.9 at a 5 mm scale, joint 0.05 at
+    /// The default since the learning benchmark: vertical weight 0.9 at a 5 mm scale, joint 0.05 at
     /// 1 deg, command rate 0.05 at 0.2. A 0.5 cm better RMS error moves the return by
     /// more than std-0.3 exploration noise does (`baselines/tests/reward_scale.rs`).
     #[default]

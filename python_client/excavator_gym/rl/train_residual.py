@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--directions", type=int, default=16, help="random directions per iteration")
     p.add_argument("--top", type=int, default=16, help="best directions used in the update (16 of 16: with the ratio objective every direction's difference is informative)")
     p.add_argument("--step-size", type=float, default=0.01, help="ARS step size alpha (0.02 with the 8 best of 16 directions drove policies into terminations within 20 iterations)")
-    p.add_argument("--noise", type=float, default=0.01, help="perturbation scale nu (0.03 before issue 10)")
+    p.add_argument("--noise", type=float, default=0.01, help="perturbation scale nu (0.03 before the plant's retune)")
     p.add_argument("--rollout-seeds", type=int, default=1, help="fresh episode seeds per training scenario in each iteration")
     p.add_argument("--cells-per-direction", type=int, default=None, help="(scenario, seed) cells each direction is run on (default: all of them); fewer cells per direction buy more directions for the same rollouts, and the cells are shared out evenly")
     p.add_argument("--eval-seeds", type=int, default=3, help="fixed seeds per training scenario on which the best policy is chosen")

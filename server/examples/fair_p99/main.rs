@@ -1,4 +1,4 @@
-//! Issue 20's two-client figure, measured as paired phases and profiled: a good client's
+//! The two-client fair-share figure, measured as paired phases and profiled: a good client's
 //! step round trips with the server otherwise idle, and beside a hostile client that holds
 //! its session quota and keeps 128 requests in flight (each sent again as soon as it is
 //! answered; a refused one after a pause of `pause_ms`), over loopback zenoh. Each of the

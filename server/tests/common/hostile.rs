@@ -1,4 +1,4 @@
-//! The hostile scenarios of issue 11, shared by the in-process handler tests
+//! The hostile scenarios, shared by the in-process handler tests
 //! (`server/tests/hardening.rs`) and the tests over zenoh (the root package's
 //! `tests/serve.rs`, through `#[path]`): each must be refused with the listed kind, quickly,
 //! before anything is allocated for it.

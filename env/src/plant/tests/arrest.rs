@@ -1,4 +1,4 @@
-//! The stick-slip arrest impulse with soil carried in the bucket (issue 18): the same mass
+//! The stick-slip arrest impulse with soil carried in the bucket: the same mass
 //! matrix as the dynamics, so its momentum bookkeeping is that of the same mass as a
 //! payload at the same point, as the accelerations are (`env/tests/soil.rs`).
 
