@@ -57,16 +57,19 @@ fn synthetic_log(d: &Path) -> PathBuf {
     simulate_log(d, &exc, &hidden, "40")
 }
 
-/// The hidden plant, written to `d`: the valves section written whole (the array of
-/// valves is one value), the arm's meter-in area 1.38e-4 m^2 instead of 1.15e-4, 0.5 bar
-/// pressure noise, and `extra` sections (`"pilot": {...}, `).
+/// The hidden plant, written to `d`: the arm's meter-in area 1.38e-4 m^2 instead of
+/// 1.15e-4 (by its path in the valves keyed by link, the other valve fields their
+/// defaults), 0.5 bar pressure noise, and `extra` sections (`"pilot": {...}, `).
 fn hidden_plant(d: &Path, extra: &str) -> PathBuf {
     let hidden = d.join("hidden.json");
-    std::fs::write(&hidden, format!(r#"{{"hydraulics": {{"valves": [
-        {{"overlap": 0.3, "meter_in_area_m2": 1.15e-4, "meter_out_area_m2": 1.495e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 3e-4, "extend_meter_out_fraction": 1.0, "leakage_m3pspa": 1.5e-14}},
-        {{"overlap": 0.3, "meter_in_area_m2": 1.38e-4, "meter_out_area_m2": 1.495e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 3e-4, "extend_meter_out_fraction": 0.3, "leakage_m3pspa": 1.5e-14}},
-        {{"overlap": 0.3, "meter_in_area_m2": 0.95e-4, "meter_out_area_m2": 1.2350000000000002e-4, "area_exponent": 2.0, "bypass_area_m2": 1.5e-4, "bypass_residual": 0.05, "parallel_feed_area_m2": 5e-5, "extend_meter_out_fraction": 1.0, "leakage_m3pspa": 1.5e-14}}]}},
-        {extra}"sensors": {{"pressure_noise_pa": 50000.0}}}}"#)).unwrap();
+    std::fs::write(
+        &hidden,
+        format!(
+            r#"{{"hydraulics": {{"valves": {{"arm": {{"meter_in_area_m2": 1.38e-4}}}}}},
+        {extra}"sensors": {{"pressure_noise_pa": 50000.0}}}}"#
+        ),
+    )
+    .unwrap();
     hidden
 }
 
@@ -189,7 +192,7 @@ fn identify_recovers_the_meter_in_area_and_its_file_serves_eval_and_a_scenario()
     );
 }
 
-/// Issue 31, item 7: a log that runs into the end stops (the recipe with no margin, 60 s,
+/// A log that runs into the end stops (the recipe with no margin, 60 s,
 /// on a plant whose arm is 20 % faster than the base the recipe was kept in range on:
 /// the arm and the bucket past their upper stops by more than the old 1 deg tolerance) is
 /// read, its contacts are left out up to the next rest point and listed in the report,

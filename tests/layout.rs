@@ -354,3 +354,98 @@ fn every_integration_test_file_is_in_its_crates_test_binary() {
         "test files no binary declares (add `mod x;` to the folder's main.rs): {missing:?}"
     );
 }
+
+/// The tracked text files (`git ls-files`), or `None` outside a git checkout.
+fn tracked_text_files() -> Option<Vec<PathBuf>> {
+    let out = std::process::Command::new("git")
+        .args(["ls-files", "-z"])
+        .current_dir(root())
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    let text = [
+        "rs", "py", "md", "toml", "sh", "json", "csv", "ts", "js", "html",
+    ];
+    Some(
+        out.stdout
+            .split(|b| *b == 0)
+            .filter(|p| !p.is_empty())
+            .map(|p| root().join(String::from_utf8_lossy(p).as_ref()))
+            .filter(|p| {
+                p.extension().is_some_and(|x| text.iter().any(|t| x == *t))
+                    || p.file_name().is_some_and(|n| n == "Makefile")
+            })
+            .collect(),
+    )
+}
+
+/// Where `text` names an issue of the tracker by number ("issue 18", "issues 20 and 21",
+/// "item 10"): the words as found.
+fn tracker_references(text: &str) -> Vec<String> {
+    let lower = text.to_lowercase();
+    let words: Vec<&str> = lower
+        .split(|c: char| !(c.is_alphanumeric() || c == '\''))
+        .filter(|w| !w.is_empty())
+        .collect();
+    let mut found = Vec::new();
+    for w in words.windows(2) {
+        let named = matches!(w[0], "issue" | "issues" | "issue's" | "item" | "items");
+        let number = w[1]
+            .trim_end_matches("'s")
+            .chars()
+            .all(|c| c.is_ascii_digit());
+        if named && number {
+            found.push(format!("{} {}", w[0], w[1]));
+        }
+    }
+    found
+}
+
+/// Nothing in the repository points outside it: no file names an issue of the tracker by
+/// its number (a change is named by what it was, and the tracker is not in the tree).
+#[test]
+fn no_file_names_an_issue_by_number() {
+    let Some(files) = tracked_text_files() else {
+        eprintln!("not a git checkout: skipped");
+        return;
+    };
+    assert!(files.len() > 50, "only {} tracked text files", files.len());
+    let mut hits = Vec::new();
+    // This file's own examples of the forms it finds.
+    let this = root().join("tests/layout.rs");
+    for f in files.into_iter().filter(|f| *f != this) {
+        let Ok(text) = std::fs::read_to_string(&f) else {
+            continue;
+        };
+        for (n, line) in text.lines().enumerate() {
+            for r in tracker_references(line) {
+                hits.push(format!(
+                    "{}:{}: {r}",
+                    f.strip_prefix(root()).unwrap().display(),
+                    n + 1
+                ));
+            }
+        }
+    }
+    assert!(
+        hits.is_empty(),
+        "issue numbers in the tree:\n{}",
+        hits.join("\n")
+    );
+}
+
+/// The check finds the forms the tree had ("issue 18", "Issue 20's", "item 10", "issues
+/// 28 and 31") and leaves other numbers alone.
+#[test]
+fn the_tracker_check_finds_issue_numbers() {
+    assert_eq!(
+        tracker_references("before issue 18's plant"),
+        ["issue 18's"]
+    );
+    assert_eq!(tracker_references("Issue 20: the p99"), ["issue 20"]);
+    assert_eq!(tracker_references("with item 10's gains"), ["item 10's"]);
+    assert_eq!(tracker_references("(issues 28 and 31)"), ["issues 28"]);
+    assert!(tracker_references("an issue with 18 sessions; item list; 10 items").is_empty());
+}

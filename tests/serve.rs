@@ -174,6 +174,10 @@ async fn an_episode_over_zenoh_is_bit_identical_to_in_process() {
     };
     let (mut ep, local0) = Episode::new(Scenario::preset("gravel-p30").unwrap(), 11).unwrap();
     assert_eq!(obs0, local0.to_vec());
+    let spec = match c.request(RequestBody::Spec).await.unwrap().body {
+        ResponseBody::Spec(s) => s,
+        other => panic!("{other:?}"),
+    };
     for k in 0..200 {
         let u = [0.5 * (k as f64 * 0.02).sin(), 0.4, -0.3];
         let r = match c
@@ -192,6 +196,9 @@ async fn an_episode_over_zenoh_is_bit_identical_to_in_process() {
         let l = ep.step(&u).unwrap();
         assert_eq!(r.obs, l.obs.to_vec());
         assert_eq!(r.reward.to_bits(), l.reward.to_bits());
+        // Every field at a length the declaration admits, with the served layouts.
+        let layouts = (spec.observation.len(), spec.surface_ahead.len());
+        assert_eq!(r.misfit(layouts.0, layouts.1), None, "step {k}");
     }
     c.close().await.unwrap();
     srv.stop().await;

@@ -3,10 +3,8 @@
 //! them into the production circuit or the paper's Fig. 18
 //! ([`crate::params::CircuitVariant`]).
 
-use crate::params::{
-    CircuitVariant, HoldingValveParams, HydraulicParams, ReliefParams, ValveParams, ARM, BOOM,
-    P_ATM,
-};
+use crate::params::topology::{Chamber, LAYOUT};
+use crate::params::{HoldingValveParams, HydraulicParams, ReliefParams, ValveParams, P_ATM};
 
 /// Precomputed constants of the circuit.
 #[derive(Debug, Clone)]
@@ -141,7 +139,7 @@ impl Circuit {
     /// at the relief setting (a relief passes no negative flow). Without that floor the
     /// laminar band of the orifice law, applied to the ~1 bar bypass drop alone, cut the
     /// flow from 51.8 to 30.5 L/min as the relief opened: a second rest state of the
-    /// pumps at 31.5 bar (issue 10). With it the flow is continuous and non-decreasing in
+    /// pumps at 31.5 bar (the class retune). With it the flow is continuous and non-decreasing in
     /// the pump pressure, so the rest state is unique.
     #[inline(always)]
     pub fn bypass_finish(&self, q: f64, inv_a2_bypass: f64, p_pump: f64) -> (f64, f64) {
@@ -466,9 +464,13 @@ fn series(areas: &[f64]) -> f64 {
 /// The flow paths of the circuit with their fixed passages (parallel feeds, lines, return
 /// line) folded into one equivalent area each, for the derivative's hot path: a path's
 /// flow is then [`Circuit::series_orifice_split`] of its metering notch and this area.
+/// The confluence and regeneration paths are those of the slots of
+/// [`LAYOUT`], whether or not the circuit has them.
 #[derive(Debug, Clone, Copy)]
 pub struct Paths {
-    /// Production circuit (confluence, regeneration) rather than the paper's.
+    /// The circuit has the layout's sections beyond the main spools (the production
+    /// circuit: confluence, regeneration, cut valve, holding valves) rather than the main
+    /// spools alone (the paper's): [`crate::params::Topology::has_sections`].
     pub production: bool,
     /// Meter-in path of each link's main spool, `[retract, extend]`: parallel feed and
     /// the line to the chamber being filled, m^2.
@@ -476,11 +478,12 @@ pub struct Paths {
     /// Meter-out path, `[retract, extend]`: the line from the chamber being emptied and
     /// the return line, m^2.
     pub meter_out: [[f64; 2]; 3],
-    /// Confluence paths (boom 2, arm 2): feed and the head line, m^2.
+    /// Confluence paths (the layout's slots: boom 2, arm 2): feed and the line of the
+    /// chamber filled, m^2.
     pub confluence: [f64; 2],
-    /// Regeneration paths (boom, arm): head and rod lines, m^2.
+    /// Regeneration paths (slots: boom, arm): head and rod lines, m^2.
     pub regeneration: [f64; 2],
-    /// Confluence sections' metering and bypass geometry (boom 2, arm 2).
+    /// Confluence sections' metering and bypass geometry (slots: boom 2, arm 2).
     pub confluence_shapes: [ValveShape; 2],
     /// `1 / span` of the arm regeneration cut valve, 1/Pa.
     pub inv_arm_cut_span: f64,
@@ -488,38 +491,40 @@ pub struct Paths {
 
 impl Paths {
     /// Folds the fixed passages of `h` into each path's equivalent area. In the
-    /// production circuit the head line of boom and of arm carries the main and the
-    /// confluence flow together, which are about equal: each path sees that line with
-    /// half its area (the loss of the combined flow).
+    /// production circuit the line into a chamber that a confluence section joins (the
+    /// head of boom and of arm) carries the main and the confluence flow together, which
+    /// are about equal: each path sees that line with half its area (the loss of the
+    /// combined flow).
     pub fn new(h: &HydraulicParams) -> Self {
-        let production = h.circuit == CircuitVariant::Production;
+        let topology = h.circuit.topology();
+        let production = topology.has_sections();
         let l = &h.lines;
-        let shared = |i: usize| {
-            if production && (i == BOOM || i == ARM) {
-                0.5
-            } else {
-                1.0
-            }
+        // The line into link `i`'s chamber `c`, m^2.
+        let line = |i: usize, c: Chamber| match c {
+            Chamber::Head => l.head_area_m2[i],
+            Chamber::Rod => l.rod_area_m2[i],
         };
         let meter_in = [0, 1, 2].map(|i| {
             let feed = h.valves[i].parallel_feed_area_m2;
-            [
-                series(&[feed, l.rod_area_m2[i]]),
-                series(&[feed, shared(i) * l.head_area_m2[i]]),
-            ]
+            [0, 1].map(|d| {
+                let shared = if topology.line_shared(i, d) { 0.5 } else { 1.0 };
+                series(&[feed, shared * line(i, Chamber::filled(d))])
+            })
         });
-        let meter_out = [0, 1, 2].map(|i| {
-            [
-                series(&[l.head_area_m2[i], l.return_area_m2]),
-                series(&[l.rod_area_m2[i], l.return_area_m2]),
-            ]
-        });
+        let meter_out = [0, 1, 2]
+            .map(|i| [0, 1].map(|d| series(&[line(i, Chamber::emptied(d)), l.return_area_m2])));
         let c = &h.confluence;
-        let confluence = [
-            series(&[c.boom.parallel_feed_area_m2, 0.5 * l.head_area_m2[BOOM]]),
-            series(&[c.arm.parallel_feed_area_m2, 0.5 * l.head_area_m2[ARM]]),
-        ];
-        let regeneration = [BOOM, ARM].map(|i| series(&[l.head_area_m2[i], l.rod_area_m2[i]]));
+        let confluence = [0, 1].map(|k| {
+            let s = LAYOUT.confluence_at(k);
+            series(&[
+                c.section(k).parallel_feed_area_m2,
+                0.5 * line(s.on.link, Chamber::filled(s.on.dir)),
+            ])
+        });
+        let regeneration = [0, 1].map(|k| {
+            let i = LAYOUT.regeneration_at(k).on.link;
+            series(&[l.head_area_m2[i], l.rod_area_m2[i]])
+        });
         let shape = |main: &ValveParams, s: &crate::params::ConfluenceSection| {
             ValveShape::new(&ValveParams {
                 meter_in_area_m2: s.meter_in_area_m2,
@@ -535,10 +540,8 @@ impl Paths {
             meter_out,
             confluence,
             regeneration,
-            confluence_shapes: [
-                shape(&h.valves[BOOM], &c.boom),
-                shape(&h.valves[ARM], &c.arm),
-            ],
+            confluence_shapes: [0, 1]
+                .map(|k| shape(&h.valves[LAYOUT.confluence_at(k).on.link], c.section(k))),
             inv_arm_cut_span: 1.0 / h.regeneration.arm_cut_span_pa,
         }
     }

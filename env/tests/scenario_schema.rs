@@ -1,4 +1,4 @@
-//! The scenario document's schema (issue 31, items 4 and 5): an unknown key is refused in
+//! The scenario document's schema: an unknown key is refused in
 //! every object of the document, each enum variant's included, with its path named; the
 //! plant's fields that a scenario replaces are refused (`plant.soil`: the soil is the
 //! contact's) or checked against their declared ranges (`plant.sensors`' noises).
@@ -177,4 +177,113 @@ fn the_plants_soil_is_refused_and_its_sensor_noises_are_checked() {
     }
     let ok = json!({"plant": {"sensors": {"angle_noise_rad": 0.0175, "pressure_noise_pa": 1e6}}});
     Scenario::from_document(ok).unwrap().validate().unwrap();
+}
+
+/// The scenario `doc` reads to, which must read and validate.
+fn read(doc: Value) -> Scenario {
+    let sc = Scenario::from_document(doc.clone()).unwrap_or_else(|e| panic!("{doc}: {e}"));
+    sc.validate().unwrap_or_else(|e| panic!("{doc}: {e}"));
+    sc
+}
+
+#[test]
+fn one_field_of_a_links_section_is_changed_through_its_keyed_path_alone() {
+    // `plant.hydraulics.valves.boom.overlap` as a path; the other 26
+    // valve fields (and everything else) keep their defaults, the other links' own.
+    for preset in ["free-0", "gravel-0"] {
+        let base = Scenario::preset(preset).unwrap();
+        for (link, doc) in [
+            (0, json!({"valves": {"boom": {"overlap": 0.25}}})),
+            (2, json!({"valves": {"bucket": {"overlap": 0.25}}})),
+        ] {
+            let got = read(json!({"preset": preset, "plant": {"hydraulics": doc}}));
+            let mut want = base.clone();
+            want.plant.hydraulics.valves[link].overlap = 0.25;
+            assert_ne!(want, base);
+            assert_eq!(got, want, "{preset}: {doc}");
+        }
+        // A holding valve's switch alone, likewise.
+        let got = read(json!({"preset": preset,
+            "plant": {"hydraulics": {"holding": {"arm": {"enabled": false}}}}}));
+        let mut want = base.clone();
+        want.plant.hydraulics.holding.arm.enabled = false;
+        assert_eq!(got, want, "{preset}");
+    }
+    // A parameter file reads the keyed form alike (no merge over a base document there:
+    // the section fills each link's left-out fields with that link's defaults, the
+    // bucket's own meter-in area, not the boom's).
+    let dir = std::env::temp_dir().join(format!("excavator-keyed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("plant.toml");
+    std::fs::write(
+        &file,
+        "[hydraulics.valves.bucket]\noverlap = 0.25\n[hydraulics.holding.arm]\nenabled = false\n",
+    )
+    .unwrap();
+    let got = excavator_env::PlantParams::from_file(&file).unwrap();
+    let mut want = excavator_env::PlantParams::default();
+    want.hydraulics.valves[2].overlap = 0.25;
+    want.hydraulics.holding.arm.enabled = false;
+    assert_eq!(got, want);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_valves_as_an_array_or_an_unknown_link_are_refused_naming_the_field() {
+    // The form before protocol version 6, three complete valves in an array: refused at
+    // its path, the message giving the keyed form.
+    let valves =
+        serde_json::to_value(excavator_env::PlantParams::default().hydraulics.valves).unwrap();
+    let array = json!([valves["boom"], valves["arm"], valves["bucket"]]);
+    for preset in ["free-0", "gravel-0"] {
+        let m = refusal(json!({"preset": preset, "plant": {"hydraulics": {"valves": array}}}));
+        assert!(
+            m.contains("at `plant.hydraulics.valves`: `valves` is an object keyed by link")
+                && m.contains("not an array"),
+            "{m}"
+        );
+    }
+    let m = refusal(json!({"plant": {"hydraulics": {"valves": {"stick": {"overlap": 0.2}}}}}));
+    assert!(
+        m.contains("at `plant.hydraulics.valves.stick`: unknown field `stick`"),
+        "{m}"
+    );
+    let m = refusal(json!({"plant": {"hydraulics": {"valves": {"arm": {"overlap": "x"}}}}}));
+    assert!(
+        m.contains("at `plant.hydraulics.valves.arm.overlap`"),
+        "{m}"
+    );
+}
+
+#[test]
+fn the_default_document_reads_back_to_the_default_scenario() {
+    // What the server publishes (`Spec.default_scenario_json`): complete, keyed by link,
+    // and read back field for field; every preset's document likewise.
+    let text = Scenario::default_document();
+    let doc: Value = serde_json::from_str(&text).unwrap();
+    assert!(doc["plant"]["hydraulics"]["valves"]["boom"]["overlap"].is_number());
+    assert_eq!(Scenario::from_text(&text).unwrap(), Scenario::default());
+    for preset in excavator_env::task::scenario::PRESETS {
+        let sc = Scenario::preset(preset).unwrap();
+        let back = Scenario::from_text(&serde_json::to_string(&sc).unwrap()).unwrap();
+        assert_eq!(back, sc, "{preset}");
+    }
+}
+
+#[test]
+fn a_list_of_the_wrong_length_is_refused_naming_it() {
+    // A list replaces the base's whole: three numbers for the three links' lines.
+    let m = refusal(json!({"plant": {"hydraulics": {"lines": {"head_area_m2": [1e-4]}}}}));
+    assert!(
+        m.contains("at `plant.hydraulics.lines.head_area_m2`") && m.contains("length"),
+        "{m}"
+    );
+    let m = refusal(
+        json!({"preset": "gravel-0", "contact": {"soil": {"initial_trench_m": [0.0, 1.0]}}}),
+    );
+    assert!(m.contains("at `contact.soil.initial_trench_m`"), "{m}");
+    // The three numbers given read.
+    let sc =
+        read(json!({"plant": {"hydraulics": {"lines": {"head_area_m2": [1e-4, 2e-4, 3e-4]}}}}));
+    assert_eq!(sc.plant.hydraulics.lines.head_area_m2, [1e-4, 2e-4, 3e-4]);
 }

@@ -15,6 +15,8 @@ use serde::{Deserialize, Serialize};
 
 mod kinds;
 pub use kinds::{body_index, BatchOpKind, BatchResultKind, RequestKind, ResponseKind};
+mod step;
+pub use step::{Length, ReplyField, StepReply, WireType, STEP_REPLY_FIELDS};
 
 /// Protocol version carried by every request and by the spec reply. Version 2: steps and
 /// resets carry the session's sequence number (exactly-once retries), `StepBatch` is gone,
@@ -23,11 +25,14 @@ pub use kinds::{body_index, BatchOpKind, BatchResultKind, RequestKind, ResponseK
 /// [`ErrorKind::SequenceMismatch`] in `expected_seq`; the [`Spec`] lists the queue sizes
 /// and the per-client limits; new kind [`ErrorKind::QuotaExceeded`]. Version 4: the
 /// [`Spec`] ends with `ranges`, the declared range of every scenario and parameter field
-/// ([`FieldRange`]). Version 5 (issue 18): a [`StepReply`] ends with the step's soil
+/// ([`FieldRange`]). Version 5 (the real ground): a [`StepReply`] ends with the step's soil
 /// figures (forces, penetration, cut, carried, pile and spilt volumes), the base's pitch
 /// and the optional surface observation (`surface_ahead`); a [`ResetReply`] ends with the
-/// surface observation, the [`Spec`] with its layout.
-pub const PROTOCOL_VERSION: u32 = 5;
+/// surface observation, the [`Spec`] with its layout. Version 6: the [`Spec`]
+/// ends with `default_scenario_json`, the default scenario as a complete document; the
+/// scenario document writes the plant's per-link valves keyed by link
+/// (`plant.hydraulics.valves.boom`), not as an array.
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// Largest encoded message, bytes (requests and replies alike).
 pub const MAX_MESSAGE_BYTES: usize = 4 << 20;
@@ -266,54 +271,6 @@ pub struct TaskInfo {
     pub duration_s: f64,
 }
 
-/// Result of a step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StepReply {
-    /// Observation after the step.
-    pub obs: Vec<f64>,
-    /// Reward.
-    pub reward: f64,
-    /// Ended by failure.
-    pub terminated: bool,
-    /// Ended by time.
-    pub truncated: bool,
-    /// Episode time after the step, s.
-    pub time_s: f64,
-    /// True tip height above the task line, m.
-    pub vertical_error_m: f64,
-    /// Why the episode terminated (empty if it did not), at most [`MAX_TEXT_BYTES`].
-    pub termination: String,
-    /// Reference minus true joint angles (boom, arm, bucket), rad.
-    pub joint_error_rad: Vec<f64>,
-    /// Valve commands applied in this step (in residual mode: TDCSA-ISS's command with
-    /// the residual acting on it).
-    pub command: Vec<f64>,
-    /// Arm pin, bucket pin and tooth tip after the step (x, y each), m.
-    pub pins_m: Vec<f64>,
-    /// The reward's costs `[vertical, joint, command rate]`; `reward = 1 - sum`.
-    pub reward_terms: Vec<f64>,
-    /// The soil's force on the bucket along the surface after the step (support, its
-    /// friction, cutting and the pile's drag), magnitude, N; 0 in free space.
-    pub soil_tangential_force_n: f64,
-    /// The same force normal to the surface, magnitude, N; 0 in free space.
-    pub soil_normal_force_n: f64,
-    /// Depth of the tip below the ground (0 above it), m; 0 in free space.
-    pub soil_penetration_m: f64,
-    /// Soil cut so far in the episode, m^3 in place; 0 in free space.
-    pub soil_cut_m3: f64,
-    /// Soil in the bucket, m^3 in place; 0 in free space.
-    pub soil_carried_m3: f64,
-    /// Soil in the pile ahead of the edge, m^3 in place; 0 in free space.
-    pub soil_pile_m3: f64,
-    /// Soil spilt so far, m^3 in place; 0 in free space.
-    pub soil_spilt_m3: f64,
-    /// The machine base's pitch after the step, deg, nose up (0 with the base fixed).
-    pub base_pitch_deg: f64,
-    /// The optional surface observation after the step ([`Spec::surface_ahead`]): empty
-    /// unless the scenario's `observation.surface_ahead` is on.
-    pub surface_ahead: Vec<f64>,
-}
-
 /// One session in [`ResponseBody::Sessions`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionInfo {
@@ -390,6 +347,11 @@ pub struct Spec {
     /// reply, present when the scenario's `observation.surface_ahead` is on): the ground's
     /// height above the task line ahead of the tip.
     pub surface_ahead: Vec<Field>,
+    /// The default scenario as a complete scenario document (JSON): every field with its
+    /// default, the valves keyed by link. Sent back unchanged as a `scenario_json`, it is
+    /// the default scenario (the same episodes as an empty `scenario_json`); any part of
+    /// it, edited, changes just those fields.
+    pub default_scenario_json: String,
 }
 
 /// One end of a [`FieldRange`].

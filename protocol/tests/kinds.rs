@@ -79,28 +79,7 @@ fn sid() -> SessionId {
 }
 
 fn step_reply() -> StepReply {
-    StepReply {
-        obs: vec![],
-        reward: 0.0,
-        terminated: false,
-        truncated: false,
-        time_s: 0.0,
-        vertical_error_m: 0.0,
-        termination: String::new(),
-        joint_error_rad: vec![],
-        command: vec![],
-        pins_m: vec![],
-        reward_terms: vec![],
-        soil_tangential_force_n: 0.0,
-        soil_normal_force_n: 0.0,
-        soil_penetration_m: 0.0,
-        soil_cut_m3: 0.0,
-        soil_carried_m3: 0.0,
-        soil_pile_m3: 0.0,
-        soil_spilt_m3: 0.0,
-        base_pitch_deg: 0.0,
-        surface_ahead: vec![],
-    }
+    StepReply::default()
 }
 
 fn reset_reply() -> ResetReply {
@@ -221,6 +200,7 @@ fn kinds_are_the_indices_bincode_writes() {
             max_in_flight_per_client: 0,
             ranges: vec![],
             surface_ahead: vec![],
+            default_scenario_json: String::new(),
         }),
         ResponseBody::Created {
             session: sid(),

@@ -5,4 +5,5 @@
 //! that every file here is declared below (an undeclared file would never run).
 
 mod kinds;
+mod schema;
 mod wire;

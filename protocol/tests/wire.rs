@@ -15,7 +15,6 @@ fn step_reply() -> StepReply {
         truncated: true,
         time_s: 9.0,
         vertical_error_m: 0.01,
-        termination: String::new(),
         joint_error_rad: vec![0.001, -0.002, 0.0],
         command: vec![0.3, -0.5, 1.0],
         pins_m: vec![3.0, 4.0, 6.0, 1.5, 6.5, 0.25],
@@ -29,6 +28,9 @@ fn step_reply() -> StepReply {
         soil_spilt_m3: 0.0,
         base_pitch_deg: -0.5,
         surface_ahead: vec![10.0, -2.5],
+        // A field added to the declaration takes its default here (and in the golden
+        // vectors, regenerated).
+        ..StepReply::default()
     }
 }
 
@@ -205,6 +207,7 @@ fn examples() -> Vec<(String, Msg)> {
                         low: -350.0,
                         high: 350.0,
                     }],
+                    default_scenario_json: r#"{"name":"free-0","plant":{"hydraulics":{"valves":{"boom":{"overlap":0.3}}}}}"#.into(),
                 }),
             ),
         ),
@@ -282,6 +285,8 @@ fn examples() -> Vec<(String, Msg)> {
     v
 }
 
+// A test's list of examples: the size of a response (its `Spec`) is immaterial.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Msg {
     Request(Request),
@@ -361,7 +366,7 @@ fn golden_vectors_match_the_checked_in_file() {
 fn layout_is_as_documented_in_wire_md() {
     // Step request: version u32, id u64, variant u32 = 3, 16 id bytes, u64 length, f64s.
     let b = encode(&Request {
-        version: 5,
+        version: 6,
         id: 0x0102030405060708,
         body: RequestBody::Step {
             session: sid(0xee),
@@ -369,7 +374,7 @@ fn layout_is_as_documented_in_wire_md() {
             action: vec![1.0],
         },
     });
-    let mut expect = vec![5, 0, 0, 0, 8, 7, 6, 5, 4, 3, 2, 1, 3, 0, 0, 0];
+    let mut expect = vec![6, 0, 0, 0, 8, 7, 6, 5, 4, 3, 2, 1, 3, 0, 0, 0];
     expect.extend([0xee; 16]);
     expect.extend(5u64.to_le_bytes());
     expect.extend(1u64.to_le_bytes());

@@ -13,6 +13,7 @@ from .errors import UnknownSession
 from .render import draw
 from .spaces import REWARD_TERMS, WIRE_MODE, ObservationMap, action_space, check_action, check_mode
 from .transport.client import DEFAULT_TIMEOUT_S, Connection
+from .transport.engine import Engine
 from .transport.fast import SOIL_FIELDS
 
 __all__ = ["ExcavatorEnv", "REWARD_TERMS"]
@@ -45,13 +46,14 @@ class ExcavatorEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(low, high, (39,), float32)`` with the bounds of the server's spec
-    (``self.spec_reply.observation`` names each element and its unit), in physical units
-    chosen so that typical values lie within about +/-10 (no running normalisation
-    needed): joint angles (rad) and rates (rad/s), piston errors (cm), their integrals
-    (cm s) and previews at 10, 50 and 100 ms (cm), reference piston velocities (m/s), pump
-    and chamber pressures (10 MPa), the previous command, the motion's progress and the
-    measured vertical tip error (cm).
+    ``Box(low, high, (OBS_DIM,), float32)`` with the bounds of the server's spec
+    (``self.spec_reply.observation`` names each element and its unit; ``OBS_DIM`` is its
+    length, that of :data:`~excavator_gym.transport.observation_layout.OBSERVATION` for a
+    default server), in physical units chosen so that typical values lie within about
+    +/-10 (no running normalisation needed): joint angles (rad) and rates (rad/s), piston
+    errors (cm), their integrals (cm s) and previews at 10, 50 and 100 ms (cm), reference
+    piston velocities (m/s), pump and chamber pressures (10 MPa), the previous command, the
+    motion's progress and the measured vertical tip error (cm).
 
     With ``last_action=True`` three more elements follow: the previous step's action
     (the residual, in residual mode; zero after a reset). With ``normalize=True`` each
@@ -139,11 +141,18 @@ class ExcavatorEnv(gym.Env):
         self.observation_layout = self._obs_map.layout
         self.observation_names = self._obs_map.names
         self.action_space = action_space(self.spec_reply)
-        self._session: bytes | None = None
+        # The session, its sequence number and the exactly-once retries: one slot of the
+        # transport's engine.
+        self._engine = Engine(self._conn, [self.server], [0], 1, len(self.spec_reply.observation))
         self._task: dict | None = None
         self._pins: np.ndarray | None = None
         self._trace: list[tuple[float, float]] = []
         self._closed = False
+
+    @property
+    def _session(self) -> bytes | None:
+        """The server session (``None`` before the first reset and after ``close``)."""
+        return self._engine.sessions[0]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -159,12 +168,12 @@ class ExcavatorEnv(gym.Env):
         obs = None
         if self._session is not None:
             try:
-                obs, task = self.server.reset(self._session, ep_seed, text)
+                obs, task = self._engine.reset(0, ep_seed, text)
             except UnknownSession:
                 # Reclaimed, or the server restarted: start a new session.
-                self._session = None
+                self._engine.forget(0)
         if self._session is None:
-            self._session, obs, task = self.server.create(text, WIRE_MODE[self.mode], ep_seed)
+            obs, task = self._engine.create([0], [ep_seed], [text], WIRE_MODE[self.mode])[0]
         self._task = task
         self._pins = np.asarray(task["pins_m"])
         self._trace = [tuple(self._pins[4:6])]
@@ -175,7 +184,7 @@ class ExcavatorEnv(gym.Env):
         if self._session is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         a = check_action(action, self.action_space)
-        r = self.server.step(self._session, a)
+        r = self._engine.step(0, a)
         self._pins = r["pins_m"]
         self._trace.append((float(r["pins_m"][4]), float(r["pins_m"][5])))
         info = {
@@ -207,10 +216,5 @@ class ExcavatorEnv(gym.Env):
         if self._closed:
             return
         self._closed = True
-        if self._session is not None:
-            try:
-                self.server.close_session(self._session)
-            except Exception:
-                pass
-            self._session = None
+        self._engine.close()
         self._conn.close()

@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .errors import ActionOutOfRange, InvalidAction, NonFiniteAction
+from .transport.observation_layout import JOINT_RANGES_RAD
 
 #: The action modes: ``"direct"`` valve commands, or ``"residual"`` corrections of the
 #: TDCSA-ISS baseline's reference.
@@ -96,16 +97,26 @@ def check_action(action: Any, space: spaces.Box, live: np.ndarray | None = None)
 
 # -- What the client adds to the server's observation ---------------------------------------
 
+def _joint_entry(link: str) -> tuple[str, float, float, str]:
+    """The :data:`NORMALIZATION` entry of a joint angle: the middle and half of the joint's
+    range over its cylinder's stroke, the default plant's as the server computes it
+    (:data:`~excavator_gym.transport.observation_layout.JOINT_RANGES_RAD`, generated), to
+    0.01 rad (so that a refit of the geometry that moves a range by less leaves trained
+    policies' inputs as they were)."""
+    lo, hi = JOINT_RANGES_RAD[link]
+    why = f"rad: the middle and half of the {link}'s joint range over its stroke ({lo:.2f}..{hi:.2f})"
+    return (f"q_{link}", round((lo + hi) / 2, 2), round((hi - lo) / 2, 2), why)
+
+
 #: The scale of each observation element for ``normalize=True``: ``(name prefix, centre,
 #: scale, why)``; the normalised value is ``(x - centre) / scale``, so that the values of
 #: a TDCSA-ISS episode lie within about +/-4 while the bounds stay the physical ones (also
 #: transformed). Normalising by the bounds instead squashes the errors to zero: the
 #: bounds are what the physics allows (a whole stroke), the errors a few millimetres.
-#: The first matching prefix applies; elements of no entry are left as they are.
+#: The first matching prefix applies; elements of no entry are left as they are. The joint
+#: angles' entries come from the default plant's joint ranges (:func:`_joint_entry`).
 NORMALIZATION: tuple[tuple[str, float, float, str], ...] = (
-    ("q_boom", 0.16, 0.73, "rad: the middle and half of the boom's joint range over its stroke (-0.57..0.90)"),
-    ("q_arm", 1.48, 1.22, "rad: the middle and half of the arm's joint range (0.26..2.71)"),
-    ("q_bucket", 1.23, 1.81, "rad: the middle and half of the bucket's joint range (-0.58..3.03)"),
+    *(_joint_entry(link) for link in JOINT_RANGES_RAD),
     ("qd_", 0.0, 0.5, "rad/s: the 0.5 m/s tip speed of the task turns the joints by up to ~0.5 rad/s"),
     ("e_l_", 0.0, 1.0, "cm: TDCSA-ISS tracks the pistons within about 1 cm"),
     ("int_e_l_", 0.0, 1.0, "cm s: the integral of a 1 cm error over 1 s"),

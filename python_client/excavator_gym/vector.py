@@ -4,7 +4,6 @@ interface)."""
 
 from __future__ import annotations
 
-import time
 from typing import Sequence
 
 import gymnasium as gym
@@ -13,11 +12,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import scenarios as sc
-from .errors import AlreadyInFlight, InvalidAction, InvalidEnvIds, NothingInFlight, QuotaExceeded, RequestTimeout, Unavailable, UnknownSession
+from .errors import AlreadyInFlight, InvalidAction, InvalidEnvIds, NothingInFlight, RequestTimeout, UnknownSession
 from .render import draw
 from .spaces import WIRE_MODE, ObservationMap, action_space, check_action, check_mode, to_obs
-from .transport.batches import IDLE, Batches
 from .transport.client import DEFAULT_TIMEOUT_S, Connection, Server
+from .transport.engine import IDLE, Engine
 from .transport.fast import FAILED, SOIL_FIELDS, STEPPED, WAS_RESET, BatchReply
 
 __all__ = ["ExcavatorVectorEnv"]
@@ -107,7 +106,7 @@ class ExcavatorVectorEnv(VectorEnv):
 
     Each step sends one ``Batch`` per server, all in flight at once, and every op carries
     its session's sequence number, so a batch that timed out is sent again (within
-    ``timeout``) and applied once (:mod:`excavator_gym.transport.batches`). A server that still does not answer raises
+    ``timeout``) and applied once (:mod:`excavator_gym.transport.engine`). A server that still does not answer raises
     :class:`~excavator_gym.errors.RequestTimeout` naming it, within ``timeout``; the
     other servers' results of that step are kept, so their sessions stay consistent. From
     then on the server is in ``servers_down`` and the step skips it: its
@@ -178,9 +177,10 @@ class ExcavatorVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         # Sub-environment i lives on server i % S.
         self._server_of = [i % len(self.servers) for i in range(self.num_envs)]
-        # The list the requests read the sessions from: changed in place only.
-        self._sessions: list[bytes | None] = [None] * self.num_envs
-        self._batches = Batches(self._conn, self.servers, self._server_of, self._sessions, len(first.spec.observation))
+        # The sessions, their sequence numbers, retries and batches in flight: one slot of
+        # the transport's engine per sub-environment (``_sessions`` is its list, read only).
+        self._engine = Engine(self._conn, self.servers, self._server_of, self.num_envs, len(first.spec.observation))
+        self._sessions: list[bytes | None] = self._engine.sessions
         self._all_ids = np.arange(self.num_envs, dtype=np.intp)
         # Each sub-environment's last action sent; the ids the last recv() returned; the
         # resets of async_reset() not yet received, {i: (seed, scenario_json)}.
@@ -202,17 +202,6 @@ class ExcavatorVectorEnv(VectorEnv):
 
     # -- helpers ---------------------------------------------------------------------------
 
-    def _batch(self, resets: dict[int, tuple[int | None, str | None]]) -> tuple[BatchReply, list[tuple[Server, list[int], RequestTimeout]]]:
-        """Resets sub-environments ``sorted(resets)`` (``{i: (seed, scenario_json)}``), one
-        ``Batch`` request per server, and waits for them (other requests in flight are read
-        meanwhile and stay in flight or ready): their rows (row ``k`` is the ``k``-th of
-        them) and the servers that timed out, with their sub-environments."""
-        ids = sorted(resets)
-        self._batches.launch(ids, resets, None, public=False)
-        self._batches.wait_for(ids)
-        idx = np.asarray(ids, dtype=np.intp)
-        return self._batches.take(idx), self._batches.failures(idx)
-
     #: Creates in flight at once, at most: fewer where a server's spec asks for it (see
     #: :meth:`creates_in_flight`). A create refused as ``Unavailable`` (queue full, e.g. by
     #: another client) is sent again after a pause, until the connection's timeout.
@@ -228,79 +217,19 @@ class ExcavatorVectorEnv(VectorEnv):
         caps = [min(s.spec.max_in_flight_per_client, s.spec.heavy_queue) // 2 for s in self.servers]
         return max(1, min([self.CREATES_IN_FLIGHT, *caps]))
 
-    def _check_session_quota(self, todo: list[tuple[int, Server]]) -> None:
-        """Raises :class:`~excavator_gym.errors.QuotaExceeded` before anything is created
-        when a server would hold more of this env's sessions than its spec's
-        ``max_sessions_per_client``."""
-        for server in {id(s): s for _, s in todo}.values():
-            held = sum(1 for i in range(self.num_envs) if self._sessions[i] is not None and self.servers[self._server_of[i]] is server)
-            want = held + sum(1 for _, s in todo if s is server)
-            cap = server.spec.max_sessions_per_client
-            if want > cap:
-                raise QuotaExceeded(
-                    f"server `{server.server_id}` lets one client hold at most {cap} sessions (max_sessions_per_client); "
-                    f"this vector env needs {want} there: use fewer sub-environments per server, or more servers"
-                )
-
     def _create_missing(self, seeds, texts, ids=None) -> dict[int, tuple[np.ndarray, dict]]:
         """Creates the sessions that do not exist yet (of sub-environments ``ids``, default
         all; ``seeds[i]`` and ``texts[i]`` theirs), up to :meth:`creates_in_flight` requests
-        in flight together, and returns ``{i: (obs, task)}`` of those created. If any create
-        fails, every session this call created is closed (also those whose reply came after
-        the failure) and the first error is raised. ``QuotaExceeded`` is never retried: it
-        is raised with the server's limits (checked against the spec before anything is
-        sent, where it can be)."""
-        todo = []
-        for i in range(self.num_envs) if ids is None else ids:
-            if self._sessions[i] is None:
-                server = self.servers[self._server_of[i]]
-                if server.server_id in self.servers_down:
-                    # Try it again: a reset is the way back for a server that was down.
-                    self.servers_down.discard(server.server_id)
-                todo.append((i, server))
-        self._check_session_quota(todo)
-        wave_size = self.creates_in_flight()
-        made, first_error = [], None
-        deadline = time.monotonic() + self._conn.timeout
-        while todo and first_error is None:
-            wave, todo = todo[:wave_size], todo[wave_size:]
-            pending = [(i, server, server.start_request(Server.create_body(texts[i], WIRE_MODE[self.mode], seeds[i]))) for i, server in wave]
-            busy = []
-            for i, server, started in pending:
-                try:
-                    sid, obs, task = server.created(server.finish_request(started))
-                except Unavailable as e:  # queue full: nothing was created; send it again
-                    if time.monotonic() < deadline:
-                        busy.append((i, server))
-                    elif first_error is None:
-                        first_error = e
-                    continue
-                except QuotaExceeded as e:  # a limit of this client's: not retried
-                    if first_error is None:
-                        sp = server.spec
-                        first_error = QuotaExceeded(
-                            f"{e.message} (server `{server.server_id}`: max_sessions_per_client {sp.max_sessions_per_client}, "
-                            f"max_in_flight_per_client {sp.max_in_flight_per_client}; this vector env keeps {wave_size} creates in flight)"
-                        )
-                    continue
-                except Exception as e:  # every in-flight create is read before raising
-                    if first_error is None:
-                        first_error = e
-                    continue
-                made.append((i, server, sid, obs, task))
-            if busy:
-                time.sleep(0.05)
-                todo = busy + todo
-        if first_error is not None:
-            for _, server, sid, _, _ in made:
-                try:
-                    server.close_session(sid)
-                except Exception:
-                    pass
-            raise first_error
+        in flight together (the engine's :meth:`~excavator_gym.transport.engine.Engine.create`:
+        a create that fails closes every session the call created), and returns
+        ``{i: (obs, task)}`` of those created."""
+        missing = [i for i in (range(self.num_envs) if ids is None else ids) if self._sessions[i] is None]
+        for i in missing:
+            # Try it again: a reset is the way back for a server that was down.
+            self.servers_down.discard(self.servers[self._server_of[i]].server_id)
+        made = self._engine.create(missing, seeds, texts, WIRE_MODE[self.mode], self.creates_in_flight())
         created = {}
-        for i, _, sid, obs, task in made:
-            self._sessions[i] = sid
+        for i, (obs, task) in made.items():
             self._obs[i] = to_obs(obs)
             self._started(i, task)
             created[i] = (self._obs[i].copy(), task)
@@ -311,10 +240,10 @@ class ExcavatorVectorEnv(VectorEnv):
         for server, _, _ in failed:
             self.servers_down.add(server.server_id)
         if failed:
-            server, group, e = failed[0]
+            _, group, e = failed[0]
             raise RequestTimeout(
-                f"server `{server.server_id}` ({server.key}) did not answer within {self._conn.timeout:g} s; its sub-environments {group} are skipped until reset(); the other servers' sub-environments stepped",
-                server.server_id, server.key, self._conn.timeout,
+                f"server `{e.server_id}` ({e.key}) did not answer within {e.timeout_s:g} s; its sub-environments {group} are skipped until reset(); the other servers' sub-environments stepped",
+                e.server_id, e.key, e.timeout_s,
             )
 
     # -- VectorEnv API ------------------------------------------------------------------------
@@ -352,11 +281,11 @@ class ExcavatorVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
         # Requests still in flight from send() are read first (their results dropped).
-        self._batches.drain()
+        self._engine.drain()
         seeds, texts = self._reset_plan(seed, options)
         existing = [i for i in range(self.num_envs) if self._sessions[i] is not None]
         if existing:
-            r, failed = self._batch({i: (seeds[i], texts[i]) for i in existing})
+            r, failed = self._engine.resets({i: (seeds[i], texts[i]) for i in existing})
             self._raise_failed(failed)
             for k, i in enumerate(existing):
                 if k in r.resets:
@@ -364,7 +293,7 @@ class ExcavatorVectorEnv(VectorEnv):
                     self._started(i, r.resets[k][1])
                     self.servers_down.discard(self.servers[self._server_of[i]].server_id)
                 elif isinstance(r.errors.get(k), UnknownSession):
-                    self._sessions[i] = None  # reclaimed, or the server restarted
+                    self._engine.forget(i)  # reclaimed, or the server restarted
                     self._ready = False
                 else:
                     raise r.errors[k]
@@ -380,17 +309,17 @@ class ExcavatorVectorEnv(VectorEnv):
         not exist yet (the first reset) are created here, waited for (a create is not a
         ``Batch`` op), and are ready at once. Requests still in flight are read first
         (their results dropped)."""
-        self._batches.drain()
+        self._engine.drain()
         seeds, texts = self._reset_plan(seed, options)
         existing = [i for i in range(self.num_envs) if self._sessions[i] is not None]
         created = self._create_missing(seeds, texts)
         self._begin_episodes()
         self._resetting = {i: (seeds[i], texts[i]) for i in existing}
-        self._batches.mark_reset(created)
+        self._engine.mark_reset(created)
         b = self.batch_size
         for start in range(0, len(existing), b):
             chunk = existing[start:start + b]
-            self._batches.launch(chunk, {i: self._resetting[i] for i in chunk}, None)
+            self._engine.launch(chunk, {i: self._resetting[i] for i in chunk}, None)
 
     def send(self, actions, env_ids=None) -> None:
         """Sends the actions of sub-environments ``env_ids`` (``actions[k]`` is
@@ -427,7 +356,7 @@ class ExcavatorVectorEnv(VectorEnv):
         when fewer than ``batch_size`` are sent and not yet received. Errors are raised as
         :meth:`step` raises them, after the other rows' results are kept; the next
         :meth:`send` without ``env_ids`` is for this call's sub-environments."""
-        b = self._batches
+        b = self._engine
         if b.n_in_flight + b.n_ready < self.batch_size:
             raise NothingInFlight(
                 f"recv() returns {self.batch_size} sub-environments (batch_size) and {b.n_in_flight + b.n_ready} are sent and not yet received: send() first"
@@ -448,7 +377,7 @@ class ExcavatorVectorEnv(VectorEnv):
         a = check_action(actions, self.action_space, live=~self._needs_reset)
         # A send of every sub-environment and a recv of all of them.
         self._launch_step(self._all_ids, a)
-        b = self._batches
+        b = self._engine
         b.wait(lambda: b.n_ready < self.num_envs)
         return self._finish(b.take_ready(self.num_envs))
 
@@ -475,7 +404,7 @@ class ExcavatorVectorEnv(VectorEnv):
         return ids
 
     def _check_idle(self, ids: np.ndarray) -> None:
-        busy = ids[self._batches.state[ids] != IDLE]
+        busy = ids[self._engine.state[ids] != IDLE]
         if busy.size:
             raise AlreadyInFlight(
                 f"sub-environments {busy.tolist()} were sent and not yet returned by recv(): recv() them first", busy.tolist()
@@ -492,7 +421,7 @@ class ExcavatorVectorEnv(VectorEnv):
             for k, i in enumerate(need):
                 resets[int(i)] = (int(draws[k]), None)
         self._sent_a[ids] = a[ids]
-        self._batches.launch(ids, resets, a, down=self.servers_down)
+        self._engine.launch(ids, resets, a, down=self.servers_down)
 
     def _recreate_lost(self, idx: np.ndarray, r: BatchReply) -> None:
         """The rows of :meth:`async_reset`'s resets: done; one whose session is gone
@@ -505,8 +434,8 @@ class ExcavatorVectorEnv(VectorEnv):
                 continue
             if k in r.resets:
                 self.servers_down.discard(self.servers[self._server_of[i]].server_id)
-            elif isinstance(r.errors.get(k), UnknownSession) and i not in self._batches.whole:
-                self._sessions[i] = None
+            elif isinstance(r.errors.get(k), UnknownSession) and i not in self._engine.whole:
+                self._engine.forget(i)
                 lost[k] = (i, plan)
         if lost:
             made = self._create_missing({i: p[0] for i, p in lost.values()}, {i: p[1] for i, p in lost.values()}, ids=[i for i, _ in lost.values()])
@@ -519,21 +448,21 @@ class ExcavatorVectorEnv(VectorEnv):
         """``step``'s results for sub-environments ``idx`` (sorted; answered, taken from the
         ready queue): their rows of ``(obs, rewards, terminated, truncated, infos)``, the
         client's state of them updated, then errors raised."""
-        r = self._batches.take(idx)
+        r = self._engine.take(idx)
         if self._resetting:
             self._recreate_lost(idx, r)
         n = len(idx)
         # Every sub-environment (step): the state's rows as views, else copies written back.
         sel = slice(None) if n == self.num_envs else idx
-        failed = self._batches.failures(idx)
-        down = self._batches.skipped[sel].copy()
+        failed = self._engine.failures(idx)
+        down = self._engine.skipped[sel].copy()
         if failed:
             pos = {int(i): k for k, i in enumerate(idx)}
             for _, group, _ in failed:
                 for i in group:
                     if i in pos:
                         down[pos[i]] = True
-        whole = [k for k, i in enumerate(idx.tolist()) if i in self._batches.whole] if self._batches.whole else []
+        whole = [k for k, i in enumerate(idx.tolist()) if i in self._engine.whole] if self._engine.whole else []
         a = self._sent_a[sel]
         stepped = r.kind == STEPPED
         was_reset = r.kind == WAS_RESET
@@ -569,7 +498,7 @@ class ExcavatorVectorEnv(VectorEnv):
                 final_obs[k] = self._obs_map(self._obs[idx[k]], self._last_a[idx[k]])
             draws = self.np_random.integers(0, 2**63 - 1, size=int(ended.sum()))
             ends = [int(idx[k]) for k in np.flatnonzero(ended)]
-            rr, rfailed = self._batch({i: (int(draws[j]), None) for j, i in enumerate(ends)})
+            rr, rfailed = self._engine.resets({i: (int(draws[j]), None) for j, i in enumerate(ends)})
             for j, i in enumerate(ends):
                 if j in rr.resets:
                     self._obs[i] = to_obs(rr.resets[j][0])
@@ -642,12 +571,6 @@ class ExcavatorVectorEnv(VectorEnv):
         if getattr(self, "_closed", True):
             return
         self._closed = True
-        for i, sid in enumerate(self._sessions):
-            if sid is not None and self.servers[self._server_of[i]].server_id not in self.servers_down:
-                try:
-                    self.servers[self._server_of[i]].close_session(sid)
-                except Exception:
-                    pass
-        self._sessions[:] = [None] * self.num_envs
+        self._engine.close(skip=self.servers_down)
         self._ready = False
         self._conn.close()

@@ -16,8 +16,11 @@ import excavator_gym
 from excavator_gym import ExcavatorEnv, ServerUnavailable
 from excavator_gym import errors as E
 from excavator_gym.transport.client import Connection
+from excavator_gym.transport.observation_layout import OBSERVATION
 
 from conftest import ServerProcess, excavator_bin, free_port, reset_until_reconnected
+
+OBS_DIM = len(OBSERVATION)
 
 
 def make(server, **kw):
@@ -52,7 +55,7 @@ def test_spaces_come_from_the_servers_spec(server):
     env = make(server)
     u = env.unwrapped
     spec = u.server.spec
-    assert u.observation_space.shape == (len(spec.observation),) == (39,)
+    assert u.observation_space.shape == (len(spec.observation),) == (OBS_DIM,)
     assert u.observation_space.dtype == np.float32
     assert np.array_equal(u.observation_space.low, np.float32([f.low for f in spec.observation]))
     assert u.action_space == gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
@@ -189,6 +192,30 @@ def test_invalid_scenarios_raise_with_the_servers_message(server):
     with pytest.raises(E.InvalidScenario, match="incline_deg"):
         env.reset(options={"scenario": {"line": {"incline_deg": 80.0}}})
     env.close()
+
+
+def test_the_specs_default_scenario_is_the_default_and_a_keyed_field_edits_it(server):
+    """``Spec.default_scenario_json`` sent back unchanged is the default
+    scenario (the episode of no scenario, bit for bit); one field written by its keyed
+    path (``plant.hydraulics.valves.boom.overlap``) changes the episode; the valves as an
+    array (the form before protocol version 6) are refused naming the field."""
+    plain = make(server, mode="direct")
+    spec = plain.unwrapped.server.spec
+    published = make(server, mode="direct", scenario=spec.default_scenario_json)
+    actions = np.random.default_rng(3).uniform(-1.0, 1.0, size=(150, 3)).astype(np.float32)
+    oa, ra = rollout(plain, 5, actions)
+    ob, rb = rollout(published, 5, actions)
+    assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
+    doc = spec.default_scenario()
+    boom = doc["plant"]["hydraulics"]["valves"]["boom"]
+    edited = make(server, mode="direct", scenario={"plant": {"hydraulics": {"valves": {"boom": {"overlap": boom["overlap"] - 0.1}}}}})
+    oc, _ = rollout(edited, 5, actions)
+    assert oc.shape == oa.shape and not np.array_equal(oa, oc)
+    array = [doc["plant"]["hydraulics"]["valves"][k] for k in ("boom", "arm", "bucket")]
+    with pytest.raises(E.InvalidScenario, match=r"at `plant\.hydraulics\.valves`: .*keyed by link"):
+        plain.reset(options={"scenario": {"plant": {"hydraulics": {"valves": array}}}})
+    for env in (plain, published, edited):
+        env.close()
 
 
 def test_reset_options_override_scenario_fields(server):
@@ -364,9 +391,8 @@ def test_a_connection_is_its_own_client_and_cannot_use_anothers_sessions(server)
         assert [bytes(s["session"]) for s in mine] == [env._session]
         theirs = other.server(server.server_id)
         assert theirs.list_sessions() == []
-        theirs.seq[env._session] = env.server.seq[env._session]
         with pytest.raises(E.UnknownSession):
-            theirs.step(env._session, np.zeros(3))
+            theirs.request({"Step": {"session": list(env._session), "seq": int(env._engine.seq[0]), "action": [0.0] * 3}})
         env.step(np.zeros(3, dtype=np.float32))
     finally:
         other.close()

@@ -16,8 +16,12 @@ from gymnasium.vector import AutoresetMode
 import excavator_gym
 from excavator_gym import ExcavatorEnv, ExcavatorVectorEnv, ServerUnavailable
 from excavator_gym.env import REWARD_TERMS
+from excavator_gym.spaces import LAST_ACTION_NAMES
+from excavator_gym.transport.observation_layout import OBSERVATION
 
 from conftest import free_port
+
+OBS_DIM = len(OBSERVATION)
 
 
 def make(server, **kw):
@@ -60,7 +64,9 @@ def test_observations_of_a_baseline_episode_lie_within_10(server):
     names = [f.name for f in env.unwrapped.spec_reply.observation]
     assert worst.max() < 10.0, dict(zip(names, worst.round(2)))
     # ... and they are not all squashed to nothing: pressures, errors and angles matter.
-    assert worst[24:32].max() > 1.0 and worst[:3].max() > 1.0
+    pressures = [i for i, n in enumerate(names) if n.startswith("p_")]
+    angles = [names.index(n) for n in ("q_boom", "q_arm", "q_bucket")]
+    assert worst[pressures].max() > 1.0 and worst[angles].max() > 1.0
 
 
 def test_the_spec_states_what_a_residual_of_one_means(server):
@@ -156,7 +162,7 @@ def test_async_make_vec_with_default_arguments_works_after_the_parent_used_zenoh
         parent.close()
         print("ok", obs.shape)
     """)
-    assert out.returncode == 0 and "ok (2, 39)" in out.stdout, out.stderr[-3000:]
+    assert out.returncode == 0 and f"ok {(2, OBS_DIM)}" in out.stdout, out.stderr[-3000:]
 
 
 def test_a_fresh_process_makes_the_env_from_the_importable_id(server):
@@ -169,7 +175,7 @@ def test_a_fresh_process_makes_the_env_from_the_importable_id(server):
         env.close()
         print("ok", obs.shape, env.spec.max_episode_steps)
     """)
-    assert out.returncode == 0 and "ok (39,) 900" in out.stdout, out.stderr[-3000:]
+    assert out.returncode == 0 and f"ok {(OBS_DIM,)} 900" in out.stdout, out.stderr[-3000:]
 
 
 def test_the_v0_reward_is_selectable_by_name_and_keeps_its_weights(server):
@@ -199,23 +205,25 @@ def test_normalized_observations_and_the_last_action(server):
     obs, info = env.reset(seed=0)
     robs, _ = raw.reset(seed=0)
     u = env.unwrapped
-    assert obs.shape == (42,) and env.observation_space.shape == (42,)
+    # The server's observation, then the client's last action (as ``ObservationMap`` adds it).
+    dim = OBS_DIM + len(LAST_ACTION_NAMES["residual"])
+    assert obs.shape == (dim,) and env.observation_space.shape == (dim,)
     assert info["observation_names"] == u.observation_names and u.observation_names[-3:] == ("a_prev_normal", "a_prev_tangent", "a_prev_attack")
-    assert len(u.observation_layout) == 42 and info["reward_term_names"] == REWARD_TERMS
-    assert np.all(obs[39:] == 0.0)
+    assert len(u.observation_layout) == dim and info["reward_term_names"] == REWARD_TERMS
+    assert np.all(obs[OBS_DIM:] == 0.0)
     m = u._obs_map
-    assert np.allclose(obs[:39], (robs - m.centre[:39]) / m.scale[:39], atol=1e-5)
+    assert np.allclose(obs[:OBS_DIM], (robs - m.centre[:OBS_DIM]) / m.scale[:OBS_DIM], atol=1e-5)
     seen = [obs]
     rng = np.random.default_rng(0)
     for k in range(300):
         a = (0.3 * rng.standard_normal(3)).clip(-1, 1).astype(np.float32) if k % 2 else np.zeros(3, np.float32)
         obs, _, te, tr, _ = env.step(a)
         raw.step(a)
-        assert np.allclose(obs[39:], a) and env.observation_space.contains(obs)
+        assert np.allclose(obs[OBS_DIM:], a) and env.observation_space.contains(obs)
         seen.append(obs)
     env.close()
     raw.close()
-    worst = np.abs(np.array(seen)[:, :39]).max(axis=0)
+    worst = np.abs(np.array(seen)[:, :OBS_DIM]).max(axis=0)
     assert worst.max() < 5.0, dict(zip(u.observation_names, worst.round(2)))
     assert worst.max() > 0.5  # not squashed to zero, as normalising by the bounds does
 

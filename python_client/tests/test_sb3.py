@@ -14,6 +14,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 
 from excavator_gym import ExcavatorEnv, ExcavatorVectorEnv  # noqa: E402
 from excavator_gym.sb3 import ExcavatorSB3VecEnv  # noqa: E402
+from excavator_gym.transport.observation_layout import OBSERVATION  # noqa: E402
+
+OBS_DIM = len(OBSERVATION)
 
 
 def kw(server, **more):
@@ -81,7 +84,7 @@ def test_subproc_vec_env_with_the_default_and_the_fork_start_method(server, star
     obs = env.reset()
     for _ in range(10):
         obs, r, d, i = env.step(np.zeros((2, 3), np.float32))
-    assert obs.shape == (2, 39)
+    assert obs.shape == (2, OBS_DIM)
     env.close()
     parent.step(np.zeros(3, np.float32))
     parent.close()

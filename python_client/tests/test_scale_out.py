@@ -96,7 +96,7 @@ def test_a_dead_server_is_a_typed_error_and_the_others_keep_stepping(router_and_
     assert len(to_b) == 2, "the dead server is skipped, not asked again at every step"
     # a's sessions are consistent with the client: their sequence numbers agree.
     seqs = sorted(s["seq"] for s in venv.servers[0].list_sessions())
-    assert seqs == sorted(venv.servers[0].seq[venv._sessions[i]] for i in (0, 2)) == [10 + 1 + 20] * 2
+    assert seqs == sorted(int(venv._engine.seq[i]) for i in (0, 2)) == [10 + 1 + 20] * 2
     # reset() tries b again and says it is still down.
     with pytest.raises(RequestTimeout):
         venv.reset(seed=1)

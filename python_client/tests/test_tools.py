@@ -12,6 +12,10 @@ import pytest
 from excavator_gym.rl import compare as cmp
 from excavator_gym.rl import train_residual
 from excavator_gym.rl.policy import LinearPolicy, load_policy
+from excavator_gym.transport.observation_layout import OBSERVATION
+
+OBSERVATION_NAMES = [f[0] for f in OBSERVATION]
+OBS_DIM = len(OBSERVATION)
 
 
 def test_zero_policy_equals_the_baseline_row_for_row(server):
@@ -148,12 +152,13 @@ def test_train_residual_channels_and_inputs_restrict_the_weights(server, tmp_pat
                                      "--inputs", "q_boom,vertical_error", "--highpass", "", "--eval-seeds", "1", "--out", str(out)])
     assert rc == 0
     last = LinearPolicy.load(out)
-    assert last.W.shape == (3, 39 + 5 + 1) and last.phase_basis == 5
+    # The observation, five bumps and the bias.
+    assert last.W.shape == (3, OBS_DIM + 5 + 1) and last.phase_basis == 5
     assert last.meta["channels"] == [0] and last.meta["inputs"] == ["q_boom", "vertical_error"]
     assert np.all(last.W[1:] == 0.0)
-    free = np.zeros(39 + 5 + 1, dtype=bool)
-    free[[0, 36]] = True
-    free[39:] = True
+    free = np.zeros(OBS_DIM + 5 + 1, dtype=bool)
+    free[[OBSERVATION_NAMES.index("q_boom"), OBSERVATION_NAMES.index("vertical_error")]] = True
+    free[OBS_DIM:] = True
     assert np.all(last.W[0, ~free] == 0.0)
     # Deterministic (fixed seeds, no randomisation): an improvement was found, so the saved
     # weights are not the zero start.

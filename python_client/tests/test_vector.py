@@ -13,8 +13,11 @@ import excavator_gym
 from excavator_gym import ExcavatorEnv, ExcavatorVectorEnv
 from excavator_gym import errors as E
 from excavator_gym.transport.client import Connection
+from excavator_gym.transport.observation_layout import OBSERVATION
 
 from conftest import ServerProcess, reset_until_reconnected
+
+OBS_DIM = len(OBSERVATION)
 
 
 def test_make_vec_returns_the_batched_env(server):
@@ -22,10 +25,10 @@ def test_make_vec_returns_the_batched_env(server):
     u = env.unwrapped if hasattr(env, "unwrapped") else env
     assert isinstance(u, ExcavatorVectorEnv)
     assert u.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert env.observation_space.shape == (4, 39) and env.observation_space.dtype == np.float32
+    assert env.observation_space.shape == (4, OBS_DIM) and env.observation_space.dtype == np.float32
     assert env.action_space.shape == (4, 3)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (4, 39) and obs.dtype == np.float32
+    assert obs.shape == (4, OBS_DIM) and obs.dtype == np.float32
     assert env.observation_space.contains(obs)
     env.close()
 
@@ -191,7 +194,7 @@ def test_more_sessions_than_the_servers_heavy_queue(server):
     n = 150
     venv = ExcavatorVectorEnv(n, endpoint=server.endpoint, server_id=server.server_id, mode="residual")
     obs, _ = venv.reset(seed=0)
-    assert obs.shape == (n, 39)
+    assert obs.shape == (n, OBS_DIM)
     obs, rew, term, trunc, _ = venv.step(np.zeros((n, 3)))
     assert not term.any() and not trunc.any()
     venv.close()
@@ -240,7 +243,7 @@ def test_creates_in_flight_stay_below_the_servers_in_flight_cap():
         assert venv.servers[0].spec.max_in_flight_per_client == 4
         assert venv.creates_in_flight() == 2
         obs, _ = venv.reset(seed=0)
-        assert obs.shape == (12, 39)
+        assert obs.shape == (12, OBS_DIM)
         assert len(venv.servers[0].list_sessions()) == 12
         venv.step(np.zeros((12, 3), np.float32))
         venv.close()
@@ -353,7 +356,7 @@ def test_half_batches_pipeline_and_each_trajectory_is_the_sync_one(server):
             for k, i in enumerate(ids):
                 got[i].append((o[k], r[k], te[k], tr[k]))
             # The other group is in flight (or answered) while this one's actions are made.
-            overlapped += venv._batches.n_in_flight + venv._batches.n_ready == n - b
+            overlapped += venv._engine.n_in_flight + venv._engine.n_ready == n - b
             steps = np.array([len(got[i]) - 1 for i in ids])
             if (steps < T).all():
                 venv.send(acts[steps, ids], ids)
@@ -407,7 +410,7 @@ def test_async_misuse_raises_typed_errors_that_change_nothing(server):
         with pytest.raises(E.ActionOutOfRange, match=f"sub-environment {first[2]}"):
             venv.send(bad, first)
         # None of that sent anything: these sub-environments are idle, the others ready.
-        assert (venv._batches.state[first] == 0).all()
+        assert (venv._engine.state[first] == 0).all()
         o2, _, _, _, info2 = venv.recv()
         rest = info2["env_id"]
         assert sorted(first.tolist() + rest.tolist()) == list(range(n))
@@ -428,7 +431,7 @@ def test_async_misuse_raises_typed_errors_that_change_nothing(server):
         venv.send(a[first], first)
         obs, _ = venv.reset(seed=3)
         assert np.array_equal(obs, twin.reset(seed=3)[0])
-        assert venv._batches.n_in_flight == venv._batches.n_ready == 0
+        assert venv._engine.n_in_flight == venv._engine.n_ready == 0
     finally:
         venv.close()
         twin.close()

@@ -8,7 +8,11 @@ import struct
 import pytest
 
 from excavator_gym import WireError, decode_request, decode_response, encode_request, encode_response
-from excavator_gym.transport import wire
+from excavator_gym.transport import observation_layout, step_reply_schema, wire
+
+#: The default server's observation and surface observation lengths (generated from it).
+OBS_DIM = len(observation_layout.OBSERVATION)
+SURFACE_DIM = len(observation_layout.SURFACE_AHEAD)
 
 GOLDEN = pathlib.Path(__file__).resolve().parents[2] / "protocol" / "golden" / "vectors.json"
 VECTORS = json.loads(GOLDEN.read_text())
@@ -91,15 +95,69 @@ def test_random_bytes_never_raise_anything_but_wire_errors():
 
 
 def _step_reply(k, termination="", surface_ahead=()):
-    return {
-        "obs": [0.5 * k + i for i in range(39)], "reward": -0.1 * k, "terminated": bool(termination), "truncated": k == 2,
-        "time_s": 0.01 * k, "vertical_error_m": 0.001 * k, "termination": termination,
-        "joint_error_rad": [0.1, 0.2, 0.3], "command": [k / 10, 0.0, -0.5], "pins_m": [1, 2, 3, 4, 5, 6.0],
-        "reward_terms": [0.01 * k, 0.02, 0.03],
-        "soil_tangential_force_n": 6500.0 + k, "soil_normal_force_n": 2048.0, "soil_penetration_m": 0.1 * k,
-        "soil_cut_m3": 0.25, "soil_carried_m3": 0.125 * k, "soil_pile_m3": 0.0625, "soil_spilt_m3": 0.0,
-        "base_pitch_deg": -0.5 * k, "surface_ahead": list(surface_ahead),
-    }
+    """A step reply laid out by the schema, each field with a value of its own (that
+    depends on ``k``): the observation of the default server's length, the texts
+    ``termination``, the optional vectors ``surface_ahead``."""
+    out = {}
+    for i, f in enumerate(step_reply_schema.FIELDS):
+        t, n = f["type"], f["length"]
+        if t == "f64":
+            out[f["name"]] = 100.0 * i + 0.5 * k + 0.25
+        elif t == "bool":
+            out[f["name"]] = (i + k) % 2 == 1
+        elif t == "str":
+            out[f["name"]] = termination
+        elif n == "surface_ahead":
+            out[f["name"]] = list(surface_ahead)
+        else:
+            out[f["name"]] = [100.0 * i + 0.5 * k + j for j in range(OBS_DIM if n == "observation" else n)]
+    return out
+
+
+def test_the_step_reply_codec_is_the_generated_schemas():
+    """The codec's step reply is the schema module's fields, in order; the step replies
+    that the Rust tests serialised into the golden vectors have the same fields (the
+    golden vectors' bytes, decoded by this codec to their meaning, check the order)."""
+    assert wire.fields(wire.STEP_REPLY) == tuple((f["name"], wire.SCHEMA_TYPES[f["type"]]) for f in step_reply_schema.FIELDS)
+    names = [f["name"] for f in step_reply_schema.FIELDS]
+    bodies = [v["meaning"]["body"] for v in VECTORS if v["kind"] == "response" and isinstance(v["meaning"]["body"], dict)]
+    steps = [b["Step"] for b in bodies if "Step" in b] + [r["Step"] for b in bodies for r in b.get("Batch", []) if "Step" in r]
+    assert len(steps) >= 2
+    for r in steps:
+        assert sorted(r) == sorted(names)
+        for f in step_reply_schema.FIELDS:
+            if isinstance(f["length"], int):
+                assert len(r[f["name"]]) == f["length"], f["name"]
+
+
+def test_the_batch_reply_and_the_info_fields_are_the_schemas():
+    import dataclasses
+
+    from excavator_gym.transport import fast
+
+    names = [f["name"] for f in step_reply_schema.FIELDS]
+    # Every field of the step reply is a field of a batch's reply, once.
+    assert sorted(fast.BatchReply.ROW_FIELDS + fast.BatchReply.DICT_FIELDS) == sorted(names + ["errors", "resets"])
+    assert dataclasses.fields(fast.BatchReply)[0].name == "kind"
+    f64 = [f["name"] for f in step_reply_schema.FIELDS if f["type"] == "f64"]
+    assert set(fast.SOIL_FIELDS) | {"reward", "time_s", "vertical_error_m"} == set(f64)
+    assert all(isinstance(n, int) and n >= 0 for n in fast.VECTOR_LENGTHS.values())
+    empty = fast.BatchReply.empty(2, OBS_DIM)
+    assert empty.obs.shape == (2, OBS_DIM) and empty.terminated.dtype == bool
+    assert all(getattr(empty, f).shape[0] == 2 for f in fast.BatchReply.ROW_FIELDS)
+
+
+def test_the_normalisation_of_the_joint_angles_is_the_generated_joint_ranges():
+    from excavator_gym.spaces import NORMALIZATION
+
+    names = [f[0] for f in observation_layout.OBSERVATION]
+    assert len(set(names)) == len(names) == OBS_DIM
+    entries = {prefix: (c, s) for prefix, c, s, _ in NORMALIZATION}
+    for link, (lo, hi) in observation_layout.JOINT_RANGES_RAD.items():
+        assert f"q_{link}" in names
+        c, s = entries[f"q_{link}"]
+        # centre -/+ scale is the joint's range, to the 0.01 rad the entries are rounded to.
+        assert abs(c - s - lo) <= 0.01 and abs(c + s - hi) <= 0.01, link
 
 
 def test_fast_batch_encoder_matches_the_schema_codec():
@@ -129,7 +187,7 @@ def test_fast_batch_decoder_matches_the_schema_codec():
 
     uniform = [{"Step": _step_reply(k)} for k in range(4)]
     task = {"scenario": "free-0", "contact": False, "line_start_m": [1.0, 2.0], "line_end_m": [3.0, 4.0], "pins_m": [0.0] * 6, "duration_s": 9.0}
-    mixed = [{"Step": _step_reply(0)}, {"Step": _step_reply(1, "tip 1.2 m from its reference", [10.0] * 8)}, {"Err": {"kind": "UnknownSession", "message": "gone", "expected_seq": None}}, {"Reset": {"obs": [0.25] * 39, "task": task, "surface_ahead": []}}]
+    mixed = [{"Step": _step_reply(0)}, {"Step": _step_reply(1, "tip 1.2 m from its reference", [10.0] * SURFACE_DIM)}, {"Err": {"kind": "UnknownSession", "message": "gone", "expected_seq": None}}, {"Reset": {"obs": [0.25] * OBS_DIM, "task": task, "surface_ahead": []}}]
     for results in (uniform, mixed):
         raw = encode_response({"version": wire.PROTOCOL_VERSION, "id": 5, "body": {"Batch": results}})
         r = decode_batch(raw, 5, len(results))
@@ -137,12 +195,12 @@ def test_fast_batch_decoder_matches_the_schema_codec():
             (kind, v), = res.items()
             if kind == "Step":
                 assert r.kind[k] == fast.STEPPED
-                assert np.array_equal(r.obs[k], v["obs"]) and r.reward[k] == v["reward"] and r.truncated[k] == v["truncated"]
-                assert np.array_equal(r.command[k], v["command"]) and np.array_equal(r.pins_m[k], v["pins_m"])
-                assert np.array_equal(r.reward_terms[k], v["reward_terms"])
-                assert r.termination.get(k, "") == v["termination"]
-                assert all(getattr(r, f)[k] == v[f] for f in fast.SOIL_FIELDS)
-                assert np.array_equal(r.surface_ahead.get(k, []), v["surface_ahead"])
+                for f in fast.BatchReply.ROW_FIELDS:
+                    assert np.array_equal(getattr(r, f)[k], v[f]), f
+                for f in fast.BatchReply.DICT_FIELDS:
+                    if f in v:
+                        got = getattr(r, f).get(k)
+                        assert (got is None and not len(v[f])) or np.array_equal(got, v[f]), f
             elif kind == "Err":
                 assert r.kind[k] == fast.FAILED and isinstance(r.errors[k], errors.UnknownSession) and r.errors[k].message == "gone"
             else:
@@ -155,7 +213,7 @@ def test_fast_batch_decoder_matches_the_schema_codec():
             with pytest.raises(errors.ProtocolError):
                 decode_batch(raw[:-cut], 5, len(results))
     raw = encode_response({"version": wire.PROTOCOL_VERSION, "id": 3, "body": {"Step": _step_reply(2)}})
-    assert decode_step(raw, 3)["time_s"] == 0.02
+    assert decode_step(raw, 3)["time_s"] == _step_reply(2)["time_s"]
     err = encode_response({"version": wire.PROTOCOL_VERSION, "id": 3, "body": {"Error": {"kind": "NonFiniteAction", "message": "nan", "expected_seq": None}}})
     with pytest.raises(errors.NonFiniteAction, match="nan"):
         decode_step(err, 3)
@@ -219,3 +277,6 @@ def test_the_spec_vector_reads_into_a_spec_with_its_declared_ranges():
     assert len(free) == 1 and free[0].contains(-1e308) and not free[0].contains(float("-inf"))
     with pytest.raises(KeyError):
         spec.range_of("no.such_field")
+    # The default scenario as a document (protocol version 6), keyed by link.
+    assert spec.default_scenario_json == v["meaning"]["body"]["Spec"]["default_scenario_json"]
+    assert spec.default_scenario()["plant"]["hydraulics"]["valves"]["boom"]["overlap"] == 0.3

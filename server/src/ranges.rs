@@ -153,10 +153,12 @@ pub fn served_ranges(a: &AdmissionLimits) -> Vec<FieldRange> {
 /// WIRE.md's "Scenario and parameter ranges" table, generated from the
 /// [`served_ranges`] of the default admission bounds: one row per field, the three links'
 /// entries (`<link>`) and the elements of an array (`[i]`) folded where their ranges
-/// agree; conditions on several fields (the reward weights' sum, the episode's length)
-/// are left to the text.
+/// agree (an array whose elements differ, `contact.soil.initial_trench_m`, keeps a row
+/// per element); conditions on several fields (the reward weights' sum, the episode's
+/// length) are left to the text.
 pub fn ranges_table() -> String {
-    let mut rows: Vec<String> = Vec::new();
+    // (the field with `<link>`, the rest of its row) per entry, in order.
+    let mut entries: Vec<(String, String)> = Vec::new();
     for r in &served_ranges(&AdmissionLimits::default()) {
         if r.field.contains(' ') {
             continue;
@@ -165,18 +167,44 @@ pub fn ranges_table() -> String {
         for link in ["boom", "arm", "bucket"] {
             field = field.replace(&format!(".{link}."), ".<link>.");
         }
-        // A list's generic entry (`contact.profile_m[i][0]`) is written as it is.
-        if !field.contains("[i]") {
-            for i in 0..3 {
-                field = field.replace(&format!("[{i}]"), "[i]");
-            }
-        }
         let range = if r.coupled {
             "see source".to_string()
         } else {
             interval(r)
         };
-        let row = format!("| `{field}` | {range} | {} | {} |", r.unit, r.source);
+        entries.push((field, format!("{range} | {} | {} |", r.unit, r.source)));
+    }
+    // A list's generic entry (`contact.profile_m[i][0]`) is written as it is.
+    let folded = |f: &str| {
+        let mut f = f.to_string();
+        if !f.contains("[i]") {
+            for i in 0..3 {
+                f = f.replace(&format!("[{i}]"), "[i]");
+            }
+        }
+        f
+    };
+    let mut rows: Vec<String> = Vec::new();
+    for (field, rest) in &entries {
+        let name = folded(field);
+        // Folded only where every element's rows are the same.
+        let rests = |f: &String| {
+            let mut v: Vec<&String> = entries
+                .iter()
+                .filter(|(g, _)| g == f)
+                .map(|(_, r)| r)
+                .collect();
+            v.dedup();
+            v
+        };
+        let elements: Vec<&String> = entries
+            .iter()
+            .map(|(g, _)| g)
+            .filter(|g| folded(g) == name)
+            .collect();
+        let agree = elements.windows(2).all(|w| rests(w[0]) == rests(w[1]));
+        let shown = if agree { name } else { field.clone() };
+        let row = format!("| `{shown}` | {rest}");
         if !rows.contains(&row) {
             rows.push(row);
         }

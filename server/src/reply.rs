@@ -78,7 +78,10 @@ fn current_pins(e: &Episode) -> Vec<f64> {
     flat(e.plant().front().pins(&e.plant().state().mech.q))
 }
 
-/// The reply to a step of the closed loop.
+/// The reply to a step of the closed loop: the one mapping from an episode's step
+/// ([`excavator_env::task::StepResult`] and its `StepInfo`, with the command applied) to
+/// the fields `excavator_protocol::STEP_REPLY_FIELDS` declares. Every step reply the server
+/// sends, a plain step's and a batch op's, and every cached one, is built here.
 pub(crate) fn step_reply(s: LoopStep) -> StepReply {
     let r = s.result;
     // Free space: no soil figures (zeros).
@@ -157,28 +160,8 @@ impl ReplyBounds {
             pins_m: vec![0.0; 6],
             duration_s: 0.0,
         };
-        let step = StepReply {
-            obs: vec![0.0; OBS_DIM],
-            reward: 0.0,
-            terminated: false,
-            truncated: false,
-            time_s: 0.0,
-            vertical_error_m: 0.0,
-            termination: text.clone(),
-            joint_error_rad: vec![0.0; 3],
-            command: vec![0.0; 3],
-            pins_m: vec![0.0; 6],
-            reward_terms: vec![0.0; 3],
-            soil_tangential_force_n: 0.0,
-            soil_normal_force_n: 0.0,
-            soil_penetration_m: 0.0,
-            soil_cut_m3: 0.0,
-            soil_carried_m3: 0.0,
-            soil_pile_m3: 0.0,
-            soil_spilt_m3: 0.0,
-            base_pitch_deg: 0.0,
-            surface_ahead: vec![0.0; SURFACE_AHEAD_DIM],
-        };
+        // Every vector and text at its most (the declaration's lengths).
+        let step = StepReply::longest(OBS_DIM, SURFACE_AHEAD_DIM);
         Self {
             step_result_bytes: encoded_len(&BatchResult::Step(step)),
             reset_result_bytes: encoded_len(&BatchResult::Reset(ResetReply {
@@ -222,5 +205,36 @@ impl ReplyBounds {
     /// The largest reply a list of `sessions` sessions can get, bytes.
     pub(crate) fn list(&self, sessions: usize) -> usize {
         HEADER_BYTES + 4 + 8 + sessions * self.session_info_bytes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use excavator_baselines::{ClosedLoop, Residual};
+    use excavator_env::task::Scenario;
+
+    /// The mapping fills every field at a length the declaration admits, in free space
+    /// and in soil, with the surface observation off and on, and within the bound of a
+    /// batch's step result.
+    #[test]
+    fn a_step_reply_has_the_declared_lengths() {
+        let bounds = ReplyBounds::new(128);
+        for (preset, surface) in [("free-0", false), ("gravel-p30", false), ("gravel-0", true)] {
+            let mut sc = Scenario::preset(preset).unwrap();
+            sc.observation.surface_ahead = surface;
+            let (episode, _) = Episode::new(sc, 3).unwrap();
+            let mut lp = ClosedLoop::with_episode(episode, None, Residual::default());
+            for k in 0..20 {
+                let r = step_reply(lp.step(&[0.3, -0.2, 0.1]).unwrap());
+                assert_eq!(
+                    r.misfit(OBS_DIM, SURFACE_AHEAD_DIM),
+                    None,
+                    "{preset} step {k}"
+                );
+                assert_eq!(r.surface_ahead.is_empty(), !surface, "{preset}");
+                assert!(encoded_len(&BatchResult::Step(r)) <= bounds.step_result_bytes);
+            }
+        }
     }
 }

@@ -1,4 +1,4 @@
-//! The `Spec`'s ranges are complete (issue 31, item 3): every check admission makes is in
+//! The `Spec`'s ranges are complete: every check admission makes is in
 //! them. Each declared end is admitted by its own check and the value one ulp beyond it
 //! (one unit for an integer field) is refused naming the field, the optional fields
 //! (`line.attack_deg`, `line.start_m`) and the couplings (the rear tumbler behind the
@@ -32,29 +32,25 @@ fn preset_doc() -> Value {
     serde_json::to_value(Scenario::preset(PRESET).unwrap()).unwrap()
 }
 
-/// The slot of the field named `field` (as the `Spec` names it: dotted keys, `[i]`, the
-/// valves by link name) in `doc`, made where it is an optional field the document leaves
-/// null (`line.attack_deg`; `line.start_m`, filled with the preset's start point).
+/// The slot of the field named `field` (as the `Spec` names it: dotted keys, `[i]`; the
+/// valves keyed by link, as in the document) in `doc`, made where it is an optional field
+/// the document leaves null (`line.attack_deg`; `line.start_m`, filled with the preset's
+/// start point).
 fn slot<'a>(doc: &'a mut Value, field: &str) -> &'a mut Value {
     let incline = doc["line"]["incline_deg"].as_f64().unwrap();
     let mut v = doc;
-    let mut previous = "";
     for part in field.split('.') {
         let (key, index) = match part.split_once('[') {
             Some((k, i)) => (k, Some(i.trim_end_matches(']').parse::<usize>().unwrap())),
             None => (part, None),
         };
-        v = match ["boom", "arm", "bucket"].iter().position(|l| *l == key) {
-            Some(i) if previous == "valves" => &mut v[i],
-            _ => &mut v[key],
-        };
+        v = &mut v[key];
         if let Some(i) = index {
             if v.is_null() && key == "start_m" {
                 *v = json!(default_start(incline));
             }
             v = &mut v[i];
         }
-        previous = key;
     }
     v
 }
@@ -300,13 +296,7 @@ fn leaves(v: &Value, path: &str, out: &mut Vec<String>) {
         }
         Value::Array(a) => {
             for (i, x) in a.iter().enumerate() {
-                // The valves' array is indexed by link, as messages name it.
-                let p = if path.ends_with("valves") {
-                    format!("{path}.{}", ["boom", "arm", "bucket"][i])
-                } else {
-                    format!("{path}[{i}]")
-                };
-                leaves(x, &p, out);
+                leaves(x, &format!("{path}[{i}]"), out);
             }
         }
         _ => {}
@@ -404,7 +394,7 @@ fn every_refusal_of_a_sweep_of_the_leaves_names_a_declared_field() {
 }
 
 /// The issue's scenarios that were created and are refused now, each naming its field,
-/// and nothing is created (items 4 and 5: an unknown key of a free-space contact, the
+/// and nothing is created (an unknown key of a free-space contact, the
 /// plant's soil, the plant's sensor noise outside its range).
 #[test]
 fn the_issue_scenarios_that_were_created_are_refused_naming_the_field() {

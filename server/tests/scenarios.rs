@@ -208,3 +208,204 @@ fn fields_over_a_nested_scenario_equal_the_scenario_written_whole() {
     assert!(parse_scenario(r#"{"preset": {"preset": "nope"}}"#).is_err());
     assert!(parse_scenario(r#"{"preset": [1]}"#).is_err());
 }
+
+/// The reply body of `body` on `s`.
+fn call(s: &Sessions, body: RequestBody) -> ResponseBody {
+    s.handle(Request::new(1, body), 0.0).body
+}
+
+/// The episode of a session created with `scenario` in `mode`, seed 11: the bytes of its
+/// created reply, of 120 steps (actions over the valves' dead band and beyond) and of a
+/// reset with seed 12 and 30 steps after it, each reply encoded as on the wire.
+fn episode_bytes(s: &Sessions, scenario: &str, mode: ActionMode) -> Vec<Vec<u8>> {
+    let created = call(
+        s,
+        RequestBody::CreateSession {
+            scenario_json: scenario.into(),
+            mode,
+            seed: 11,
+        },
+    );
+    let ResponseBody::Created { session, episode } = &created else {
+        panic!("{scenario}: {created:?}")
+    };
+    let session = *session;
+    // The first episode's reply (the session's id is drawn at random).
+    let mut out = vec![encode(episode)];
+    let step = |out: &mut Vec<Vec<u8>>, seq: u64, k: u64| {
+        let t = k as f64 * 0.05;
+        let action = vec![0.6 * t.sin(), -0.5 * (1.3 * t).cos(), 0.4 * (0.7 * t).sin()];
+        let r = call(
+            s,
+            RequestBody::Step {
+                session,
+                seq,
+                action,
+            },
+        );
+        assert!(matches!(r, ResponseBody::Step(_)), "{r:?}");
+        out.push(encode(&r));
+    };
+    for k in 0..120 {
+        step(&mut out, k, k);
+    }
+    let r = call(
+        s,
+        RequestBody::Reset {
+            session,
+            seq: 120,
+            seed: Some(12),
+            scenario_json: None,
+        },
+    );
+    assert!(matches!(r, ResponseBody::Reset(_)), "{r:?}");
+    out.push(encode(&r));
+    for k in 0..30 {
+        step(&mut out, 121 + k, k);
+    }
+    call(s, RequestBody::Close { session });
+    out
+}
+
+/// The server's `Spec`.
+fn spec_of(s: &Sessions) -> Spec {
+    match call(s, RequestBody::Spec) {
+        ResponseBody::Spec(spec) => spec,
+        other => panic!("{other:?}"),
+    }
+}
+
+/// The `Spec` publishes the default scenario as a document; sent back
+/// unchanged it is the default scenario, whose episodes are those of an empty
+/// `scenario_json`, byte for byte (in both modes, after a reset too).
+#[test]
+fn the_specs_default_scenario_document_is_the_default_episode_byte_for_byte() {
+    let s = Sessions::new("golden", Limits::default(), BaselineConfig::default());
+    let spec = spec_of(&s);
+    let doc = &spec.default_scenario_json;
+    assert!(
+        doc.len() as u64 <= spec.admission.max_scenario_bytes,
+        "{}",
+        doc.len()
+    );
+    assert_eq!(parse_scenario(doc).unwrap(), Scenario::default());
+    for mode in [ActionMode::Direct, ActionMode::Residual] {
+        let plain = episode_bytes(&s, "", mode);
+        let published = episode_bytes(&s, doc, mode);
+        assert_eq!(plain.len(), published.len());
+        for (k, (a, b)) in plain.iter().zip(&published).enumerate() {
+            assert!(a == b, "{mode:?}: reply {k} differs");
+        }
+    }
+}
+
+/// One field of the published document, edited through its keyed path
+/// (`plant.hydraulics.valves.boom.overlap`), changes that parameter alone, and the
+/// episode; the valves as an array (the form before protocol version 6) are refused
+/// naming the field.
+#[test]
+fn one_field_edited_through_its_keyed_path_changes_that_parameter_alone() {
+    let s = Sessions::new("golden", Limits::default(), BaselineConfig::default());
+    let spec = spec_of(&s);
+    let mut doc: Value = serde_json::from_str(&spec.default_scenario_json).unwrap();
+    let slot = &mut doc["plant"]["hydraulics"]["valves"]["boom"]["overlap"];
+    let overlap = slot.as_f64().unwrap();
+    *slot = (overlap - 0.1).into();
+    let got = parse_scenario(&doc.to_string()).unwrap();
+    let mut want = Scenario::default();
+    want.plant.hydraulics.valves[0].overlap = overlap - 0.1;
+    assert_eq!(got, want);
+    // The fragment alone means the same.
+    let fragment = format!(
+        r#"{{"plant": {{"hydraulics": {{"valves": {{"boom": {{"overlap": {}}}}}}}}}}}"#,
+        overlap - 0.1
+    );
+    assert_eq!(parse_scenario(&fragment).unwrap(), want);
+    let plain = episode_bytes(&s, "", ActionMode::Direct);
+    let edited = episode_bytes(&s, &doc.to_string(), ActionMode::Direct);
+    assert_ne!(
+        plain[1..],
+        edited[1..],
+        "the boom's overlap changes its steps"
+    );
+    let valves = &doc["plant"]["hydraulics"]["valves"];
+    let array = serde_json::json!({"plant": {"hydraulics": {"valves":
+        [valves["boom"], valves["arm"], valves["bucket"]]}}});
+    match call(
+        &s,
+        RequestBody::CreateSession {
+            scenario_json: array.to_string(),
+            mode: ActionMode::Direct,
+            seed: 0,
+        },
+    ) {
+        ResponseBody::Error(e) => {
+            assert_eq!(e.kind, ErrorKind::InvalidScenario);
+            assert!(
+                e.message.contains("at `plant.hydraulics.valves`")
+                    && e.message.contains("keyed by link"),
+                "{}",
+                e.message
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Every field of the scenario that is not a number (switches, names, modes, the
+/// plant's soil) is in WIRE.md's table of them (`<link>` for a link's), as the numbers
+/// are in its ranges table: an outside implementer meets each on the page.
+#[test]
+fn every_field_that_is_not_a_number_is_documented() {
+    fn others(v: &Value, path: &str, out: &mut std::collections::BTreeSet<String>) {
+        match v {
+            Value::Number(_) => {}
+            Value::Object(m) => {
+                for (k, x) in m {
+                    let p = if path.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{path}.{k}")
+                    };
+                    others(x, &p, out);
+                }
+            }
+            Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .for_each(|(i, x)| others(x, &format!("{path}[{i}]"), out)),
+            _ => {
+                let mut p = path.to_string();
+                for link in ["boom", "arm", "bucket"] {
+                    p = p.replace(&format!(".{link}."), ".<link>.");
+                }
+                out.insert(p);
+            }
+        }
+    }
+    let wire = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocol/WIRE.md"),
+    )
+    .unwrap();
+    let section = &wire[wire
+        .find("### Fields that are not numbers")
+        .expect("WIRE.md's section of the fields that are not numbers")..];
+    let section = &section[..section[4..].find("\n#").map_or(section.len(), |i| i + 4)];
+    let mut fields = std::collections::BTreeSet::new();
+    for preset in ["free-0", "gravel-0"] {
+        others(
+            &serde_json::to_value(Scenario::preset(preset).unwrap()).unwrap(),
+            "",
+            &mut fields,
+        );
+    }
+    // The optional numbers (null by default) are in the ranges table.
+    fields.retain(|f| f != "line.attack_deg" && f != "line.start_m");
+    assert!(fields.len() >= 10, "{fields:?}");
+    for f in &fields {
+        assert!(
+            section.contains(&format!("| `{f}` |")),
+            "WIRE.md's \"Fields that are not numbers\" has no row for `{f}`"
+        );
+    }
+}

@@ -1,4 +1,4 @@
-//! The schema sweep of issue 20: every numeric leaf of the scenario schema (the default
+//! The schema sweep: every numeric leaf of the scenario schema (the default
 //! scenario serialised to JSON, the nested plant parameters included, and the scraping
 //! contact's soil of the gravel preset), set in turn to 1e308, -1e308, 0, 1e-300 and 1e9,
 //! is sent as a create in direct and in residual mode to an in-process [`Sessions`]. Each
@@ -45,22 +45,16 @@ fn leaves(v: &Value, path: &mut Vec<Key>, out: &mut Vec<Vec<Key>>) {
 }
 
 /// The field's name as the server's messages spell it: dotted keys, `[i]` for an index
-/// into an array of numbers, the link name for an index into the array of the three
-/// valves.
+/// into an array (the per-link sections are objects keyed by link, `valves.boom`).
 fn field_name(path: &[Key]) -> String {
-    const LINKS: [&str; 3] = ["boom", "arm", "bucket"];
     let mut s = String::new();
-    for (n, k) in path.iter().enumerate() {
+    for k in path {
         match k {
             Key::Field(f) => {
                 if !s.is_empty() {
                     s.push('.');
                 }
                 s.push_str(f);
-            }
-            Key::Index(i) if n + 1 < path.len() => {
-                s.push('.');
-                s.push_str(LINKS.get(*i).copied().unwrap_or("?"));
             }
             Key::Index(i) => s.push_str(&format!("[{i}]")),
         }
@@ -468,7 +462,7 @@ fn full_name(name: &str) -> String {
 
 /// A declared field's JSON path in a scenario document, from its name in the
 /// declaration (`mechanics.boom.com_m[0]` is `plant.mechanics.boom.com_m[0]`,
-/// `soil.*` is `contact.soil.*`, the valves' link names are indices); `None` for a check
+/// `soil.*` is `contact.soil.*`, the valves keyed by link as named); `None` for a check
 /// that is no leaf of its own (the reward weights' sum).
 fn leaf_of(name: &str, doc: &Value) -> Option<Vec<Key>> {
     let full = full_name(name);
@@ -478,17 +472,7 @@ fn leaf_of(name: &str, doc: &Value) -> Option<Vec<Key>> {
             Some((k, i)) => (k, i.trim_end_matches(']').parse::<usize>().ok()),
             None => (part, None),
         };
-        match ["boom", "arm", "bucket"].iter().position(|l| *l == key) {
-            // A link's entry of the valves' array.
-            Some(i)
-                if path
-                    .last()
-                    .is_some_and(|k| matches!(k, Key::Field(f) if f == "valves")) =>
-            {
-                path.push(Key::Index(i))
-            }
-            _ => path.push(Key::Field(key.to_string())),
-        }
+        path.push(Key::Field(key.to_string()));
         if let Some(i) = index {
             path.push(Key::Index(i));
         }

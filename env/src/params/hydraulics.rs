@@ -5,6 +5,7 @@ use super::check::{check, End, Range, CIRCUIT_PRESSURE, PASSAGE_AREA};
 use super::circuit::{CircuitVariant, ConfluenceParams, RegenerationParams};
 use super::constants::{LINK_NAMES, P_ATM};
 use super::lines::LineParams;
+use super::per_link::LinkDefaults;
 use super::valves::{HoldingValves, ReliefParams, ValveParams};
 use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
@@ -77,7 +78,11 @@ pub struct HydraulicParams {
     /// Anti-cavitation make-up check from tank into each port: opens below minus this
     /// cracking pressure, Pa, with this gain. Default 0.3 bar, 1e-9 m^3/(s Pa) (estimated).
     pub makeup: ReliefParams,
-    /// Main spool valves: boom (boom 1), arm (arm 1), bucket.
+    /// Main spool valves: boom (boom 1), arm (arm 1), bucket. Written in documents as an
+    /// object keyed by link, `valves = {boom = {...}, arm = {...}, bucket = {...}}`, each
+    /// link and field optional (its link's default for what is left out; an array is
+    /// refused): see `per_link.rs`.
+    #[serde(with = "super::per_link")]
     pub valves: [ValveParams; 3],
     /// Which circuit the valves form: the class's production circuit (default) or the
     /// paper's simplified one (its Fig. 18). Scenario and parameter files select it as
@@ -154,6 +159,13 @@ impl Default for HydraulicParams {
     }
 }
 
+impl LinkDefaults for ValveParams {
+    const KEY: &'static str = "valves";
+    fn link_defaults() -> [Self; 3] {
+        HydraulicParams::default().valves
+    }
+}
+
 /// The effective bulk modulus' range: [1e7, 1e15] Pa. Oil in hoses is 1.0-1.4 GPa (the
 /// default 1.2 GPa); 10 MPa is oil foaming with air. Admissible up to 1e15: a served
 /// scenario stiffer than the server can integrate is refused by its substep limit
@@ -167,9 +179,10 @@ const BULK_MODULUS: Range = Range::closed(
 );
 
 /// Which pump feeds each link's main spool: pump 1 (index 0) boom (boom 1) and bucket,
-/// pump 2 (index 1) the arm (arm 1), in both circuits. The production circuit adds the
-/// confluence sections on the other pump ([`ConfluenceParams`]).
-pub const PUMP_OF_LINK: [usize; 3] = [0, 1, 0];
+/// pump 2 (index 1) the arm (arm 1), in both circuits (the topologies' `main_pump`,
+/// [`super::topology`], equal in every variant that fits the layout). The production
+/// circuit adds the confluence sections on the other pump ([`ConfluenceParams`]).
+pub const PUMP_OF_LINK: [usize; 3] = super::topology::LAYOUT.main_pump;
 
 impl HydraulicParams {
     /// Checks the section; fields are named `hydraulics.*`.

@@ -20,8 +20,9 @@
 //!
 //! One file per section (`mechanics`, `cylinders`, `linkage`, `actuators`, `valves`,
 //! `circuit`, `lines`, `hydraulics`, `pilot`, `soil`, `sensors`, `switches`,
-//! `integrator`); each section checks its own fields with the one range check of
-//! `check.rs`, and [`PlantParams::validate`] runs them in order.
+//! `integrator`; `topology`, the circuit's topology that the plant reads); each section
+//! checks its own fields with the one range check of `check.rs`, and
+//! [`PlantParams::validate`] runs them in order.
 
 mod actuators;
 pub mod check;
@@ -34,10 +35,12 @@ mod lines;
 mod linkage;
 mod mechanics;
 pub mod path;
+mod per_link;
 mod pilot;
 mod sensors;
 mod soil;
 mod switches;
+pub mod topology;
 mod valves;
 
 pub use actuators::ActuatorParams;
@@ -54,6 +57,7 @@ pub use sensors::SensorParams;
 pub(crate) use sensors::{ANGLE_NOISE, PRESSURE_NOISE};
 pub use soil::{SoilParams, MAX_PROFILE_POINTS, TERRAIN_HEIGHT, TERRAIN_HEIGHT_M};
 pub use switches::ModelSwitches;
+pub use topology::Topology;
 pub use valves::{HoldingValveParams, HoldingValves, ReliefParams, ValveParams};
 
 use crate::error::ParamError;

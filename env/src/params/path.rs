@@ -3,10 +3,11 @@
 //! `hydraulics.valves.arm.meter_in_area_m2`, `actuators.pin_radius_m[2]`, `soil.cohesion_pa`).
 //!
 //! The paths are read off the serde form of the parameters, so a field added to any
-//! section has its path without a change here. An element of an array of sections (the
-//! three valves) is named by its link (`valves.boom`) or by its index (`valves[0]`); an
-//! element of an array of numbers by its index (`pin_radius_m[0]`). [`canonical`] writes
-//! the form the validation messages use, under which [`range`] finds the declared range.
+//! section has its path without a change here. A section of a link (the three valves,
+//! written keyed by link) is named by its link (`valves.boom`) or by its index
+//! (`valves[0]`); an element of an array of numbers by its index (`pin_radius_m[0]`).
+//! [`canonical`] writes the form the validation messages use, under which [`range`]
+//! finds the declared range.
 
 use super::check::{declared, Range};
 use super::constants::LINK_NAMES;
@@ -98,6 +99,8 @@ fn leaf<'a>(doc: &'a mut Value, path: &str) -> Result<&'a mut Value, PathError> 
                 .and_then(|i| a.get_mut(i)),
             (Key::Field(f), Value::Object(m)) => m.get_mut(&f),
             (Key::Index(i), Value::Array(a)) => a.get_mut(i),
+            // A section keyed by link (the valves) by its link's index.
+            (Key::Index(i), Value::Object(m)) => LINK_NAMES.get(i).and_then(|l| m.get_mut(*l)),
             (_, Value::Null) if path.starts_with("soil") => {
                 return Err(PathError::NoSoil {
                     path: path.to_string(),

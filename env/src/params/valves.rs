@@ -160,7 +160,7 @@ impl ReliefParams {
 /// chamber only (the meter-out and regeneration paths, and the spool lands' leakage).
 /// The port relief and make-up checks stay on the cylinder side.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct HoldingValveParams {
     /// The switch: `false` takes the valve out, and the chamber's outflow passes the
     /// spool alone. Default `true`. Production circuit only: the paper's simplified

@@ -7,7 +7,8 @@ use crate::friction::CylinderFriction;
 use crate::hydraulics::{Circuit, HoldingShape, Paths, ValveShape};
 use crate::linkage::Linkage;
 use crate::mechanics::{Base, RigidFront};
-use crate::params::{PlantParams, SoilParams, ARM, BOOM};
+use crate::params::topology::LAYOUT;
+use crate::params::{CircuitVariant, PlantParams, SoilParams};
 use crate::soil::Balovnev;
 use crate::terrain::Terrain;
 
@@ -182,21 +183,28 @@ impl Prepared {
         let w = pil.spool_natural_frequency_radps;
         let h = &p.hydraulics;
         let paths = Paths::new(h);
-        let hv = &h.holding;
+        let topology = h.circuit.topology();
         // The paper's simplified circuit (its Fig. 18) has neither holding valves nor
         // hysteresis; the production circuit has each unless it is switched off.
-        let production = paths.production;
-        // The boom's head side meters out when retracting, the arm's rod side when
-        // extending (`Paths::meter_out`'s `[retract, extend]`).
-        let holding = [(BOOM, &hv.boom, 0, 0), (ARM, &hv.arm, 1, 1)].map(|(i, v, dir, k)| {
+        let production = h.circuit == CircuitVariant::Production;
+        // Each holding valve slot of the layout, fitted where the circuit has it: its
+        // chamber's meter-out path (the boom's head side meters out when retracting, the
+        // arm's rod side when extending: `Paths::meter_out`'s `[retract, extend]`) and the
+        // regeneration passage out of that chamber.
+        let holding = [0, 1].map(|k| {
+            let slot = LAYOUT.holding_at(k);
+            let (i, dir) = (slot.link, slot.chamber.meter_out_dir());
+            let v = h.holding.slot(k);
             HoldingShape::new(
                 &crate::params::HoldingValveParams {
-                    enabled: v.enabled && production,
+                    enabled: v.enabled && topology.holding[k].is_some(),
                     ..*v
                 },
                 pil.max_pilot_pressure_pa,
                 paths.meter_out[i][dir],
-                paths.regeneration[k],
+                LAYOUT
+                    .regeneration_on(i, dir)
+                    .map_or(f64::INFINITY, |r| paths.regeneration[r]),
                 h.valves[i].leakage_m3pspa,
             )
         });

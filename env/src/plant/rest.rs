@@ -7,7 +7,7 @@ use crate::error::ParamError;
 use crate::friction::Mode;
 use crate::hydraulics::series_area;
 use crate::mechanics::{Base, BasePose};
-use crate::params::{LINK_NAMES, PUMP_OF_LINK};
+use crate::params::LINK_NAMES;
 
 impl Plant {
     /// Default start posture (boom, arm, bucket), deg: a raised, mid-range posture. The
@@ -141,23 +141,22 @@ impl Plant {
 
     /// Pump line pressures at neutral (the rest state): standby flow through each pump's
     /// open-centre chain in series with its negative-control orifice (bisection on the
-    /// orifice law), Pa. Pump 1's chain has the bypass lands of boom 1 and bucket (and
-    /// arm 2 in the production circuit), pump 2's that of arm 1 (and boom 2).
+    /// orifice law), Pa. Each pump's chain has the bypass lands of the circuit's sections
+    /// on it ([`crate::params::Topology`]): pump 1's boom 1 and bucket (and arm 2 in the
+    /// production circuit), pump 2's arm 1 (and boom 2).
     pub fn standby_pressure(&self) -> [f64; 2] {
         let h = &self.model.params.hydraulics;
         let mut p = [0.0; 2];
         for (pump, pp) in p.iter_mut().enumerate() {
+            let topology = h.circuit.topology();
             let mut a: Vec<f64> = (0..3)
-                .filter(|&i| PUMP_OF_LINK[i] == pump)
+                .filter(|&i| topology.main_pump[i] == pump)
                 .map(|i| h.valves[i].bypass_area_m2)
                 .collect();
-            if h.circuit == crate::params::CircuitVariant::Production {
-                let c = &h.confluence;
-                a.push(if pump == 0 {
-                    c.arm.bypass_area_m2
-                } else {
-                    c.boom.bypass_area_m2
-                });
+            for (k, c) in topology.confluence.iter().enumerate() {
+                if c.is_some_and(|c| c.pump == pump) {
+                    a.push(h.confluence.section(k).bypass_area_m2);
+                }
             }
             let a_bp = series_area(&a);
             let (mut lo, mut hi) = (0.0, h.main_relief.cracking_pa);

@@ -122,9 +122,14 @@ fn unknown_key(message: &str) -> Option<&str> {
 ///   children) that, with every other key `k` taken out of it (but those it lies in),
 ///   still makes the read fail so, named with the key (`plant.mechanics.base.zz`);
 /// - else the first leaf of `over` that, written alone onto `base`, makes it fail (a
-///   value of the wrong type), named as a dotted path with `[i]` for array elements.
+///   value of the wrong type), named as a dotted path with `[i]` for array elements; a
+///   leaf inside a value of another shape than the base's (an array for an object) is
+///   tried as that value;
+/// - else the deepest key of `over` whose value, written alone onto `base`, makes it
+///   fail (a list of the wrong length).
 ///
-/// At most [`MAX_TRIES`] keys or leaves are tried; `None` where none is found.
+/// At most [`MAX_TRIES`] keys or leaves are tried in each step; `None` where none is
+/// found.
 pub(crate) fn culprit(
     base: &Value,
     over: &Value,
@@ -154,10 +159,21 @@ pub(crate) fn culprit(
     }
     let mut leaves = Vec::new();
     paths(over, &mut Vec::new(), true, &mut leaves);
-    for path in leaves.iter().take(MAX_TRIES) {
-        let mut doc = base.clone();
+    let mut tried: Option<&[Value]> = None;
+    for leaf_path in leaves.iter().take(MAX_TRIES) {
         // A leaf that is not a field of the base (another contact mode, an optional
-        // field the base leaves out) is named by the parser's own message.
+        // field the base leaves out) is named by the parser's own message; but one
+        // inside a value of another shape than the base's (an array where the base has
+        // an object: the valves' old form) is named by that value's path.
+        let path = match at(base, leaf_path) {
+            Some(_) => leaf_path.as_slice(),
+            None => match reshaped(base, over, leaf_path) {
+                Some(p) if tried != Some(p) => p,
+                _ => continue,
+            },
+        };
+        tried = Some(path);
+        let mut doc = base.clone();
         let (Some(slot), Some(leaf)) = (at_mut(&mut doc, path), at(over, path)) else {
             continue;
         };
@@ -166,7 +182,38 @@ pub(crate) fn culprit(
             return Some(name(path));
         }
     }
+    // Else the deepest key of `over` whose value, written alone onto `base`, makes it
+    // fail: a list of the wrong length (`plant.hydraulics.lines.head_area_m2: [1e-4]`).
+    let mut keys = Vec::new();
+    paths(over, &mut Vec::new(), false, &mut keys);
+    keys.sort_by_key(|p| std::cmp::Reverse(p.len()));
+    for path in keys.iter().take(MAX_TRIES) {
+        let mut doc = base.clone();
+        let (Some(slot), Some(value)) = (at_mut(&mut doc, path), at(over, path)) else {
+            continue;
+        };
+        *slot = value.clone();
+        if fails(&doc).is_some() {
+            return Some(name(path));
+        }
+    }
     None
+}
+
+/// The deepest part of `path` that the base has, where `over` gives it another shape
+/// (an array for an object, or the other way round); `None` where the shapes agree.
+fn reshaped<'p>(base: &Value, over: &Value, path: &'p [Value]) -> Option<&'p [Value]> {
+    let shape = |v: &Value| match v {
+        Value::Object(_) => 1,
+        Value::Array(_) => 2,
+        _ => 0,
+    };
+    let deepest = (0..path.len())
+        .rev()
+        .map(|n| &path[..n])
+        .find(|p| at(base, p).is_some())?;
+    (!deepest.is_empty() && shape(at(base, deepest)?) != shape(at(over, deepest)?))
+        .then_some(deepest)
 }
 
 #[cfg(test)]
@@ -194,6 +241,17 @@ mod tests {
         })
         .unwrap();
         assert_eq!(culprit(&base, &over, &m, fails).as_deref(), Some("b"));
+    }
+
+    #[test]
+    fn an_array_where_the_base_has_an_object_is_named_by_its_path() {
+        let base = json!({"a": {"v": {"x": 1, "y": 2}}});
+        let fails = |d: &Value| (!d["a"]["v"].is_object()).then(|| "not keyed".to_string());
+        let over = json!({"a": {"v": [{"x": 1}, {"x": 2}]}});
+        assert_eq!(
+            culprit(&base, &over, "not keyed", fails).as_deref(),
+            Some("a.v")
+        );
     }
 
     #[test]

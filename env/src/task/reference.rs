@@ -56,7 +56,7 @@ impl Default for LineSpec {
 /// demand. With the class's confluence every incline reaches track level (peak demand
 /// 0.45-0.82). The paper's circuit (one pump per link, no confluence) could not: the
 /// level line at track level asks 98 % of its arm pump at the peak, and the table
-/// placed for it (until issue 10) had to lift the level line to 0.25 m below the boom
+/// placed for it (before the class retune) had to lift the level line to 0.25 m below the boom
 /// foot. An incline between table entries uses the nearest entry.
 pub const PLACEMENTS: [(f64, [f64; 2], f64); 19] = [
     (-45.0, [4.75, -1.95], -45.0), // peak demand 0.616
@@ -418,7 +418,8 @@ impl Reference {
         self.normal[0] * (p[0] - self.start[0]) + self.normal[1] * (p[1] - self.start[1])
     }
 
-    /// Peak hydraulic demand against the circuit of `params`: see [`FlowDemand`].
+    /// Peak hydraulic demand against the circuit of `params` (its topology,
+    /// [`crate::params::Topology`]): see [`FlowDemand`].
     ///
     /// Paper circuit: each cylinder on its one pump (boom and bucket share pump 1).
     /// Production circuit: boom up and arm in can draw on both pumps (confluence; arm-in
@@ -430,10 +431,9 @@ impl Reference {
     /// least peak load of any split of the shared flows between the pumps:
     /// `max(all flows / 2, pump 1's own, pump 2's own + arm flow beyond its pump 1 cap) / Q`.
     pub fn flow_demand(&self, params: &crate::params::PlantParams) -> FlowDemand {
-        use crate::params::{CircuitVariant, ARM, BOOM, BUCKET, PUMP_OF_LINK};
         let h = &params.hydraulics;
         let q = h.pump_max_flow_m3ps;
-        let production = h.circuit == CircuitVariant::Production;
+        let t = h.circuit.topology();
         let cyl = params.actuators.cylinders();
         let mut d = FlowDemand {
             cylinder: [0.0; 3],
@@ -448,36 +448,11 @@ impl Reference {
                 };
                 area * p.ld[i].abs()
             });
-            let confluent = |i: usize| production && p.ld[i] > 0.0 && (i == BOOM || i == ARM);
+            let (confluent, load) = t.pump_loads(&flow, &p.ld, q, h.confluence.boom_priority);
             for (i, (di, fi)) in d.cylinder.iter_mut().zip(flow).enumerate() {
-                let available = if confluent(i) { 2.0 * q } else { q };
+                let available = if confluent[i] { 2.0 * q } else { q };
                 *di = di.max(fi / available);
             }
-            let load = if production {
-                let own = |i: usize| if confluent(i) { 0.0 } else { flow[i] };
-                let b = if confluent(BOOM) {
-                    flow[BOOM] / (2.0 * q)
-                } else {
-                    0.0
-                };
-                let arm_cap = (1.0 - h.confluence.boom_priority * b) * q;
-                let arm_beyond = if confluent(ARM) {
-                    (flow[ARM] - arm_cap).max(0.0)
-                } else {
-                    0.0
-                };
-                let total = flow.iter().sum::<f64>() / 2.0;
-                [
-                    total.max(own(BOOM) + own(BUCKET)),
-                    total.max(own(ARM) + arm_beyond),
-                ]
-            } else {
-                let mut own = [0.0; 2];
-                for i in 0..3 {
-                    own[PUMP_OF_LINK[i]] += flow[i];
-                }
-                own
-            };
             for (dj, lj) in d.pump.iter_mut().zip(load) {
                 *dj = dj.max(lj / q);
             }

@@ -49,7 +49,7 @@ pub enum Contact {
     },
 }
 
-/// Optional parts of the observation (issue 18), appended after the default
+/// Optional parts of the observation, appended after the default
 /// [`super::OBSERVATION_LAYOUT`] in the order of their fields; all off by default, so the
 /// default observation is the 39 values.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -186,7 +186,7 @@ pub const PRESETS: [&str; 6] = [
     "gravel-p30",
 ];
 
-/// Names of the cut presets (issue 18): each soil preset
+/// Names of the cut presets: each soil preset
 /// ([`SoilParams::PRESETS`]) cut 5, 10 and 15 cm deep along the level line, and a second
 /// pass at 10 cm over the first's trench in the gravel.
 pub const CUT_PRESETS: [&str; 13] = [
@@ -372,6 +372,16 @@ impl Scenario {
                 None => json(e),
             }
         })
+    }
+
+    /// The default scenario as a complete document (compact JSON): every field with its
+    /// default, the plant's per-link sections keyed by link
+    /// (`plant.hydraulics.valves.boom`). [`Scenario::from_text`] reads it back to the
+    /// default scenario, field for field; the server publishes it in its `Spec`
+    /// (`default_scenario_json`), so that a client sees every default and can send it,
+    /// or any part of it, back.
+    pub fn default_document() -> String {
+        serde_json::to_string(&Scenario::default()).expect("a scenario serialises")
     }
 
     /// Checks the fields that are the scenario's own and its line against their declared

@@ -4,7 +4,8 @@
                       [--seeds 2] [--json] [--plot out/compare.svg] [--csv out/compare.csv]
 
 ``--policy`` is a ``.npz`` saved by ``train_residual``, ``MODULE:CALLABLE`` or
-``path/file.py:CALLABLE`` (a callable from ``(N, 39)`` float32 observations to ``(N, 3)``
+``path/file.py:CALLABLE`` (a callable from ``(N, OBS_DIM)`` float32 observations, the
+layout of :data:`~excavator_gym.transport.observation_layout.OBSERVATION`, to ``(N, 3)``
 residuals in [-1, 1]), or ``zero``. The baseline is the zero residual, which is exactly
 TDCSA-ISS. Both run in one ``ExcavatorVectorEnv`` in residual mode, every (scenario, seed)
 once with each, with the same episode seeds. The default scenarios are the paper's grid

@@ -1,9 +1,11 @@
 """Residual policies: the linear policy that ``train_residual`` saves, and loading a policy
 given as a file or as ``module:callable``.
 
-A policy is any callable that maps a batch of observations, a ``(N, 39)`` float32 array,
-to a batch of residual actions, a ``(N, 3)`` array in [-1, 1] (a single ``(39,)``
-observation gives a ``(3,)`` action).
+A policy is any callable that maps a batch of observations, a ``(N, OBS_DIM)`` float32
+array, to a batch of residual actions, a ``(N, 3)`` array in [-1, 1] (a single
+``(OBS_DIM,)`` observation gives a ``(3,)`` action). :data:`OBS_DIM` is the length of a
+default server's observation
+(:data:`~excavator_gym.transport.observation_layout.OBSERVATION`).
 """
 
 from __future__ import annotations
@@ -16,11 +18,19 @@ from typing import Callable
 
 import numpy as np
 
+from ..transport.observation_layout import OBSERVATION
+
 Policy = Callable[[np.ndarray], np.ndarray]
 
+#: The names of a default server's observation elements, in order, and their number.
+OBSERVATION_NAMES = tuple(f[0] for f in OBSERVATION)
+OBS_DIM = len(OBSERVATION_NAMES)
 
-PROGRESS_INDEX = 35  # observation element ``progress`` (t / motion duration, clipped to [0, 1])
-LD_INDEX = 21  # observation elements ``ld_boom``, ``ld_arm``, ``ld_bucket`` (reference piston velocities, m/s)
+
+PROGRESS_INDEX = OBSERVATION_NAMES.index("progress")  # t / motion duration, clipped to [0, 1]
+LD_INDEX = OBSERVATION_NAMES.index("ld_boom")  # ``ld_boom``, ``ld_arm``, ``ld_bucket`` (reference piston velocities, m/s)
+if OBSERVATION_NAMES[LD_INDEX:LD_INDEX + 3] != ("ld_boom", "ld_arm", "ld_bucket"):
+    raise ImportError("the observation layout no longer has ld_boom, ld_arm, ld_bucket in a row")
 
 #: Values derived from the observation that ``phase_products`` may name, after the
 #: observation's own (index ``obs_dim + k``): the direction of the reference piston
@@ -144,7 +154,7 @@ class LinearPolicy:
             raise ValueError(f"W has shape {self.W.shape}, mean {self.mean.shape}, std {self.std.shape}: expected (act_dim, {want}) with a phase basis of {self.phase_basis}")
 
     @classmethod
-    def zero(cls, obs_dim: int = 39, act_dim: int = 3) -> "LinearPolicy":
+    def zero(cls, obs_dim: int = OBS_DIM, act_dim: int = 3) -> "LinearPolicy":
         """The zero residual: exactly the TDCSA-ISS baseline."""
         return cls(np.zeros((act_dim, obs_dim)), np.zeros(obs_dim), np.ones(obs_dim))
 

@@ -54,9 +54,10 @@ def episode_cost(rms: np.ndarray, terminated: np.ndarray, base_rms: np.ndarray |
 
 def run_episodes(venv: ExcavatorVectorEnv, act: Callable[[np.ndarray], np.ndarray], seeds: Sequence[int], progress: Callable[[int], None] | None = None) -> list[Episode]:
     """Resets ``venv`` with ``seeds`` (one per sub-environment) and steps it until every
-    sub-environment has finished its episode; ``act`` maps the ``(N, 39)`` observations to
-    ``(N, 3)`` actions. Sub-environments that have finished get zero actions (their
-    autoreset steps are not recorded)."""
+    sub-environment has finished its episode; ``act`` maps the ``(N, D)`` observations
+    (``D`` the length of ``venv``'s single observation space, ``OBS_DIM`` for a default
+    server's) to ``(N, 3)`` actions. Sub-environments that have finished get zero actions
+    (their autoreset steps are not recorded)."""
     n = venv.num_envs
     obs, _ = venv.reset(seed=list(seeds))
     done = np.zeros(n, dtype=bool)

@@ -14,7 +14,7 @@ So ``AsyncVectorEnv`` and SB3's ``SubprocVecEnv`` work with the default ``fork``
 method.
 
 Every query is read to its end (the reply, then the query's final message), so no query
-is left open (zenoh issue #1409). A query sent with a handler from
+is left open (zenoh 1.10's behaviour). A query sent with a handler from
 :meth:`Connection.tracked` is read to its end by zenoh's callbacks, which hand the reply
 to :meth:`Connection.wait_reply` as its query ends, so a caller can keep several in flight
 and take whichever answers first (the vector env's ``send``/``recv``). A server that does not answer within ``timeout`` raises
@@ -22,17 +22,15 @@ and take whichever answers first (the vector env's ``send``/``recv``). A server 
 :class:`~excavator_gym.errors.ServerUnavailable` naming the server); an error reply raises
 the :class:`~excavator_gym.errors.ServerError` subclass of its kind.
 
-Exactly-once steps: the client counts each session's applied steps and resets (its
-sequence number, ``protocol/WIRE.md``) and sends the count with each step and reset. A step
-or reset that times out is sent again with the same number (``retries`` times, all within
-``timeout``): the server applies it once and answers a repeat from its cache. If every try
-times out, the session is marked uncertain, and its next request first finds out from the
-server whether the lost one was applied (by its sequence number), without applying it late.
+Nothing here counts sequence numbers or retries a request: the sessions of an
+environment, their sequence numbers and the exactly-once retries of its steps and resets
+are :mod:`excavator_gym.transport.engine`'s, which sends through :meth:`Server.send`.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import queue
 import secrets
@@ -43,10 +41,10 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import zenoh
 
-from ..errors import ProtocolError, RequestTimeout, SequenceMismatch, ServerError, ServerUnavailable
+from ..errors import ProtocolError, RequestTimeout, ServerUnavailable
 from . import wire
 from .config import ALIVE_KEYS, DEFAULT_ENDPOINT, DEFAULT_TIMEOUT_S, rpc_key, zenoh_config
-from .fast import decode_step, encode_step, error_of
+from .fast import error_of
 from .proxy import ProxySession
 
 
@@ -127,6 +125,11 @@ class Spec:
     #: The layout of the optional surface observation (a step's ``info["surface_ahead"]``
     #: when the scenario's ``observation.surface_ahead`` is on).
     surface_ahead: tuple[Field, ...]
+    #: The default scenario as a complete scenario document (JSON text): every field with
+    #: its default, the valves keyed by link (``plant.hydraulics.valves.boom``). Sent back
+    #: unchanged as a scenario it is the default scenario; :meth:`default_scenario` gives
+    #: it parsed, to edit and send.
+    default_scenario_json: str
 
     @classmethod
     def from_wire(cls, d: dict) -> "Spec":
@@ -136,8 +139,14 @@ class Spec:
             tuple(Field(**f) for f in d["residual"]), d["max_sessions"], d["max_batch"], d["max_message_bytes"], d["session_ttl_s"],
             dict(d["admission"]), d["light_queue"], d["heavy_queue"], d["max_sessions_per_client"], d["max_in_flight_per_client"],
             tuple(FieldRange.from_wire(r) for r in d["ranges"]),
-            tuple(Field(**f) for f in d["surface_ahead"]),
+            tuple(Field(**f) for f in d["surface_ahead"]), d["default_scenario_json"],
         )
+
+    def default_scenario(self) -> dict:
+        """The default scenario as a dict (a fresh copy of :attr:`default_scenario_json`
+        parsed): edit a field, e.g. ``["plant"]["hydraulics"]["valves"]["boom"]["overlap"]``,
+        and send it (``json.dumps``) as a scenario."""
+        return json.loads(self.default_scenario_json)
 
     def range_of(self, field: str) -> FieldRange:
         """The declared range of ``field`` (named from the scenario's root, e.g.
@@ -178,8 +187,9 @@ class Connection:
         config: path of a zenoh JSON5 config (routers, TLS, user/password).
         timeout: seconds to wait for a server's reply (a step or reset with its retries
             included).
-        retries: how many times a timed-out step or reset is sent again (same sequence
-            number, so it is applied once); each try waits ``timeout / (retries + 1)``.
+        retries: how many times the engine (:mod:`excavator_gym.transport.engine`) sends
+            a timed-out step or reset again (same sequence number, so it is applied once);
+            each try waits ``timeout / (retries + 1)``.
     """
 
     def __init__(self, endpoint: str | Sequence[str] | None = None, config: str | None = None, timeout: float = DEFAULT_TIMEOUT_S, retries: int = 1):
@@ -288,20 +298,14 @@ class Connection:
 
 
 class Server:
-    """Requests to one server. Created by :meth:`Connection.server`.
-
-    Attributes:
-        seq: each session's sequence number as the client counts it (the steps and resets
-            applied since it was created).
-        uncertain: sessions whose last step or reset timed out on every try.
-    """
+    """Requests to one server, each sent once. Created by :meth:`Connection.server`. The
+    sequenced requests (steps, resets) go through :class:`~excavator_gym.transport.engine.Engine`,
+    which counts the sessions' sequence numbers and retries."""
 
     def __init__(self, conn: Connection, server_id: str):
         self.conn = conn
         self.server_id = server_id
         self.key = rpc_key(server_id)
-        self.seq: dict[bytes, int] = {}
-        self.uncertain: set[bytes] = set()
         self.spec = self._wait_for_spec()
 
     # -- transport -----------------------------------------------------------------------
@@ -324,6 +328,13 @@ class Server:
 
     def receive(self, handle, timeout: float | None = None) -> bytes:
         """The reply's payload (the query is read to its end)."""
+        return self.outcome(*self.first_reply(handle), timeout)
+
+    @staticmethod
+    def first_reply(handle) -> tuple[bytes | None, bytes | None]:
+        """``(ok, err)``: the payload of the query's first reply, or of its first error
+        reply, ``None`` for the other (both ``None``: no reply); the query is read to its
+        end."""
         out = None
         err = None
         for reply in handle:
@@ -333,7 +344,7 @@ class Server:
                 out = reply.ok.payload.to_bytes()
             else:
                 err = reply.err.payload.to_bytes()
-        return self.outcome(out, err, timeout)
+        return out, err
 
     def outcome(self, out: bytes | None, err: bytes | None, timeout: float | None = None) -> bytes:
         """The payload of a query that ended with reply ``out`` or error reply ``err``
@@ -386,77 +397,21 @@ class Server:
             raise ProtocolError(f"reply id {resp['id']} does not answer request {rid}")
         return body
 
-    def sequenced(self, session: bytes, call):
-        """Runs ``call(seq, timeout)`` (one try of a step or reset with sequence number
-        ``seq``) exactly once on the server: a try that times out is repeated with the same
-        number; a session left uncertain by an earlier timeout is resolved first. Returns
-        ``call``'s result; the session's number goes up by one."""
-        n = self.seq[session]
-        per_try = self.conn.timeout / (self.conn.retries + 1)
-        if session in self.uncertain:
-            # The lost request may or may not have been applied. Try this one as if it had
-            # been: the server refuses it (SequenceMismatch) if not, and it is sent with the
-            # old number. Never re-sends the lost request itself.
-            try:
-                out = call(n + 1, per_try)
-                self.seq[session] = n + 2
-                self.uncertain.discard(session)
-                return out
-            except SequenceMismatch:
-                self.uncertain.discard(session)
-            except ServerError:
-                # Any other refusal passed the sequence check: the lost one was applied.
-                self.seq[session] = n + 1
-                self.uncertain.discard(session)
-                raise
-            n = self.seq[session]
-        for attempt in range(self.conn.retries + 1):
-            try:
-                out = call(n, per_try)
-                self.seq[session] = n + 1
-                return out
-            except RequestTimeout:
-                if attempt == self.conn.retries:
-                    self.uncertain.add(session)
-                    raise self.timeout_error(self.conn.timeout) from None
-
     @staticmethod
     def create_body(scenario: str, mode: str, seed: int) -> dict:
         """The body of a `CreateSession` request."""
         return {"CreateSession": {"scenario_json": scenario, "mode": mode, "seed": int(seed)}}
 
-    def created(self, body: Any) -> tuple[bytes, np.ndarray, dict]:
-        """The session, first observation and task of a ``Created`` reply (its sequence
-        number starts at 0)."""
+    @staticmethod
+    def created(body: Any) -> tuple[bytes, np.ndarray, dict]:
+        """The session, first observation and task of a ``Created`` reply."""
         b = body["Created"]
-        sid = bytes(b["session"])
-        self.seq[sid] = 0
-        self.uncertain.discard(sid)
-        return sid, np.asarray(b["episode"]["obs"]), b["episode"]["task"]
+        return bytes(b["session"]), np.asarray(b["episode"]["obs"]), b["episode"]["task"]
 
     def create(self, scenario: str, mode: str, seed: int) -> tuple[bytes, np.ndarray, dict]:
         return self.created(self.request(self.create_body(scenario, mode, seed)))
 
-    def reset(self, session: bytes, seed: int | None, scenario: str | None) -> tuple[np.ndarray, dict]:
-        def call(seq: int, timeout: float):
-            rid = self.conn.next_id()
-            msg = wire.encode_request({"version": wire.PROTOCOL_VERSION, "id": rid, "body": {"Reset": {"session": list(session), "seq": seq, "seed": seed, "scenario_json": scenario}}})
-            return self._body(self.receive(self.send(msg, timeout), timeout), rid)["Reset"]
-
-        b = self.sequenced(session, call)
-        return np.asarray(b["obs"]), b["task"]
-
-    def step(self, session: bytes, action: np.ndarray) -> dict:
-        """One step: the ``StepReply`` as a dict (fast path, no generic decoding)."""
-        def call(seq: int, timeout: float):
-            rid = self.conn.next_id()
-            return decode_step(self.receive(self.send(encode_step(rid, session, seq, action), timeout), timeout), rid)
-
-        return self.sequenced(session, call)
-
     def close_session(self, session: bytes) -> None:
-        self.seq.pop(session, None)
-        self.uncertain.discard(session)
         self.request({"Close": {"session": list(session)}})
 
     def list_sessions(self) -> list[dict]:

@@ -12,9 +12,9 @@ checks them byte for byte against the generic codec.
 
 from __future__ import annotations
 
+import dataclasses
 import struct
-from dataclasses import dataclass
-from typing import ClassVar, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -27,7 +27,7 @@ def error_of(reply: dict) -> ServerError:
     e = server_error(reply["kind"], reply["message"])
     e.expected_seq = reply.get("expected_seq")
     return e
-from . import wire
+from . import observation_layout, step_reply_schema, wire
 from .wire import BATCH_OP, BATCH_RESULT, F64, FIXED_FORMAT, REQUEST_BODY, SID, STEP_REPLY, STR
 
 # -- layouts compiled from the schema ------------------------------------------------------
@@ -108,16 +108,35 @@ def _reader_source(fs) -> tuple[str, dict]:
 
 
 #: The lengths of a step reply's vectors other than the observation (its length is the
-#: spec's): joint errors and commands per joint, the six pin coordinates, the reward terms,
-#: and the optional surface observation when it is off (a batch with it on is read item
-#: by item, its values in ``BatchReply.surface_ahead``).
-VECTOR_LENGTHS = {"joint_error_rad": 3, "command": 3, "pins_m": 6, "reward_terms": 3, "surface_ahead": 0}
+#: spec's), from the schema (:mod:`~excavator_gym.transport.step_reply_schema`): joint
+#: errors and commands per joint, the six pin coordinates, the reward terms, and the
+#: optional surface observation when it is off (a batch with it on is read item by item,
+#: its values in ``BatchReply.surface_ahead``).
+VECTOR_LENGTHS = {
+    f["name"]: 0 if f["length"] == "surface_ahead" else f["length"]
+    for f in step_reply_schema.FIELDS
+    if f["type"] == "vec<f64>" and f["length"] != "observation"
+}
 
-#: A step reply's per-step soil figures and the base's pitch (0 in free space), in wire order.
-SOIL_FIELDS = (
-    "soil_tangential_force_n", "soil_normal_force_n", "soil_penetration_m", "soil_cut_m3", "soil_carried_m3",
-    "soil_pile_m3", "soil_spilt_m3", "base_pitch_deg",
+#: The step reply's scalars that the environments pass on in ``info`` as they are, in wire
+#: order: every ``f64`` of the schema but the reward and the two that ``info`` names
+#: itself (the soil's figures and the base's pitch, and any scalar the schema adds).
+SOIL_FIELDS = tuple(
+    f["name"] for f in step_reply_schema.FIELDS if f["type"] == "f64" and f["name"] not in ("reward", "time_s", "vertical_error_m")
 )
+
+#: The step reply's fields of a fixed size (for one observation length), one row each of
+#: a ``BatchReply``'s arrays; and those of any size, kept by row in dicts: the texts (a row
+#: only where not empty) and the optional vectors (a row only where present).
+_ROW_FIELDS = tuple(f["name"] for f in step_reply_schema.FIELDS if f["type"] != "str" and f["length"] != "surface_ahead")
+_TEXT_FIELDS = tuple(f["name"] for f in step_reply_schema.FIELDS if f["type"] == "str")
+_OPTIONAL_FIELDS = tuple(f["name"] for f in step_reply_schema.FIELDS if f["length"] == "surface_ahead")
+
+
+def _lengths(obs_dim: int) -> dict[str, int]:
+    """The length of every vector of a step reply with ``obs_dim`` observations and no
+    optional vector."""
+    return {f["name"]: obs_dim for f in step_reply_schema.FIELDS if f["length"] == "observation"} | VECTOR_LENGTHS
 
 
 def _record_fields(fs, lengths: dict[str, int]) -> list[tuple]:
@@ -147,7 +166,7 @@ _BOOL_FIELDS = tuple(name for name, t in wire.fields(STEP_REPLY) if t == wire.BO
 def _uniform_dtype(obs_dim: int) -> np.dtype:
     """The layout of a ``BatchResult::Step`` with empty strings: fixed size, so a whole
     batch of them is read as one structured array."""
-    return np.dtype([("tag", "<u4")] + _record_fields(wire.fields(STEP_REPLY), {"obs": obs_dim, **VECTOR_LENGTHS}))
+    return np.dtype([("tag", "<u4")] + _record_fields(wire.fields(STEP_REPLY), _lengths(obs_dim)))
 
 
 # -- Step -----------------------------------------------------------------------------------
@@ -233,50 +252,43 @@ def encode_batch(rid: int, sessions: Sequence[bytes], seqs: Sequence[int], actio
     return b"".join(parts)
 
 
-@dataclass
-class BatchReply:
-    """Results of a ``Batch`` request as arrays, one row per op. ``kind[k]`` is
+def _empty(cls, n: int, obs_dim: int):
+    """``n`` rows of zeros, to be filled."""
+    lengths, types = _lengths(obs_dim), {f["name"]: f["type"] for f in step_reply_schema.FIELDS}
+    rows = {}
+    for name in cls.ROW_FIELDS:
+        t = types[name]
+        rows[name] = np.zeros((n, lengths[name]) if t == "vec<f64>" else n, dtype=bool if t == "bool" else float)
+    return cls(kind=np.zeros(n, dtype=np.int8), **rows, **{name: {} for name in cls.DICT_FIELDS})
+
+
+def _batch_reply_class() -> type:
+    """The ``BatchReply`` dataclass, its fields from the step reply's schema."""
+    fields = [("kind", np.ndarray)]
+    for f in step_reply_schema.FIELDS:
+        fields.append((f["name"], np.ndarray if f["name"] in _ROW_FIELDS else dict))
+    fields += [("errors", dict), ("resets", dict)]
+    namespace = {
+        "ROW_FIELDS": _ROW_FIELDS,
+        "DICT_FIELDS": _TEXT_FIELDS + ("errors", "resets") + _OPTIONAL_FIELDS,
+        "empty": classmethod(_empty),
+        "__doc__": """Results of a ``Batch`` request as arrays, one row per op. ``kind[k]`` is
     :data:`STEPPED` for a step (its row of the arrays is filled), :data:`FAILED` for an
-    error (``errors[k]``) and :data:`WAS_RESET` for a reset (``resets[k] = (obs, task)``)."""
+    error (``errors[k]``) and :data:`WAS_RESET` for a reset (``resets[k] = (obs, task)``).
 
-    kind: np.ndarray
-    obs: np.ndarray
-    reward: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    time_s: np.ndarray
-    vertical_error_m: np.ndarray
-    joint_error_rad: np.ndarray
-    command: np.ndarray
-    pins_m: np.ndarray
-    reward_terms: np.ndarray
-    termination: dict[int, str]
-    errors: dict[int, ServerError]
-    resets: dict[int, tuple[np.ndarray, dict]]
-    soil_tangential_force_n: np.ndarray
-    soil_normal_force_n: np.ndarray
-    soil_penetration_m: np.ndarray
-    soil_cut_m3: np.ndarray
-    soil_carried_m3: np.ndarray
-    soil_pile_m3: np.ndarray
-    soil_spilt_m3: np.ndarray
-    base_pitch_deg: np.ndarray
-    #: The optional surface observation of the steps that carry one (their scenario's
-    #: ``observation.surface_ahead`` on), by row.
-    surface_ahead: dict[int, np.ndarray]
+    Its fields are the step reply's (:mod:`~excavator_gym.transport.step_reply_schema`):
+    those of a fixed size (``ROW_FIELDS``) are arrays with one row per op; the texts
+    (``termination``) are dicts by row of the non-empty ones, and the optional vectors
+    (``surface_ahead``: the surface observation of the steps that carry one, their
+    scenario's ``observation.surface_ahead`` on) dicts by row of the present ones
+    (``DICT_FIELDS``, with ``errors`` and ``resets``).""",
+    }
+    cls = dataclasses.make_dataclass("BatchReply", fields, namespace=namespace)
+    cls.__module__ = __name__
+    return cls
 
-    #: The per-row array fields that a step fills.
-    ROW_FIELDS: ClassVar[tuple[str, ...]] = (
-        "obs", "reward", "terminated", "truncated", "time_s", "vertical_error_m", "joint_error_rad", "command", "pins_m", "reward_terms",
-    ) + SOIL_FIELDS
 
-    @classmethod
-    def empty(cls, n: int, obs_dim: int) -> "BatchReply":
-        """``n`` rows of zeros, to be filled."""
-        z, L = np.zeros, VECTOR_LENGTHS
-        return cls(z(n, dtype=np.int8), z((n, obs_dim)), z(n), z(n, dtype=bool), z(n, dtype=bool), z(n), z(n),
-                   z((n, L["joint_error_rad"])), z((n, L["command"])), z((n, L["pins_m"])), z((n, L["reward_terms"])), {}, {}, {},
-                   *[z(n) for _ in SOIL_FIELDS], {})
+BatchReply = _batch_reply_class()
 
 
 #: ``BatchReply.kind`` values.
@@ -291,7 +303,7 @@ class _Uniform:
 
     def __init__(self, obs_dim: int):
         self.dtype = _uniform_dtype(obs_dim)
-        lengths = {"obs": obs_dim, **VECTOR_LENGTHS}
+        lengths = _lengths(obs_dim)
         want = np.zeros(1, dtype=self.dtype)
         want["tag"] = wire.BATCH_RESULT_STEP
         for f in _VEC_FIELDS:
@@ -310,11 +322,8 @@ class _Uniform:
         if not ((b[:, self.fixed] == self.expected).all() and (b[:, self.bools] <= 1).all()):
             return None
         a = np.frombuffer(buf, dtype=self.dtype, count=n, offset=pos)
-        return BatchReply(
-            np.full(n, STEPPED, dtype=np.int8), a["obs"], a["reward"], a["terminated"].astype(bool), a["truncated"].astype(bool),
-            a["time_s"], a["vertical_error_m"], a["joint_error_rad"], a["command"], a["pins_m"], a["reward_terms"], {}, {}, {},
-            *[a[f] for f in SOIL_FIELDS], {},
-        )
+        rows = {f: a[f].astype(bool) if f in _BOOL_FIELDS else a[f] for f in BatchReply.ROW_FIELDS}
+        return BatchReply(kind=np.full(n, STEPPED, dtype=np.int8), **rows, **{f: {} for f in BatchReply.DICT_FIELDS})
 
 
 _UNIFORM: dict[int, _Uniform] = {}
@@ -324,7 +333,7 @@ _ERROR_REPLY = BATCH_RESULT[1][wire.BATCH_RESULT_ERR][1][1]
 _RESET_REPLY = BATCH_RESULT[1][wire.BATCH_RESULT_RESET][1][1]
 
 
-def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 39) -> BatchReply:
+def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = len(observation_layout.OBSERVATION)) -> BatchReply:
     """The results of a ``Batch`` response with ``n`` ops. A batch of plain steps (the
     common case) is read in one vectorised pass; anything else item by item."""
     variant, pos = _header(buf, rid)
@@ -344,21 +353,23 @@ def decode_batch(buf: bytes, rid: int, n: int, obs_dim: int = 39) -> BatchReply:
     if fast is not None:
         return fast
     out = BatchReply.empty(n, obs_dim)
-    lengths = {"obs": obs_dim, **VECTOR_LENGTHS}
+    lengths = _lengths(obs_dim)
     try:
         for k in range(n):
             tag = _U32.unpack_from(buf, pos)[0]
             pos += 4
             if tag == wire.BATCH_RESULT_STEP:
                 r, pos = _step_reply(buf, pos)
-                if any(r[f].size != lengths[f] for f in _VEC_FIELDS if f != "surface_ahead"):
+                if any(r[f].size != lengths[f] for f in _VEC_FIELDS if f not in _OPTIONAL_FIELDS):
                     raise ProtocolError(f"batch item {k}: unexpected vector lengths")
                 for f in BatchReply.ROW_FIELDS:
                     getattr(out, f)[k] = r[f]
-                if r["surface_ahead"].size:
-                    out.surface_ahead[k] = np.array(r["surface_ahead"])
-                if r["termination"]:
-                    out.termination[k] = r["termination"]
+                for f in _OPTIONAL_FIELDS:
+                    if r[f].size:
+                        getattr(out, f)[k] = np.array(r[f])
+                for f in _TEXT_FIELDS:
+                    if r[f]:
+                        getattr(out, f)[k] = r[f]
             elif tag in (wire.BATCH_RESULT_RESET, wire.BATCH_RESULT_ERR):
                 rd = wire.Reader(buf)
                 rd.pos = pos

@@ -10,6 +10,11 @@ Messages are plain Python values in the shape serde gives them in JSON, the same
 - a variant with fields is ``{"Name": {...}}``, a variant wrapping one value is
   ``{"Name": value}``;
 - ``Option`` is ``None`` or the value, and a ``SessionId`` is a list of 16 ints.
+
+The step reply's fields are not written here: they are read from
+:mod:`~excavator_gym.transport.step_reply_schema`, generated from the protocol's one
+declaration of them (as WIRE.md's table of them is), so that a field added there needs no
+edit here.
 """
 
 from __future__ import annotations
@@ -17,7 +22,9 @@ from __future__ import annotations
 import struct
 from typing import Any
 
-PROTOCOL_VERSION = 5
+from . import step_reply_schema
+
+PROTOCOL_VERSION = 6
 HEADER_BYTES = 12
 MAX_TEXT_BYTES = 1024
 MAX_MESSAGE_BYTES = 4 << 20
@@ -74,14 +81,9 @@ REQUEST_BODY = enum(
     ("Batch", struct_(("ops", vec(BATCH_OP)))),
 )
 REQUEST = struct_(("version", U32), ("id", U64), ("body", REQUEST_BODY))
-STEP_REPLY = struct_(
-    ("obs", vec(F64)), ("reward", F64), ("terminated", BOOL), ("truncated", BOOL),
-    ("time_s", F64), ("vertical_error_m", F64), ("termination", STR),
-    ("joint_error_rad", vec(F64)), ("command", vec(F64)), ("pins_m", vec(F64)), ("reward_terms", vec(F64)),
-    ("soil_tangential_force_n", F64), ("soil_normal_force_n", F64), ("soil_penetration_m", F64),
-    ("soil_cut_m3", F64), ("soil_carried_m3", F64), ("soil_pile_m3", F64), ("soil_spilt_m3", F64),
-    ("base_pitch_deg", F64), ("surface_ahead", vec(F64)),
-)
+#: The schema of each type name of :data:`step_reply_schema.FIELDS`.
+SCHEMA_TYPES = {"f64": F64, "bool": BOOL, "str": STR, "vec<f64>": vec(F64)}
+STEP_REPLY = struct_(*((f["name"], SCHEMA_TYPES[f["type"]]) for f in step_reply_schema.FIELDS))
 TASK_INFO = struct_(
     ("scenario", STR), ("contact", BOOL), ("line_start_m", vec(F64)), ("line_end_m", vec(F64)),
     ("pins_m", vec(F64)), ("duration_s", F64),
@@ -99,7 +101,7 @@ SPEC = struct_(
     ("action", vec(FIELD)), ("residual", vec(FIELD)), ("max_sessions", U64), ("max_batch", U64),
     ("max_message_bytes", U64), ("session_ttl_s", F64), ("admission", ADMISSION),
     ("light_queue", U64), ("heavy_queue", U64), ("max_sessions_per_client", U64), ("max_in_flight_per_client", U64),
-    ("ranges", vec(FIELD_RANGE)), ("surface_ahead", vec(FIELD)),
+    ("ranges", vec(FIELD_RANGE)), ("surface_ahead", vec(FIELD)), ("default_scenario_json", STR),
 )
 SESSION_INFO = struct_(("session", SID), ("scenario", STR), ("mode", ACTION_MODE), ("steps", U64), ("seq", U64), ("idle_s", F64))
 BATCH_RESULT = enum(

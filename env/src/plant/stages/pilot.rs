@@ -2,13 +2,21 @@
 //! hysteresis, and the holding valves' poppets opened by the lowering pilot.
 
 use crate::hydraulics::{hysteresis_band, play};
+use crate::params::topology::{EXTEND, LAYOUT};
 use crate::plant::index::{HOLDING_VALVE, PILOT_PRESSURE, SPOOL_POSITION, SPOOL_VELOCITY};
 use crate::plant::model::Model;
 use crate::plant::state::N_STATES;
 
-/// The sign of the pilot that opens each holding valve (boom, arm): boom down is a
-/// retracting (negative) command, arm in an extending (positive) one.
-pub(crate) const HOLDING_PILOT_SIGN: [f64; 2] = [-1.0, 1.0];
+/// The pilot that opens each holding valve slot of the layout (boom, arm): its link, and
+/// the sign of its command (boom down is a retracting, negative, command; arm in an
+/// extending, positive, one): that of the motion metering out of the guarded chamber.
+pub(crate) const HOLDING_PILOT: [(usize, f64); 2] = [holding_pilot(0), holding_pilot(1)];
+
+/// [`HOLDING_PILOT`] of slot `k`.
+const fn holding_pilot(k: usize) -> (usize, f64) {
+    let m = LAYOUT.holding_at(k).opened_by();
+    (m.link, if m.dir == EXTEND { 1.0 } else { -1.0 })
+}
 
 impl Model {
     /// Stage 1, pilot: EPPR pressure lag towards the command and the spring-centred main
@@ -32,7 +40,8 @@ impl Model {
         }
         for (j, hv) in k.holding.iter().enumerate() {
             if hv.enabled {
-                let pilot = (HOLDING_PILOT_SIGN[j] * x[PILOT_PRESSURE + j]).max(0.0);
+                let (link, sign) = HOLDING_PILOT[j];
+                let pilot = (sign * x[PILOT_PRESSURE + link]).max(0.0);
                 let o = x[HOLDING_VALVE + j];
                 dx[HOLDING_VALVE + j] = (hv.target(pilot) - o) * hv.inv_tau;
             }

@@ -6,10 +6,24 @@ use super::valves::Ports;
 use super::Outputs;
 use crate::hydraulics::Circuit;
 use crate::lanes::{div2, root4_div2};
-use crate::params::{ARM, BOOM};
+use crate::params::topology::{EXTEND, LAYOUT};
 use crate::plant::index::{PUMP_DISPLACEMENT, PUMP_PRESSURE};
 use crate::plant::model::Model;
 use crate::plant::state::N_STATES;
+
+/// The main spools in pump 1's open-centre chain (boom 1, bucket) and in pump 2's (arm 1),
+/// in link order ([`crate::params::Topology::main_chain`]; the chains' lengths are those
+/// of the formula below, checked at compile time).
+const MAIN_CHAIN: ([usize; 2], [usize; 1]) = (LAYOUT.main_chain(0), LAYOUT.main_chain(1));
+/// The confluence slots in pump 1's chain (arm 2) and in pump 2's (boom 2).
+const CONFLUENCE_CHAIN: ([usize; 1], [usize; 1]) =
+    (LAYOUT.confluence_chain(0), LAYOUT.confluence_chain(1));
+/// The link whose extending motion shifts each confluence section (boom 2, arm 2).
+const CONFLUENCE_LINK: [usize; 2] = {
+    let [c0, c1] = [LAYOUT.confluence_at(0), LAYOUT.confluence_at(1)];
+    assert!(c0.on.dir == EXTEND && c1.on.dir == EXTEND);
+    [c0.on.link, c1.on.link]
+};
 
 impl Model {
     /// The open-centre chains at the spool positions in `ports`: each pump line's `sum 1 / A^2` of the
@@ -22,17 +36,19 @@ impl Model {
         // Open-centre chains: each pump line's `sum 1 / A^2` (infinite once one closes).
         // Pump 1: boom 1, bucket (and arm 2); pump 2: arm 1 (and boom 2). Over a common
         // denominator, one division per pump: `1/a^2 + 1/b^2 + 1/c^2 =
-        // (b^2 c^2 + a^2 c^2 + a^2 b^2) / (a^2 b^2 c^2)`.
+        // (b^2 c^2 + a^2 c^2 + a^2 b^2) / (a^2 b^2 c^2)`. A confluence section shifts
+        // with its extending motion only. The sections of each chain are the layout's
+        // ([`MAIN_CHAIN`], [`CONFLUENCE_CHAIN`]).
         let sq = |a: f64| a * a;
-        let (a, b, d) = (
-            sq(shapes[0].bypass_area(xs[0])),
-            sq(shapes[2].bypass_area(xs[2])),
-            sq(shapes[1].bypass_area(xs[1])),
-        );
+        let main = |i: usize| sq(shapes[i].bypass_area(xs[i]));
+        let ([ia, ib], [id]) = MAIN_CHAIN;
+        let (a, b, d) = (main(ia), main(ib), main(id));
         let (num_bp, den_bp) = if paths.production {
-            let [b2, a2] = paths.confluence_shapes;
-            let c = sq(a2.bypass_area(xs[ARM].max(0.0)));
-            let e = sq(b2.bypass_area(xs[BOOM].max(0.0)));
+            let conf = |k: usize| {
+                sq(paths.confluence_shapes[k].bypass_area(xs[CONFLUENCE_LINK[k]].max(0.0)))
+            };
+            let ([kc], [ke]) = CONFLUENCE_CHAIN;
+            let (c, e) = (conf(kc), conf(ke));
             ([b * c + a * c + a * b, d + e], [a * b * c, d * e])
         } else {
             ([a + b, 1.0], [a * b, d])

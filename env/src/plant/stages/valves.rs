@@ -5,7 +5,8 @@
 use super::{ChamberFlows, Outputs};
 use crate::hydraulics::Circuit;
 use crate::lanes::root4_div2;
-use crate::params::{ARM, PUMP_OF_LINK};
+use crate::params::topology::{Chamber, Holding, EXTEND, LAYOUT};
+use crate::params::PUMP_OF_LINK;
 use crate::plant::index::{
     HEAD_PRESSURE, HOLDING_VALVE, PUMP_PRESSURE, ROD_PRESSURE, SPOOL_POSITION,
 };
@@ -24,7 +25,7 @@ pub(crate) struct Ports {
     pub(crate) pa: [f64; 3],
     /// Rod-side pressures, Pa gauge.
     pub(crate) pb: [f64; 3],
-    /// Poppet openings of the holding valves (boom, arm), 1.
+    /// Poppet openings of the holding valves (the layout's slots: boom, arm), 1.
     pub(crate) holding: [f64; 2],
 }
 
@@ -51,6 +52,45 @@ impl Ports {
     }
 }
 
+/// The layout's holding valves (slots: boom head, arm rod).
+const HOLDING: [Holding; 2] = [LAYOUT.holding_at(0), LAYOUT.holding_at(1)];
+const _: () = assert!(
+    HOLDING[0].link != HOLDING[1].link,
+    "the valve stage guards one chamber of a link"
+);
+
+/// The holding valve slot guarding one of link `i`'s chambers, if any.
+#[inline(always)]
+fn guarded(i: usize) -> Option<usize> {
+    if i == HOLDING[0].link {
+        Some(0)
+    } else if i == HOLDING[1].link {
+        Some(1)
+    } else {
+        None
+    }
+}
+
+/// Whether the chamber of link `i` that a holding valve guards is the rod side.
+#[inline(always)]
+fn guards_rod(i: usize) -> bool {
+    let rod = |h: Holding| i == h.link && matches!(h.chamber, Chamber::Rod);
+    rod(HOLDING[0]) || rod(HOLDING[1])
+}
+
+/// The link whose restricted return notch the regeneration cut valve opens: the stage
+/// reads its extend side and its head pressure (the chamber an extension fills).
+const CUT_LINK: usize = {
+    let m = LAYOUT
+        .regeneration_cut
+        .expect("the layout has the cut valve");
+    assert!(
+        m.dir == EXTEND,
+        "the cut valve opens the extend side's restricted notch"
+    );
+    m.link
+};
+
 impl Model {
     /// The metering shape `s^n` of each main spool at the positions in `ports`
     /// ([`crate::hydraulics::ValveShape::opening`]), shared by the valves and the
@@ -72,10 +112,10 @@ impl Model {
     /// flow each pump line delivers into the valves (pump 1, pump 2, added to `supply`),
     /// m^3/s.
     ///
-    /// A fitted holding valve (boom head side, arm rod side) is a check towards its
-    /// chamber: the chamber's outflow meets its poppet, of area `A_open o` at the opening
-    /// `o`, in series with the meter-out notch and the lines (nothing while it is
-    /// closed), and the lands' leakage out of the chamber is cut to
+    /// A fitted holding valve (the layout's: boom head side, arm rod side) is a check
+    /// towards its chamber: the chamber's outflow meets its poppet, of area `A_open o`
+    /// at the opening `o`, in series with the meter-out notch and the lines (nothing
+    /// while it is closed), and the lands' leakage out of the chamber is cut to
     /// [`HoldingShape::leak_factor`](crate::hydraulics::HoldingShape::leak_factor) of
     /// it (the closed seat in series with the lands).
     #[inline(always)]
@@ -117,7 +157,7 @@ impl Model {
                 // production circuit the arm regeneration cut valve opens it with the
                 // head pressure.
                 let r = v.extend_meter_out_fraction;
-                a_out *= if paths.production && i == ARM {
+                a_out *= if paths.production && i == CUT_LINK {
                     let open = ((pa[i] - h.regeneration.arm_cut_pa) * paths.inv_arm_cut_span)
                         .clamp(0.0, 1.0);
                     r + (1.0 - r) * open
@@ -130,12 +170,14 @@ impl Model {
                 paths.meter_in[i][extend as usize],
                 pp - p_in,
             );
-            // The holding valve guarding this link's chamber (boom head, arm rod), if
-            // fitted: (its constants, its opening, whether it is the meter-out side now).
-            let guard = if i < 2 && self.prep.holding[i].enabled {
-                Some((&self.prep.holding[i], holding[i], extend == (i == ARM)))
-            } else {
-                None
+            // The holding valve guarding one of this link's chambers (boom head, arm
+            // rod), if fitted: (its constants, its opening, whether its chamber is the
+            // meter-out side now).
+            let guard = match guarded(i) {
+                Some(k) if self.prep.holding[k].enabled => {
+                    Some((&self.prep.holding[k], holding[k], extend == guards_rod(i)))
+                }
+                _ => None,
             };
             let (n_out, d_out) = match guard {
                 Some((hv, o, true)) => {
@@ -160,7 +202,7 @@ impl Model {
             // above the mean of the pump's and tank's) through the closed seat.
             let (mut leak_a, mut leak_b) = (leak, leak);
             if let Some((hv, o, _)) = guard {
-                if i == ARM {
+                if guards_rod(i) {
                     if 2.0 * pb[i] > pp {
                         leak_b *= hv.leak_factor(o);
                     }

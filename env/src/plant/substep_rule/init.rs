@@ -1,6 +1,7 @@
 //! The substep rule's constants, set once from the model: its fixed modes, the bound over
 //! all states and the longest substep; the mechanical constants over the joint ranges.
 
+use super::stiffness::CONFLUENCE_OF_LINK;
 use super::{Envelope, SubstepRule, OSCILLATOR_STEP_BOUND, RK4_STEP_BOUND};
 use crate::linkage::Linkage;
 use crate::mechanics::{absolute_sin_cos, Base, RigidFront};
@@ -65,13 +66,13 @@ impl Plant {
                 stop: true,
                 air: [0.0; 8],
             };
-            for i in 0..3 {
+            for (i, conf) in CONFLUENCE_OF_LINK.into_iter().enumerate() {
                 let (cell, dir) = (pick(i) % cells, pick(i) / cells);
                 e.opening[i] = self.model.prep.valves[i].opening(edges[cell + 1]);
                 e.bypass_x[i] = edges[cell];
                 e.dirs[i][dir] = true;
-                if i < 2 {
-                    e.conf_bypass_x[i] = if dir == 1 { edges[cell] } else { 0.0 };
+                if let Some(k) = conf {
+                    e.conf_bypass_x[k] = if dir == 1 { edges[cell] } else { 0.0 };
                 }
             }
             worst = worst.max(self.envelope_bound(&e));

@@ -19,6 +19,8 @@ mod report;
 mod stiffness;
 
 pub(crate) use envelope::Envelope;
+#[cfg(test)]
+pub(crate) use envelope::{Network, NETWORK_NODES};
 pub(crate) use init::{largest_tip_mobility, largest_track_mobility, smallest_piston_masses};
 
 use super::stages::Outputs;

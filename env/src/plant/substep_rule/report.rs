@@ -1,6 +1,6 @@
 //! The named modes of the model behind the substep rule ([`Plant::stiffness_report`]).
 
-use crate::params::{ARM, BOOM};
+use crate::params::topology::LAYOUT;
 use crate::plant::Plant;
 
 impl Plant {
@@ -56,9 +56,8 @@ impl Plant {
                 let extend = d == 1;
                 let (v_in, v_out) = if extend { (vh, vr) } else { (vr, vh) };
                 let g_in = series(v.meter_in_area_m2 * f[i], paths.meter_in[i][d]);
-                let conf = paths.production && extend && (i == BOOM || i == ARM);
-                let g_c = if conf {
-                    let k = if i == BOOM { 0 } else { 1 };
+                let conf = LAYOUT.confluence_on(i, d).filter(|_| paths.production);
+                let g_c = if let Some(k) = conf {
                     let a = paths.confluence_shapes[k].v.meter_in_area_m2;
                     series(a * f[i], paths.confluence[k])
                 } else {
@@ -67,13 +66,9 @@ impl Plant {
                 lam[0] = lam[0].max(bg * (g_in.max(g_c) * inv_vline + (g_in + g_c) / v_in));
                 let g_out = series(v.meter_out_area_m2 * f[i], paths.meter_out[i][d]);
                 lam[2] = lam[2].max(bg * g_out / v_out);
-                let regen = (i == BOOM && !extend) || (i == ARM && extend);
-                if paths.production && regen {
-                    let (a_rg, k) = if i == BOOM {
-                        (h.regeneration.boom_area_m2, 0)
-                    } else {
-                        (h.regeneration.arm_area_m2, 1)
-                    };
+                let regen = LAYOUT.regeneration_on(i, d).filter(|_| paths.production);
+                if let Some(k) = regen {
+                    let a_rg = h.regeneration.area_m2(k);
                     let g = series(a_rg * f[i], paths.regeneration[k]);
                     lam[1] = lam[1].max(bg * g * (1.0 / vh + 1.0 / vr));
                 }

@@ -4,6 +4,7 @@
 use super::Envelope;
 use crate::lanes::div2;
 use crate::mechanics::{absolute_rates, absolute_sin_cos, TRACK_DAMPING_ONSET_M};
+use crate::params::topology::LAYOUT;
 use crate::params::SoilParams;
 use crate::plant::index::{
     BASE_HEAVE_RATE, BASE_PITCH_RATE, HEAD_PRESSURE, JOINT_RATE, PILE_SOIL, PILOT_PRESSURE,
@@ -12,6 +13,21 @@ use crate::plant::index::{
 use crate::plant::stages::{pile_load, tip_rate, SOIL_DAMPING_ONSET_M};
 use crate::plant::state::N_STATES;
 use crate::plant::Plant;
+
+/// The confluence slot of each link's extending motion (the one the envelope's
+/// `conf_bypass_x` follows; [`crate::params::Topology::confluence_on`]).
+pub(crate) const CONFLUENCE_OF_LINK: [Option<usize>; 3] = {
+    let t = LAYOUT.confluence_table();
+    let mut i = 0;
+    while i < 3 {
+        assert!(
+            t[i][0].is_none(),
+            "a confluence section shifts with an extending motion"
+        );
+        i += 1;
+    }
+    [t[0][1], t[1][1], t[2][1]]
+};
 
 impl Plant {
     /// An upper bound on the stiffest mode at the state `x` and over the next substep
@@ -28,6 +44,24 @@ impl Plant {
         k1: &[f64; N_STATES],
         u: &[f64; 3],
     ) -> f64 {
+        let e = self.envelope_at(x, sq, k1, u);
+        let network = self.envelope_bound(&e).max(self.track_bound(x, k1));
+        match &self.model.params.soil {
+            Some(soil) => network.max(self.contact_bound(soil, x, sq, k1)),
+            None => network,
+        }
+    }
+
+    /// The envelope of what the spools, pistons and pressures can reach from the state
+    /// `x` within the longest substep, for [`Self::stiffness_at`].
+    #[inline(always)]
+    pub(crate) fn envelope_at(
+        &self,
+        x: &[f64; N_STATES],
+        sq: &[(f64, f64); 3],
+        k1: &[f64; N_STATES],
+        u: &[f64; 3],
+    ) -> Envelope {
         let r = &self.rule;
         let hp = &self.model.params.hydraulics;
         let h = r.h_max;
@@ -82,8 +116,8 @@ impl Plant {
             e.opening[i] = self.model.prep.valves[i].opening(xs.abs() + reach);
             e.dirs[i] = [xs - reach < 0.0, xs + reach > 0.0];
             e.bypass_x[i] = (xs.abs() - reach).max(0.0);
-            if i < 2 {
-                e.conf_bypass_x[i] = (xs - reach).max(0.0);
+            if let Some(k) = CONFLUENCE_OF_LINK[i] {
+                e.conf_bypass_x[k] = (xs - reach).max(0.0);
             }
             let dl =
                 jac[i].abs() * (x[JOINT_RATE + i].abs() * h + k1[JOINT_RATE + i].abs() * h * h);
@@ -106,11 +140,7 @@ impl Plant {
         let [d2, d3] = div2([r.beta; 2], [vol[1], vol[4]]);
         let [d4, d5] = div2([r.beta; 2], [vol[2], vol[5]]);
         e.d = [[d0, d1], [d2, d3], [d4, d5]];
-        let network = self.envelope_bound(&e).max(self.track_bound(x, k1));
-        match &self.model.params.soil {
-            Some(soil) => network.max(self.contact_bound(soil, x, sq, k1)),
-            None => network,
-        }
+        e
     }
 
     /// An upper bound on the track contact's modes at the state `x` over the longest

@@ -1,9 +1,11 @@
 //! Tests of the plant's internals: the derivative against its own transcription of the
-//! model ([`oracle`]), determinism.
+//! model ([`oracle`]), the substep rule's pressure network against the derivative's
+//! ([`topology`]), determinism.
 
 mod arrest;
 mod base_oracle;
 mod oracle;
+mod topology;
 mod valve_laws;
 
 use super::index::*;

@@ -15,7 +15,8 @@ use super::base_oracle;
 use super::valve_laws::{self, Side};
 use crate::friction::Mode;
 use crate::params::{
-    CircuitVariant, PlantParams, SoilParams, ValveParams, ARM, BOOM, BUCKET, PUMP_OF_LINK,
+    topology::{Chamber, EXTEND},
+    CircuitVariant, PlantParams, SoilParams, ValveParams,
 };
 use laws::{bypass_area, metering_areas, opening, relief, series_area};
 use rand::{Rng, SeedableRng};
@@ -384,7 +385,10 @@ fn hydraulics_reference(
     const DIAG: bool = true;
     let this = p;
     let h = &this.params().hydraulics;
-    let prod = h.circuit == crate::params::CircuitVariant::Production;
+    // The circuit's topology, read from its description: the main spools' pumps, the
+    // confluence sections, the regeneration passages and cut valve (the holding valves:
+    // `valve_laws`).
+    let t = h.circuit.topology();
     let ln = &h.lines;
     let p_pump = [x[PUMP_PRESSURE], x[PUMP_PRESSURE + 1]];
     let mut supply = [0.0f64; 2];
@@ -402,13 +406,16 @@ fn hydraulics_reference(
     let mut q_valve = [[0.0f64; 2]; 3];
     for i in 0..3 {
         let v = &h.valves[i];
-        let pump = PUMP_OF_LINK[i];
+        let pump = t.main_pump[i];
         let pp = p_pump[pump];
         let pa = x[HEAD_PRESSURE + i];
         let pb = x[ROD_PRESSURE + i];
         let xs = x[SPOOL_POSITION + i];
         let [a_pa, a_at, a_pb, mut a_bt] = metering_areas(v, xs);
-        if prod && i == ARM && xs > 0.0 {
+        if t.regeneration_cut
+            .is_some_and(|m| m.link == i && m.dir == EXTEND)
+            && xs > 0.0
+        {
             // Arm-in regeneration cut: the restricted rod-to-tank notch opens with the
             // head pressure.
             let r = &h.regeneration;
@@ -416,15 +423,23 @@ fn hydraulics_reference(
             let frac = v.extend_meter_out_fraction;
             a_bt *= (frac + (1.0 - frac) * open) / frac;
         }
-        // The head line carries main and confluence flow together in the production
-        // circuit (boom, arm): each path sees it at half its area.
-        let head_line = if prod && i != BUCKET {
-            0.5 * ln.head_area_m2[i]
-        } else {
-            ln.head_area_m2[i]
+        // A line into a chamber that a confluence section fills too carries main and
+        // confluence flow together (the production circuit's boom and arm heads): each
+        // path sees it at half its area.
+        let fed = |c: Chamber, area: f64| {
+            let joined = t
+                .confluence
+                .iter()
+                .flatten()
+                .any(|s| s.on.link == i && Chamber::filled(s.on.dir) == c);
+            if joined {
+                0.5 * area
+            } else {
+                area
+            }
         };
-        let a_pa = series_area(&[a_pa, head_line]);
-        let a_pb = series_area(&[a_pb, ln.rod_area_m2[i]]);
+        let a_pa = series_area(&[a_pa, fed(Chamber::Head, ln.head_area_m2[i])]);
+        let a_pb = series_area(&[a_pb, fed(Chamber::Rod, ln.rod_area_m2[i])]);
         let a_at = series_area(&[a_at, ln.head_area_m2[i], ln.return_area_m2]);
         let a_bt = series_area(&[a_bt, ln.rod_area_m2[i], ln.return_area_m2]);
         // Holding valves: the guarded chamber's outflow passes the poppet.
@@ -448,77 +463,87 @@ fn hydraulics_reference(
             out.valve_supply_flow[i] = q_pa + q_pb;
         }
     }
-    if prod {
-        let cf = &h.confluence;
-        let rg = &h.regeneration;
-        let section =
-            |main: &ValveParams, s: &crate::params::ConfluenceSection, scale: f64| ValveParams {
-                meter_in_area_m2: s.meter_in_area_m2 * scale,
-                parallel_feed_area_m2: s.parallel_feed_area_m2,
-                bypass_area_m2: s.bypass_area_m2,
-                bypass_residual: s.bypass_residual,
-                ..*main
-            };
-        let (xb, xa) = (x[SPOOL_POSITION + BOOM], x[SPOOL_POSITION + ARM]);
-        let (pab, pbb, paa, pba) = (
-            x[HEAD_PRESSURE + BOOM],
-            x[ROD_PRESSURE + BOOM],
-            x[HEAD_PRESSURE + ARM],
-            x[ROD_PRESSURE + ARM],
-        );
-        // Boom 2 on pump 2, boom up only.
-        let b2 = section(&h.valves[BOOM], &cf.boom, 1.0);
-        let a = series_area(&[
-            metering_areas(&b2, xb.max(0.0))[0],
-            0.5 * ln.head_area_m2[BOOM],
-        ]);
-        let q = laws::orifice(h, a, p_pump[1] - pab).max(0.0);
-        q_valve[BOOM][0] += q;
-        supply[1] += q;
-        out.valve_supply_flow[BOOM] += q;
-        land(1, bypass_area(&b2, xb.max(0.0)));
-        // Arm 2 on pump 1, arm in only, closed by boom-up pilot (boom priority).
-        let boom_up = if xb > 0.0 {
-            shape(&h.valves[BOOM], xb)
-        } else {
-            0.0
+    let cf = &h.confluence;
+    let section =
+        |main: &ValveParams, s: &crate::params::ConfluenceSection, scale: f64| ValveParams {
+            meter_in_area_m2: s.meter_in_area_m2 * scale,
+            parallel_feed_area_m2: s.parallel_feed_area_m2,
+            bypass_area_m2: s.bypass_area_m2,
+            bypass_residual: s.bypass_residual,
+            ..*main
         };
-        let a2 = section(&h.valves[ARM], &cf.arm, 1.0 - cf.boom_priority * boom_up);
-        let a = series_area(&[
-            metering_areas(&a2, xa.max(0.0))[0],
-            0.5 * ln.head_area_m2[ARM],
-        ]);
-        let q = laws::orifice(h, a, p_pump[0] - paa).max(0.0);
-        q_valve[ARM][0] += q;
-        supply[0] += q;
-        out.valve_supply_flow[ARM] += q;
-        land(
-            0,
-            bypass_area(&section(&h.valves[ARM], &cf.arm, 1.0), xa.max(0.0)),
+    // A chamber's pressure; a spool's displacement in a direction.
+    let p_chamber = |i: usize, c: Chamber| match c {
+        Chamber::Head => x[HEAD_PRESSURE + i],
+        Chamber::Rod => x[ROD_PRESSURE + i],
+    };
+    let along = |i: usize, dir: usize| {
+        let xs = x[SPOOL_POSITION + i];
+        if dir == EXTEND {
+            xs.max(0.0)
+        } else {
+            (-xs).max(0.0)
+        }
+    };
+    // Confluence sections: the other pump into the chamber the motion fills, closed by a
+    // priority motion's opening (boom up on arm 2).
+    for (k, c) in t.confluence.iter().enumerate() {
+        let Some(c) = c else { continue };
+        let (i, filled) = (c.on.link, Chamber::filled(c.on.dir));
+        let closing = c.priority.map_or(0.0, |m| {
+            let xm = along(m.link, m.dir);
+            if xm > 0.0 {
+                shape(&h.valves[m.link], xm)
+            } else {
+                0.0
+            }
+        });
+        let s = section(
+            &h.valves[i],
+            cf.section(k),
+            1.0 - cf.boom_priority * closing,
         );
-        // Regeneration: boom down head to rod, arm in rod to head (check valves).
-        if xb < 0.0 {
-            let a = series_area(&[
-                rg.boom_area_m2 * shape(&h.valves[BOOM], xb),
-                ln.head_area_m2[BOOM],
-                ln.rod_area_m2[BOOM],
-            ]);
-            let a = valve_laws::through_poppet(this.params(), BOOM, Side::Head, x, a);
-            let q = laws::orifice(h, a, pab - pbb).max(0.0);
-            q_valve[BOOM][0] -= q;
-            q_valve[BOOM][1] += q;
+        let line = match filled {
+            Chamber::Head => ln.head_area_m2[i],
+            Chamber::Rod => ln.rod_area_m2[i],
+        };
+        let a = series_area(&[metering_areas(&s, along(i, c.on.dir))[0], 0.5 * line]);
+        let q = laws::orifice(h, a, p_pump[c.pump] - p_chamber(i, filled)).max(0.0);
+        q_valve[i][filled.index()] += q;
+        supply[c.pump] += q;
+        out.valve_supply_flow[i] += q;
+        land(
+            c.pump,
+            bypass_area(
+                &section(&h.valves[i], cf.section(k), 1.0),
+                along(i, c.on.dir),
+            ),
+        );
+    }
+    // Regeneration: from the chamber the motion empties into the one it fills (check
+    // valves; boom down head to rod, arm in rod to head), through the emptied chamber's
+    // holding valve if one is fitted.
+    for (k, r) in t.regeneration.iter().enumerate() {
+        let Some(r) = r else { continue };
+        let i = r.on.link;
+        let xm = along(i, r.on.dir);
+        if xm <= 0.0 {
+            continue;
         }
-        if xa > 0.0 {
-            let a = series_area(&[
-                rg.arm_area_m2 * shape(&h.valves[ARM], xa),
-                ln.head_area_m2[ARM],
-                ln.rod_area_m2[ARM],
-            ]);
-            let a = valve_laws::through_poppet(this.params(), ARM, Side::Rod, x, a);
-            let q = laws::orifice(h, a, pba - paa).max(0.0);
-            q_valve[ARM][0] += q;
-            q_valve[ARM][1] -= q;
-        }
+        let (from, to) = (Chamber::emptied(r.on.dir), Chamber::filled(r.on.dir));
+        let a = series_area(&[
+            h.regeneration.area_m2(k) * shape(&h.valves[i], x[SPOOL_POSITION + i]),
+            ln.head_area_m2[i],
+            ln.rod_area_m2[i],
+        ]);
+        let side = match from {
+            Chamber::Head => Side::Head,
+            Chamber::Rod => Side::Rod,
+        };
+        let a = valve_laws::through_poppet(this.params(), i, side, x, a);
+        let q = laws::orifice(h, a, p_chamber(i, from) - p_chamber(i, to)).max(0.0);
+        q_valve[i][from.index()] -= q;
+        q_valve[i][to.index()] += q;
     }
     let mut force = [0.0; 3];
     for (i, cyl) in this.params().actuators.cylinders().iter().enumerate() {

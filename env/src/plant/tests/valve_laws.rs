@@ -2,7 +2,8 @@
 //! (the production code: [`crate::hydraulics::play`], [`crate::hydraulics::HoldingShape`],
 //! the pilot and valve stages), written plainly from their formulas.
 
-use crate::params::{CircuitVariant, HoldingValveParams, PlantParams, ARM, BOOM};
+use crate::params::topology::{Chamber, EXTEND};
+use crate::params::{CircuitVariant, HoldingValveParams, PlantParams};
 use crate::plant::index::{HOLDING_VALVE, PILOT_PRESSURE};
 use crate::plant::N_STATES;
 
@@ -15,18 +16,25 @@ pub enum Side {
     Rod,
 }
 
-/// The holding valve on link `i`'s `side` with its state slot, if one is fitted (the
-/// boom's head, the arm's rod; production circuit only, switched on).
-fn valve(p: &PlantParams, i: usize, side: Side) -> Option<(&HoldingValveParams, usize)> {
-    if p.hydraulics.circuit != CircuitVariant::Production {
-        return None;
+impl Side {
+    /// The topology's name of the chamber.
+    fn chamber(self) -> Chamber {
+        match self {
+            Side::Head => Chamber::Head,
+            Side::Rod => Chamber::Rod,
+        }
     }
-    let hv = &p.hydraulics.holding;
-    let (v, k) = match (i, side) {
-        (BOOM, Side::Head) => (&hv.boom, 0),
-        (ARM, Side::Rod) => (&hv.arm, 1),
-        _ => return None,
-    };
+}
+
+/// The holding valve on link `i`'s `side` with its state slot, if the circuit's topology
+/// has one there (the production circuit's boom head and arm rod) and it is switched on.
+fn valve(p: &PlantParams, i: usize, side: Side) -> Option<(&HoldingValveParams, usize)> {
+    let t = p.hydraulics.circuit.topology();
+    let k = t
+        .holding
+        .iter()
+        .position(|h| h.is_some_and(|h| h.link == i && h.chamber == side.chamber()))?;
+    let v = p.hydraulics.holding.slot(k);
     v.enabled.then_some((v, k))
 }
 
@@ -68,7 +76,18 @@ pub fn band(half: f64, v: f64) -> f64 {
 /// pilot pressure.
 pub fn poppet_rates(p: &PlantParams, x: &[f64; N_STATES], dx: &mut [f64; N_STATES]) {
     let p_max = p.pilot.max_pilot_pressure_pa;
-    for (i, side, sign) in [(BOOM, Side::Head, -1.0), (ARM, Side::Rod, 1.0)] {
+    for h in p.hydraulics.circuit.topology().holding.iter().flatten() {
+        // Opened by the motion metering out of its chamber: boom down (negative), arm in
+        // (positive).
+        let (i, side) = match h.chamber {
+            Chamber::Head => (h.link, Side::Head),
+            Chamber::Rod => (h.link, Side::Rod),
+        };
+        let sign = if h.chamber.meter_out_dir() == EXTEND {
+            1.0
+        } else {
+            -1.0
+        };
         if let Some((v, k)) = valve(p, i, side) {
             let pilot = (sign * x[PILOT_PRESSURE + i] * p_max).max(0.0);
             let target = ((pilot - v.cracking_pilot_pa) / (v.full_pilot_pa - v.cracking_pilot_pa))
