@@ -4,7 +4,7 @@ OUT ?= out
 PYTHON ?= python3
 VENV ?= .venv
 
-.PHONY: all build demo open-loop-demo test test-long lint test-gym12 test-sb3 test-rllib bench bench-python clean venv
+.PHONY: all build demo open-loop-demo test test-build test-rust test-python test-long lint test-gym12 test-sb3 test-rllib bench bench-python clean venv
 
 all: build
 
@@ -32,18 +32,33 @@ $(VENV)/.installed: python_client/pyproject.toml
 
 venv: $(VENV)/.installed
 
-# Every test: the formatting and lint gates, the Rust workspace (release profile, so
-# physics tests run optimised; libraries, binaries and each crate's one integration-test
-# binary, then the doc tests; the examples are compiled by clippy's check, not built), then the Python client's tests (gymnasium 1.4), then the
-# environment tests again under gymnasium 1.2.2 (RLlib's pin). The two venvs are made
-# while clippy compiles (pip mostly waits on the network): on a fresh machine that saves
-# their minute or so of set-up.
+# Every test, in two phases that each keep both cores busy (make -j, output by line):
+# (1) the formatting and lint gates (clippy in its own target directory, target/lint: its
+# check artifacts are not the build's, and sharing one directory would make the two wait
+# on cargo's lock) beside the release build of the binary and of every test binary
+# (libraries, binaries and each crate's one integration-test binary; the examples are
+# compiled by clippy's check only), while pip makes the two venvs; (2) the Rust tests
+# (release profile, so physics runs optimised; then the doc tests), the Python client's
+# tests (gymnasium 1.4) and the environment tests again under gymnasium 1.2.2 (RLlib's
+# pin) side by side, the Python ones against the binary phase 1 built.
 test:
-	$(MAKE) -j3 lint $(VENV)/.installed $(VENV_GYM12)/.installed
+	$(MAKE) -j4 -Oline lint test-build $(VENV)/.installed $(VENV_GYM12)/.installed
+	$(MAKE) -j3 -Oline test-rust test-python test-gym12 SERVER_BIN=$(CURDIR)/target/release/excavator
+
+test-build:
+	$(CARGO) test --release --workspace --tests --no-run
+
+test-rust:
 	$(CARGO) test --release --workspace --tests
 	$(CARGO) test --release --workspace --doc
-	$(VENV)/bin/python -m pytest -q python_client/tests
-	$(MAKE) test-gym12
+
+# The server binary: SERVER_BIN where given (make test gives the one it built), else
+# conftest.py's (built by cargo when older than its sources).
+SERVER_BIN ?=
+WITH_SERVER_BIN = $(if $(SERVER_BIN),EXCAVATOR_BIN=$(SERVER_BIN))
+
+test-python: $(VENV)/.installed
+	$(WITH_SERVER_BIN) $(VENV)/bin/python -m pytest -q python_client/tests
 
 # Not part of `make test` (CI runs it after, see .ci/run): the long explorations that
 # `make test` runs a part of, as `#[ignore]`d tests of the env and baselines crates
@@ -62,9 +77,8 @@ $(VENV_GYM12)/.installed: python_client/pyproject.toml $(VENV)/.installed
 	$(VENV_GYM12)/bin/pip install -q -e 'python_client[test]' 'gymnasium==1.2.2'
 	touch $@
 
-# The server binary comes from conftest.py (built by cargo when older than its sources).
 test-gym12: $(VENV_GYM12)/.installed
-	$(VENV_GYM12)/bin/python -m pytest -q python_client/tests/test_env.py python_client/tests/test_vector.py python_client/tests/test_rl.py
+	$(WITH_SERVER_BIN) $(VENV_GYM12)/bin/python -m pytest -q python_client/tests/test_env.py python_client/tests/test_vector.py python_client/tests/test_rl.py
 
 # Opt-in (not part of `make test`): the stable-baselines3 adapter and recipes. Installs
 # stable-baselines3 and torch into $(VENV_SB3); PyPI serves torch's CUDA build here,
@@ -99,7 +113,7 @@ test-rllib: $(VENV_RLLIB)/.installed build
 # The gates: rustfmt's formatting and clippy with every warning an error.
 lint:
 	$(CARGO) fmt --all --check
-	$(CARGO) clippy --workspace --all-targets --release -- -D warnings
+	$(CARGO) clippy --workspace --all-targets --release --target-dir target/lint -- -D warnings
 
 bench: build
 	./target/release/excavator bench plant

@@ -62,6 +62,25 @@ pub(crate) fn spd3_cofactors(m: &Matrix3<f64>) -> Option<([f64; 6], f64)> {
     Some(([c00, c01, c02, c11, c12, c22], 1.0 / det))
 }
 
+/// The held joints eliminated from `a x = r` (joint space): each held joint's row and
+/// column replaced by the identity's and its right-hand side by 0, so that the solve gives
+/// it zero (acceleration, or rate after an impulse) and the free joints the reduced
+/// system's solution (still SPD). The one elimination of the fixed-base solve, the
+/// arrest impulse and the coupled solve ([`base`]).
+#[inline(always)]
+pub(crate) fn hold_rows(a: &mut Matrix3<f64>, r: &mut Vector3<f64>, held: [bool; 3]) {
+    for i in 0..3 {
+        if held[i] {
+            for j in 0..3 {
+                a[(i, j)] = 0.0;
+                a[(j, i)] = 0.0;
+            }
+            a[(i, i)] = 1.0;
+            r[i] = 0.0;
+        }
+    }
+}
+
 /// Solves `m x = b` for a symmetric positive definite 3x3 `m` with the adjugate (one
 /// division). `None` if `m` is not positive definite (checked by its leading minors).
 #[inline(always)]
@@ -549,16 +568,7 @@ impl RigidFront {
         let mq = Self::joint_space(&d.mass);
         let mut a = mq;
         let mut r = Vector3::new(b[0], b[1], b[2]);
-        for i in 0..3 {
-            if held[i] {
-                for j in 0..3 {
-                    a[(i, j)] = 0.0;
-                    a[(j, i)] = 0.0;
-                }
-                a[(i, i)] = 1.0;
-                r[i] = 0.0;
-            }
-        }
+        hold_rows(&mut a, &mut r, held);
         let qdd = solve_spd3(&a, &r)?;
         let mut hold = [0.0; 3];
         for i in 0..3 {
@@ -585,16 +595,7 @@ impl RigidFront {
         let mut a = mq;
         let p = mq * Vector3::new(qd[0], qd[1], qd[2]);
         let mut r = p;
-        for i in 0..3 {
-            if held[i] {
-                for j in 0..3 {
-                    a[(i, j)] = 0.0;
-                    a[(j, i)] = 0.0;
-                }
-                a[(i, i)] = 1.0;
-                r[i] = 0.0;
-            }
-        }
+        hold_rows(&mut a, &mut r, held);
         let v = solve_spd3(&a, &r)?;
         Some([v[0], v[1], v[2]])
     }

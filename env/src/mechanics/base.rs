@@ -539,14 +539,9 @@ fn solve_coupled(
     let mut a = *mq;
     let mut c = *c;
     let mut rv = Vector3::new(r[0], r[1], r[2]);
+    super::hold_rows(&mut a, &mut rv, held);
     for i in 0..3 {
         if held[i] {
-            for j in 0..3 {
-                a[(i, j)] = 0.0;
-                a[(j, i)] = 0.0;
-            }
-            a[(i, i)] = 1.0;
-            rv[i] = 0.0;
             c[0][i] = 0.0;
             c[1][i] = 0.0;
         }
