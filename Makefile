@@ -1,5 +1,8 @@
 # Two entry points for newcomers: `make demo` and `make test`.
-CARGO ?= cargo
+# cargo without make's jobserver variables: make hands its jobserver only to recursive
+# makes, and a cargo that finds the variables but not the descriptors warns and runs its
+# own jobs anyway.
+CARGO ?= env -u MAKEFLAGS -u MFLAGS cargo
 OUT ?= out
 PYTHON ?= python3
 VENV ?= .venv
